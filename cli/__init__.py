@@ -1,0 +1,16 @@
+"""The ``vo-eval`` command line: one click command per library entry point."""
+
+from __future__ import annotations
+
+import click
+
+from vo_eval import __version__
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="vo-eval")
+def main() -> None:
+    """Evaluate planar 1-point RGB-D visual odometry (Fabian & Clayton 2014) against mocap."""
+
+
+# Each command module registers itself below, one line each.

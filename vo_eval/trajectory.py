@@ -1,0 +1,50 @@
+"""Timestamped 3-D poses (ground truth, wheel odometry) as the readers return them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vo_eval.errors import InputError
+
+
+@dataclass(frozen=True)
+class Trajectory3D:
+    """Poses of a tracked body in a fixed world frame.
+
+    Attributes:
+        stamp_ns: (n,) int64, strictly increasing.
+        position_m: (n, 3) float64 body origin in the world frame.
+        quat_xyzw: (n, 4) float64 unit quaternion, body-to-world rotation.
+        source: file or topic it came from, for messages.
+    """
+
+    stamp_ns: NDArray[np.int64]
+    position_m: NDArray[np.float64]
+    quat_xyzw: NDArray[np.float64]
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        n = self.stamp_ns.shape[0]
+        if self.position_m.shape != (n, 3) or self.quat_xyzw.shape != (n, 4):
+            raise InputError(
+                f"{self.source}: pose arrays disagree in shape: stamps {self.stamp_ns.shape}, "
+                f"positions {self.position_m.shape}, quaternions {self.quat_xyzw.shape}"
+            )
+        if n and not (np.all(np.isfinite(self.position_m)) and np.all(np.isfinite(self.quat_xyzw))):
+            raise InputError(f"{self.source}: non-finite pose values")
+        if n > 1 and np.any(np.diff(self.stamp_ns) <= 0):
+            i = int(np.argmax(np.diff(self.stamp_ns) <= 0))
+            raise InputError(
+                f"{self.source}: timestamps not strictly increasing at sample {i + 1} "
+                f"({int(self.stamp_ns[i])} ns then {int(self.stamp_ns[i + 1])} ns)"
+            )
+        norms = np.linalg.norm(self.quat_xyzw, axis=1)
+        if n and np.any(np.abs(norms - 1.0) > 1e-3):
+            i = int(np.argmax(np.abs(norms - 1.0) > 1e-3))
+            raise InputError(f"{self.source}: quaternion {i} has norm {norms[i]:.6g}, not 1")
+
+    def __len__(self) -> int:
+        return int(self.stamp_ns.shape[0])
