@@ -14,3 +14,6 @@ def main() -> None:
 
 
 # Each command module registers itself below, one line each.
+from vo_eval.cli.run import run  # noqa: E402
+
+main.add_command(run)

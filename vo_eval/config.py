@@ -29,7 +29,6 @@ class Detector(enum.StrEnum):
     FAST = "fast"
     ORB = "orb"
     SIFT = "sift"
-    AKAZE = "akaze"
 
 
 class PriorKind(enum.StrEnum):

@@ -1,0 +1,50 @@
+"""Shared fixtures: the shipped sample, the real recordings in ../shared, tiny TUM folders."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "datasets" / "tum_fr1_xyz_60"
+SHARED = ROOT.parent / "shared" / "datasets"
+
+
+def shared_dataset(name: str) -> Path:
+    """A real recording from ../shared/datasets.
+
+    A developer's fresh clone may lack ../shared and the test skips; CI sets
+    VO_EVAL_REQUIRE_SHARED=1, which turns that skip into a failure.
+    """
+    path = SHARED / name
+    if not path.is_dir():
+        if os.environ.get("VO_EVAL_REQUIRE_SHARED") == "1":
+            pytest.fail(f"{path} is required (VO_EVAL_REQUIRE_SHARED=1) but missing")
+        pytest.skip(f"{path} not present")
+    return path
+
+
+@pytest.fixture
+def sample_copy(tmp_path: Path) -> Path:
+    """A writable copy of the first 12 frames of the shipped sample."""
+    dst = tmp_path / "sample"
+    dst.mkdir()
+    rgb = [l for l in (SAMPLE / "rgb.txt").read_text().splitlines() if not l.startswith("#")][:12]
+    t_last = float(rgb[-1].split()[0])
+    depth = [
+        l for l in (SAMPLE / "depth.txt").read_text().splitlines()
+        if not l.startswith("#") and float(l.split()[0]) <= t_last + 0.02
+    ]
+    (dst / "rgb").mkdir()
+    (dst / "depth").mkdir()
+    for line in rgb + depth:
+        rel = line.split()[1]
+        shutil.copy(SAMPLE / rel, dst / rel)
+    (dst / "rgb.txt").write_text("\n".join(rgb) + "\n")
+    (dst / "depth.txt").write_text("\n".join(depth) + "\n")
+    shutil.copy(SAMPLE / "groundtruth.txt", dst / "groundtruth.txt")
+    shutil.copy(SAMPLE / "vo-eval.toml", dst / "vo-eval.toml")
+    return dst

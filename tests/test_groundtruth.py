@@ -1,0 +1,223 @@
+"""Ground-truth processing: vertical, heading sign, smoothing bias, interpolation, planarity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from vo_eval.config import EvaluationConfig, Smoothing, Vertical
+from vo_eval.errors import EvaluationError
+from vo_eval.groundtruth import (
+    PlanarTrack,
+    choose_vertical,
+    interpolate_track,
+    is_planar,
+    planar_track,
+    planarity,
+    savgol_window_samples,
+    smooth_track,
+)
+from vo_eval.trajectory import Trajectory3D
+
+RATE_HZ = 100.0
+AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.eye(3)[2]}
+
+
+def _stamps(duration_s: float, rate_hz: float = RATE_HZ, start_s: float = 1.0e9) -> NDArray[np.int64]:
+    n = int(round(duration_s * rate_hz)) + 1
+    return np.int64(start_s * 1e9) + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+
+
+def _traj(stamp_ns: NDArray[np.int64], pos: NDArray[np.float64], rot: Rotation) -> Trajectory3D:
+    return Trajectory3D(stamp_ns, np.asarray(pos, dtype=np.float64), rot.as_quat(), "synthetic")
+
+
+def _circle_world(
+    rng: np.random.Generator, up: str, radius: float = 1.5, omega: float = 0.4, duration: float = 20.0
+) -> tuple[Trajectory3D, NDArray[np.float64]]:
+    """A CCW circle seen from above (rotation about +up), randomly mounted body, 1 mm noise.
+
+    Built with rotations about the world's up axis only, independently of `plane_basis`.
+    Returns the trajectory and the true heading change ψ(t) − ψ(0) = ω t.
+    """
+    stamp_ns = _stamps(duration)
+    t = (stamp_ns - stamp_ns[0]) * 1e-9
+    turn = Rotation.from_rotvec(np.outer(omega * t, AXES[up]))
+    start = np.roll(np.array([radius, 0.0, 0.0]), "xyz".index(up) + 1)  # a point ⟂ up
+    pos = turn.apply(start) + 0.8 * AXES[up] + rng.normal(0.0, 1e-3, (t.size, 3))
+    mount = Rotation.random(random_state=rng)
+    return _traj(stamp_ns, pos, turn * mount), omega * t
+
+
+@pytest.mark.parametrize("up", ["z", "y"])
+def test_auto_vertical_plane_fit_finds_up_for_any_mounting(up: str) -> None:
+    rng = np.random.default_rng(1 + "xyz".index(up))
+    traj, _ = _circle_world(rng, up)
+    choice = choose_vertical(traj, Vertical.AUTO)
+    assert np.degrees(np.arccos(choice.up @ AXES[up])) < 0.5
+    assert choice.label.startswith(f"auto: plane fit normal ≈ +{up}")
+
+
+@pytest.mark.parametrize("up", ["z", "y"])
+def test_auto_vertical_rotation_in_place_uses_rotation_axis(up: str) -> None:
+    rng = np.random.default_rng(11 + "xyz".index(up))
+    stamp_ns = _stamps(10.0)
+    t = (stamp_ns - stamp_ns[0]) * 1e-9
+    noise = Rotation.from_rotvec(rng.normal(0.0, np.radians(0.1), (t.size, 3)))
+    rot = noise * Rotation.from_rotvec(np.outer(0.6 * t, AXES[up])) * Rotation.random(random_state=rng)
+    pos = np.array([0.3, -1.2, 0.9]) + rng.normal(0.0, 1e-3, (t.size, 3))  # a point + noise
+    choice = choose_vertical(_traj(stamp_ns, pos, rot), Vertical.AUTO)
+    assert np.degrees(np.arccos(choice.up @ AXES[up])) < 0.5
+    assert choice.label.startswith(f"auto: rotation axis ≈ +{up}")
+
+
+def test_auto_vertical_without_plane_or_axis_is_labelled_weak() -> None:
+    rng = np.random.default_rng(3)
+    n = 500
+    traj = _traj(_stamps((n - 1) / RATE_HZ), rng.normal(0.0, 0.2, (n, 3)), Rotation.random(n, rng))
+    assert "weak" in choose_vertical(traj, Vertical.AUTO).label
+
+
+def test_configured_vertical_is_the_positive_axis() -> None:
+    rng = np.random.default_rng(4)
+    traj, _ = _circle_world(rng, "z")
+    choice = choose_vertical(traj, Vertical.Y)
+    np.testing.assert_array_equal(choice.up, [0.0, 1.0, 0.0])
+    assert choice.label == "y (config)"
+
+
+def test_auto_vertical_needs_three_poses() -> None:
+    rng = np.random.default_rng(5)
+    traj, _ = _circle_world(rng, "z", duration=0.01)
+    with pytest.raises(EvaluationError, match="at least 3"):
+        choose_vertical(traj, Vertical.AUTO)
+
+
+@pytest.mark.parametrize("up", ["z", "y"])
+def test_ccw_circle_seen_from_above_has_increasing_yaw(up: str) -> None:
+    rng = np.random.default_rng(21 + "xyz".index(up))
+    traj, psi = _circle_world(rng, up, omega=0.5)
+    track = planar_track(traj, AXES[up])
+    assert np.all(np.diff(track.yaw_rad) > 0)
+    np.testing.assert_allclose(track.yaw_rad - track.yaw_rad[0], psi, atol=1e-9)
+    np.testing.assert_allclose(track.out_of_plane_m, 0.8, atol=5e-3)
+    # The in-plane basis is right-handed about up: the position also turns CCW.
+    angle = np.unwrap(np.arctan2(track.xy_m[:, 1], track.xy_m[:, 0]))
+    assert angle[-1] - angle[0] == pytest.approx(psi[-1], abs=0.01)
+
+
+def _track(stamp_ns: NDArray[np.int64], xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> PlanarTrack:
+    return PlanarTrack(stamp_ns, xy, yaw, np.zeros(stamp_ns.shape[0]))
+
+
+def test_interpolation_takes_the_short_arc_across_pi() -> None:
+    stamp_ns = _stamps(0.02)  # three samples, 10 ms apart
+    yaw = np.array([3.10, -3.10, -3.00])  # wrapped: a CCW turn across +π
+    rot = Rotation.from_rotvec(np.outer(yaw, [0.0, 0.0, 1.0]))
+    track = planar_track(_traj(stamp_ns, np.zeros((3, 3)), rot), [0.0, 0.0, 1.0])
+    mid, valid = interpolate_track(track, stamp_ns[:1] + 5_000_000, max_gap_s=0.05)
+    assert valid.tolist() == [True]
+    wrapped = (mid.yaw_rad[0] + np.pi) % (2 * np.pi) - np.pi
+    assert abs(abs(wrapped) - np.pi) < 1e-9  # halfway between 3.10 and 3.10 + 0.083 is π
+
+
+def test_interpolation_excludes_gaps_and_outside_span() -> None:
+    stamp_ns = np.concatenate([_stamps(1.0), _stamps(1.0, start_s=1.0e9 + 1.2)])
+    t = (stamp_ns - stamp_ns[0]) * 1e-9
+    track = _track(stamp_ns, np.column_stack([t, 2 * t]), 0.1 * t)
+    s0 = stamp_ns[0]
+    query = s0 + np.array([-1, 0, 505, 1_010, 1_100, 1_160, 2_200, 2_201]) * 1_000_000
+    out, valid = interpolate_track(track, query, max_gap_s=0.05)
+    # -1 ms outside; 0 first sample; 0.505 s between samples; 1.01 s 10 ms after the last
+    # sample before the gap; 1.10 s 100 ms from any sample; 1.16 s 40 ms before the next;
+    # 2.2 s the last sample; 2.201 s outside.
+    assert valid.tolist() == [False, True, True, True, False, True, True, False]
+    np.testing.assert_allclose(out.xy_m[valid, 0], [0.0, 0.505, 1.01 * 1.0, 1.16, 2.2], atol=1e-9)
+    np.testing.assert_allclose(out.yaw_rad[valid], 0.1 * out.xy_m[valid, 0], atol=1e-12)
+    assert np.all(np.isnan(out.xy_m[~valid]))
+
+
+def _s_true(omega: float, radius: float, t_s: NDArray[np.float64]) -> float:
+    return float(radius * omega * (t_s[-1] - t_s[0]))
+
+
+def test_mocap_noise_biases_path_length_and_smoothing_removes_it() -> None:
+    # SPEC numbers: 0.3 m/s, 1 mm mocap noise per axis at 100 Hz, differenced at 30 fps
+    # frame times → |Δp| = 1 cm, expected bias ≈ σ²/|Δp| per step = 1 % of the distance.
+    # (Linear interpolation between two noisy samples averages them: the interpolated noise
+    # variance is (w² + (1 − w)²) σ², 2/3 σ² on average, so ~0.67 % is expected here.)
+    rng = np.random.default_rng(7)
+    speed, radius, sigma = 0.3, 2.0, 1e-3
+    omega = speed / radius
+    stamp_ns = _stamps(30.0)
+    t = (stamp_ns - stamp_ns[0]) * 1e-9
+    xy = radius * np.column_stack([np.cos(omega * t), np.sin(omega * t)])
+    noisy = _track(stamp_ns, xy + rng.normal(0.0, sigma, xy.shape), omega * t)
+    frames = stamp_ns[0] + np.round((0.4 + np.arange(800) / 30.0) * 1e9).astype(np.int64)
+    t_frames = (frames - stamp_ns[0]) * 1e-9
+    truth = _s_true(omega, radius, t_frames)
+
+    def path_bias(track: PlanarTrack) -> float:
+        at, valid = interpolate_track(track, frames, max_gap_s=0.05)
+        assert valid.all()
+        steps = np.linalg.norm(np.diff(at.xy_m, axis=0), axis=1)
+        return float(steps.sum() / truth - 1.0)
+
+    expected = sigma**2 / (speed / 30.0) ** 2  # relative bias, 1 %
+    raw = path_bias(noisy)
+    assert 0.5 * expected < raw < 1.5 * expected
+    smoothed = path_bias(smooth_track(noisy, 0.15, Smoothing.SAVGOL))
+    assert abs(smoothed) < 0.002
+    assert path_bias(smooth_track(noisy, 0.15, Smoothing.NONE)) == raw
+    clean = _track(stamp_ns, xy, omega * t)
+    assert abs(path_bias(smooth_track(clean, 0.15, Smoothing.SAVGOL))) < 1e-5
+
+
+def test_smoothing_handles_jitter_dropouts_and_short_tracks() -> None:
+    rng = np.random.default_rng(8)
+    stamp_ns = _stamps(6.0)
+    stamp_ns = stamp_ns + rng.integers(-500_000, 500_000, stamp_ns.size)  # ±0.5 ms jitter
+    stamp_ns = np.delete(stamp_ns, np.arange(200, 230))  # a 0.3 s dropout
+    t = (stamp_ns - stamp_ns[0]) * 1e-9
+    xy = np.column_stack([np.cos(0.5 * t), np.sin(0.5 * t)])  # noiseless: must survive as is
+    track = _track(stamp_ns, xy, 0.5 * t)
+    out = smooth_track(track, 0.15, Smoothing.SAVGOL)
+    np.testing.assert_allclose(out.xy_m, xy, atol=2e-5)
+    np.testing.assert_allclose(out.yaw_rad, 0.5 * t, atol=2e-5)
+    assert savgol_window_samples(stamp_ns, 0.15) == 15
+    assert savgol_window_samples(stamp_ns, 0.02) == 5
+    short = track.take(np.arange(4))
+    assert smooth_track(short, 0.15, Smoothing.SAVGOL) is short
+
+
+def test_planar_trajectory_passes_planarity() -> None:
+    rng = np.random.default_rng(9)
+    traj, _ = _circle_world(rng, "z")
+    result = planarity(traj, [0.0, 0.0, 1.0])
+    assert result.out_of_plane_range_m < 0.01 and result.tilt_rms_deg < 1e-6
+    assert is_planar(result, EvaluationConfig()) == (True, "")
+
+
+def test_tilting_bobbing_trajectory_warns_with_numbers() -> None:
+    rng = np.random.default_rng(10)
+    traj, _ = _circle_world(rng, "z", duration=10.0)
+    t = (traj.stamp_ns - traj.stamp_ns[0]) * 1e-9
+    bob = 0.05 * np.sin(2 * np.pi * 0.5 * t)  # ±5 cm, like a handheld camera
+    tilt = Rotation.from_rotvec(np.outer(np.radians(10.0) * np.sin(2 * np.pi * 0.3 * t), [1, 0, 0]))
+    rot = tilt * Rotation.from_quat(traj.quat_xyzw)
+    hand = _traj(traj.stamp_ns, traj.position_m + np.outer(bob, [0, 0, 1]), rot)
+    result = planarity(hand, [0.0, 0.0, 1.0])
+    # The swing angle is the angle between up and R(t) R(t0)ᵀ up (independent check).
+    moved = (rot * rot[0].inv()).apply([0.0, 0.0, 1.0])
+    angle = np.degrees(np.arccos(np.clip(moved[:, 2], -1, 1)))
+    assert result.tilt_rms_deg == pytest.approx(np.sqrt(np.mean(angle**2)), rel=1e-9)
+    assert result.tilt_rms_deg == pytest.approx(10.0 / np.sqrt(2), rel=0.02)
+    assert result.out_of_plane_range_m == pytest.approx(0.1, abs=0.01)
+    ok, warning = is_planar(result, EvaluationConfig())
+    assert not ok
+    assert f"out-of-plane range {result.out_of_plane_range_m:.3g} m > 0.05 m" in warning
+    assert f"tilt RMS {result.tilt_rms_deg:.2f}° > 5°" in warning
+    window = planarity(hand, [0.0, 0.0, 1.0], int(hand.stamp_ns[0]), int(hand.stamp_ns[10]))
+    assert window.n_samples == 11 and window.out_of_plane_range_m < result.out_of_plane_range_m

@@ -1,0 +1,116 @@
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from vo_eval.config import load_config
+from vo_eval.errors import InputError
+from vo_eval.io.tum import (
+    TumSource,
+    associate,
+    format_stamp,
+    parse_stamp_ns,
+    read_tum_trajectory,
+    write_tum_trajectory,
+)
+
+from conftest import SAMPLE
+
+
+def test_stamp_parsing_is_exact() -> None:
+    assert parse_stamp_ns("1305031102.175304", "x") == 1305031102175304000
+    assert parse_stamp_ns("12", "x") == 12_000_000_000
+    assert parse_stamp_ns("0.000000001", "x") == 1
+    assert format_stamp(1305031102175304000) == "1305031102.175304"
+    with pytest.raises(InputError, match="bad timestamp '-1.0'"):
+        parse_stamp_ns("-1.0", "f:3")
+
+
+def test_association_nearest_one_to_one_within_tolerance() -> None:
+    ms = 1_000_000
+    rgb = np.array([0, 33, 66, 100, 200], dtype=np.int64) * ms
+    depth = np.array([-10, 30, 40, 101, 260], dtype=np.int64) * ms
+    ri, di = associate(rgb, depth, 20 * ms)
+    # 0↔-10, 33↔30 (40 is farther), 66 has nothing within 20 ms (40 is 26 ms), 100↔101.
+    assert ri.tolist() == [0, 1, 3]
+    assert di.tolist() == [0, 1, 3]
+
+
+def test_sample_reads_lazily_with_depth_in_metres() -> None:
+    cfg = load_config(dataset_dir=SAMPLE)
+    with TumSource(SAMPLE, cfg) as src:
+        # TUM's associate.py (greedy one-to-one over all pairs within 0.02 s) keeps 55 of 60.
+        assert len(src) == 55
+        frames = src.frames()
+        assert inspect.isgenerator(frames)
+        first = next(frames)
+    assert first.bgr.shape == (480, 640, 3) and first.bgr.dtype == np.uint8
+    raw = cv2.imread(str(SAMPLE / "depth" / "1305031102.160407.png"), cv2.IMREAD_UNCHANGED)
+    assert first.depth_m.dtype == np.float32
+    np.testing.assert_allclose(first.depth_m, raw / 5000.0, rtol=1e-6)
+    assert first.stamp_ns == 1305031102175304000
+
+
+def test_groundtruth_round_trip(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    p = rng.normal(size=(5, 3))
+    t = np.arange(5, dtype=np.int64) * 10_000_000 + 1_700_000_000_000_000_000
+    write_tum_trajectory(tmp_path / "gt.txt", t, p, q, header="test")
+    traj = read_tum_trajectory(tmp_path / "gt.txt")
+    np.testing.assert_array_equal(traj.stamp_ns, t)
+    np.testing.assert_allclose(traj.position_m, p, atol=1e-9)
+    np.testing.assert_allclose(traj.quat_xyzw, q, atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        ("", "no poses"),
+        ("# only a comment\n", "no poses"),
+        ("1.0 0 0 0 0 0 0\n", "expected 8 values"),
+        ("1.0 0 0 0 0 0 0 x\n", "non-numeric"),
+        ("1.0 0 0 nan 0 0 0 1\n", "non-finite"),
+        ("1.0 0 0 0 0 0 0 2\n", "quaternion norm 2"),
+        ("2.0 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 1\n", "not strictly increasing"),
+    ],
+)
+def test_bad_groundtruth_is_one_clear_error(tmp_path: Path, content: str, fragment: str) -> None:
+    path = tmp_path / "groundtruth.txt"
+    path.write_text(content)
+    with pytest.raises(InputError, match=fragment) as err:
+        read_tum_trajectory(path)
+    assert str(path) in str(err.value)
+
+
+def test_missing_image_is_found_on_open(sample_copy: Path) -> None:
+    (sample_copy / "rgb" / "1305031102.211214.png").unlink()
+    with pytest.raises(InputError, match=r"rgb\.txt: listed image .*1305031102\.211214\.png.* is missing"):
+        TumSource(sample_copy, load_config()).open()
+
+
+def test_corrupt_png_names_the_file(sample_copy: Path) -> None:
+    bad = sample_copy / "rgb" / "1305031102.211214.png"
+    bad.write_bytes(bad.read_bytes()[:200])
+    with TumSource(sample_copy, load_config()) as src:
+        with pytest.raises(InputError, match=r"1305031102\.211214\.png: corrupt or unsupported image"):
+            list(src.frames())
+
+
+def test_colour_depth_image_must_be_16_bit(sample_copy: Path) -> None:
+    depth = sample_copy / "depth" / "1305031102.160407.png"
+    cv2.imwrite(str(depth), np.zeros((480, 640, 3), np.uint8))
+    with TumSource(sample_copy, load_config()) as src:
+        with pytest.raises(InputError, match="depth image must be 16-bit single-channel"):
+            next(src.frames())
+
+
+def test_no_association_within_tolerance(sample_copy: Path) -> None:
+    cfg = load_config(overrides=["association.max_dt_s=0.000001"])
+    with pytest.raises(InputError, match="no colour frame has a depth frame within"):
+        TumSource(sample_copy, cfg).open()

@@ -1,0 +1,299 @@
+"""Which topics of a robot log hold the colour, depth, intrinsics, ground truth and odometry.
+
+Explicit :class:`TopicOptions` win; otherwise the common driver layouts (presets) are
+tried, then detection by message type. A required role with several equally good
+candidates is an error that lists them, never a guess.
+"""
+
+from __future__ import annotations
+
+import posixpath
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from vo_eval.errors import InputError
+from vo_eval.io.ros_msgs import canonical_type
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+ODOMETRY = "nav_msgs/msg/Odometry"
+
+IMAGE_TYPES = frozenset({IMAGE, COMPRESSED_IMAGE})
+POSE_TYPES = frozenset({POSE_STAMPED, TRANSFORM_STAMPED, TF_MESSAGE, ODOMETRY})
+
+ROLES = ("rgb", "depth", "camera_info", "gt", "odom")
+_ALLOWED: dict[str, frozenset[str]] = {
+    "rgb": IMAGE_TYPES,
+    "depth": IMAGE_TYPES,
+    "camera_info": frozenset({CAMERA_INFO}),
+    "gt": POSE_TYPES,
+    "odom": frozenset({ODOMETRY}),
+}
+_OPTION = {
+    "rgb": "rgb_topic",
+    "depth": "depth_topic",
+    "camera_info": "camera_info_topic",
+    "gt": "gt_topic",
+    "odom": "odom_topic",
+}
+
+
+@dataclass(frozen=True)
+class TopicOptions:
+    """What the user asked for; ``None`` means "detect".
+
+    Attributes:
+        rgb_topic, depth_topic, camera_info_topic, gt_topic, odom_topic: topic names.
+        gt_child_frame, gt_parent_frame: the TF frames of the tracked body and of the
+            mocap world, for a ``tf2_msgs/TFMessage`` or ``TransformStamped`` topic.
+        use_log_time: stamp messages with the MCAP log time instead of ``header.stamp``.
+        gt_is_odometry: accept ``nav_msgs/Odometry`` as ground truth when detecting.
+    """
+
+    rgb_topic: str | None = None
+    depth_topic: str | None = None
+    camera_info_topic: str | None = None
+    gt_topic: str | None = None
+    odom_topic: str | None = None
+    gt_child_frame: str | None = None
+    gt_parent_frame: str | None = None
+    use_log_time: bool = False
+    gt_is_odometry: bool = False
+
+
+@dataclass(frozen=True)
+class CameraPreset:
+    """A driver's topic layout; each tuple lists candidates in order of preference."""
+
+    name: str
+    rgb: tuple[str, ...]
+    depth: tuple[str, ...]
+    camera_info: str
+
+
+def _realsense(prefix: str, name: str) -> CameraPreset:
+    color = f"{prefix}/color/image_raw"
+    depth = f"{prefix}/aligned_depth_to_color/image_raw"
+    return CameraPreset(
+        name,
+        (color, f"{color}/compressed"),
+        (depth, f"{depth}/compressedDepth"),
+        f"{prefix}/color/camera_info",
+    )
+
+
+def _with_codecs(topics: tuple[str, ...], suffix: str) -> tuple[str, ...]:
+    return topics + tuple(f"{t}/{suffix}" for t in topics)
+
+
+CAMERA_PRESETS: tuple[CameraPreset, ...] = (
+    _realsense("/camera", "RealSense ROS wrapper 3.x"),
+    _realsense("/camera/camera", "RealSense ROS wrapper 4.x"),
+    CameraPreset(
+        "OpenNI/Kinect",
+        _with_codecs(
+            ("/camera/rgb/image_color", "/camera/rgb/image_rect_color", "/camera/rgb/image_raw"),
+            "compressed",
+        ),
+        _with_codecs(
+            (
+                "/camera/depth_registered/image_raw",
+                "/camera/depth_registered/image",
+                "/camera/depth/image",
+                "/camera/depth/image_raw",
+            ),
+            "compressedDepth",
+        ),
+        "/camera/rgb/camera_info",
+    ),
+)
+
+# Motion-capture drivers publishing geometry_msgs/PoseStamped per rigid body.
+MOCAP_PRESETS: tuple[tuple[str, re.Pattern[str]], ...] = (
+    ("vrpn_mocap", re.compile(r"^/vrpn_mocap/[^/]+/pose$")),
+    ("mocap_optitrack", re.compile(r"^/[^/]+/pose$")),
+)
+
+_NOT_COLOUR = re.compile(r"depth|infra|disparity|confidence", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class TopicSelection:
+    """The topics a run would use, and why.
+
+    Attributes:
+        topics: role → topic or ``None`` (roles: rgb, depth, camera_info, gt, odom).
+        how: role → a short reason ("explicit", "preset RealSense 4.x", "by type", ...).
+        candidates: role → the topics it could not choose between.
+        types: topic → canonical message type, for every topic in the log.
+    """
+
+    topics: Mapping[str, str | None]
+    how: Mapping[str, str]
+    candidates: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    types: Mapping[str, str] = field(default_factory=dict)
+
+    def get(self, role: str) -> str | None:
+        return self.topics.get(role)
+
+    def require(self, role: str, source: str) -> str:
+        """The topic for ``role``, or :class:`InputError` saying how to pick one."""
+        topic = self.topics.get(role)
+        if topic is not None:
+            return topic
+        flag = "--" + _OPTION[role].replace("_", "-")
+        found = self.candidates.get(role, ())
+        if found:
+            raise InputError(
+                f"{source}: several candidate {role} topics {list(found)!r}; choose one with {flag}"
+            )
+        raise InputError(f"{source}: no {role} topic found ({self.how.get(role, '')}); use {flag}")
+
+
+def _strip_codec(topic: str) -> str:
+    for suffix in ("/compressedDepth", "/compressed"):
+        if topic.endswith(suffix):
+            return topic[: -len(suffix)]
+    return topic
+
+
+def _collapse(candidates: list[str]) -> list[str]:
+    """Drop ``X/compressed`` and ``X/compressedDepth`` when ``X`` itself is a candidate."""
+    present = set(candidates)
+    return [t for t in candidates if t == _strip_codec(t) or _strip_codec(t) not in present]
+
+
+def _one_of(found: list[str], prefer: re.Pattern[str] | None = None) -> tuple[str | None, list[str]]:
+    """Pick the only candidate, or the only preferred one; else report all of them."""
+    if len(found) == 1:
+        return found[0], []
+    if prefer is not None:
+        preferred = [t for t in found if prefer.search(t)]
+        if len(preferred) == 1:
+            return preferred[0], []
+    return None, found
+
+
+def select_topics(
+    types: Mapping[str, str], options: TopicOptions, source: str
+) -> TopicSelection:
+    """Choose the topic for each role.
+
+    Args:
+        types: topic → message type (any spelling, ``pkg/Type`` or ``pkg/msg/Type``).
+        options: the explicit choices.
+        source: the log's name, for messages.
+
+    Raises:
+        InputError: an explicit topic is missing or of the wrong type.
+    """
+    types = {t: canonical_type(v) for t, v in types.items()}
+    topics: dict[str, str | None] = dict.fromkeys(ROLES)
+    how: dict[str, str] = {}
+    candidates: dict[str, tuple[str, ...]] = {}
+
+    for role in ROLES:
+        topic = getattr(options, _OPTION[role])
+        if topic is None:
+            continue
+        if topic not in types:
+            near = sorted(t for t, v in types.items() if v in _ALLOWED[role])
+            raise InputError(
+                f"{source}: {role} topic {topic!r} is not in the log "
+                f"(topics of a suitable type: {near!r})"
+            )
+        if types[topic] not in _ALLOWED[role]:
+            raise InputError(
+                f"{source}: {role} topic {topic!r} has type {types[topic]!r}, expected one of "
+                f"{sorted(_ALLOWED[role])!r}"
+            )
+        topics[role] = topic
+        how[role] = "explicit"
+
+    images = sorted(t for t, v in types.items() if v in IMAGE_TYPES)
+    if topics["rgb"] is None or topics["depth"] is None:
+        matched = [
+            p
+            for p in CAMERA_PRESETS
+            if any(t in types for t in p.rgb) and any(t in types for t in p.depth)
+        ]
+        if len(matched) == 1:
+            preset = matched[0]
+            for role, names in (("rgb", preset.rgb), ("depth", preset.depth)):
+                if topics[role] is None:
+                    topics[role] = next(t for t in names if t in types)
+                    how[role] = f"preset {preset.name}"
+        elif len(matched) > 1:
+            for role, attr in (("rgb", "rgb"), ("depth", "depth")):
+                if topics[role] is None:
+                    found = [next(t for t in getattr(p, attr) if t in types) for p in matched]
+                    candidates[role] = tuple(found)
+                    how[role] = "several driver presets match: " + ", ".join(p.name for p in matched)
+    if topics["rgb"] is None and "rgb" not in candidates:
+        found = _collapse([t for t in images if not _NOT_COLOUR.search(t)])
+        topics["rgb"], rest = _one_of(found)
+        how["rgb"] = "by type" if topics["rgb"] else f"by type: {len(found)} candidates"
+        candidates.update({"rgb": tuple(rest)} if rest else {})
+    if topics["depth"] is None and "depth" not in candidates:
+        found = _collapse([t for t in images if re.search("depth", t, re.IGNORECASE)])
+        topics["depth"], rest = _one_of(found, re.compile("aligned|registered"))
+        how["depth"] = "by type" if topics["depth"] else f"by type: {len(found)} candidates"
+        candidates.update({"depth": tuple(rest)} if rest else {})
+
+    if topics["camera_info"] is None:
+        rgb = topics["rgb"]
+        sibling = posixpath.join(posixpath.dirname(_strip_codec(rgb)), "camera_info") if rgb else ""
+        if types.get(sibling) == CAMERA_INFO:
+            topics["camera_info"] = sibling
+            how["camera_info"] = "beside the colour topic"
+        else:
+            how["camera_info"] = "none beside the colour topic: intrinsics from the config"
+
+    if topics["gt"] is None:
+        _select_gt(types, options, topics, how, candidates)
+
+    if topics["odom"] is None:
+        found = sorted(t for t, v in types.items() if v == ODOMETRY and t != topics["gt"])
+        if "/odom" in found:
+            found = ["/odom"]
+        topics["odom"], rest = _one_of(found)
+        how["odom"] = "by type" if topics["odom"] else f"by type: {len(found)} candidates"
+        candidates.update({"odom": tuple(rest)} if rest else {})
+
+    return TopicSelection(topics, how, candidates, types)
+
+
+def _select_gt(
+    types: Mapping[str, str],
+    options: TopicOptions,
+    topics: dict[str, str | None],
+    how: dict[str, str],
+    candidates: dict[str, tuple[str, ...]],
+) -> None:
+    if options.gt_child_frame is not None:
+        found = sorted(t for t, v in types.items() if v == TF_MESSAGE and t != "/tf_static")
+        if "/tf" in found:
+            found = ["/tf"]
+        label = "TF (gt_child_frame given)"
+    elif options.gt_is_odometry:
+        found = sorted(t for t, v in types.items() if v == ODOMETRY)
+        label = "by type (odometry as ground truth)"
+    else:
+        found = []
+        for name, pattern in MOCAP_PRESETS:
+            found = sorted(t for t, v in types.items() if v == POSE_STAMPED and pattern.match(t))
+            if found:
+                label = f"preset {name}"
+                break
+        else:
+            found = sorted(t for t, v in types.items() if v in {POSE_STAMPED, TRANSFORM_STAMPED})
+            label = "by type"
+    topics["gt"], rest = _one_of(found)
+    how["gt"] = label if topics["gt"] else f"{label}: {len(found)} candidates"
+    if rest:
+        candidates["gt"] = tuple(rest)

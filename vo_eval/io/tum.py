@@ -1,0 +1,291 @@
+"""TUM RGB-D folders: ``rgb.txt``, ``depth.txt``, ``groundtruth.txt`` (+ optional
+``odometry.txt``, ``accelerometer.txt``), and TUM-format trajectory files.
+
+Layout (Sturm et al. 2012): colour PNGs, 16-bit depth PNGs with ``value / 5000`` m
+(configurable: ``camera.depth_scale``), lists of ``timestamp path``, trajectories of
+``timestamp tx ty tz qx qy qz qw``. Lines starting with ``#`` are comments.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vo_eval.config import CameraConfig, Config
+from vo_eval.errors import InputError
+from vo_eval.frames import RGBDFrame
+from vo_eval.trajectory import Trajectory3D
+
+_STAMP = re.compile(r"^[+]?(\d+)(?:\.(\d*))?$")
+_MAX_DIM = 16384  # refuse absurd image headers before allocating
+
+
+def parse_stamp_ns(text: str, where: str) -> int:
+    """Exact int ns from a decimal seconds string such as ``1305031102.175304``."""
+    m = _STAMP.match(text)
+    if m is None:
+        raise InputError(f"{where}: bad timestamp {text!r}")
+    frac = (m.group(2) or "")[:9].ljust(9, "0")
+    return int(m.group(1)) * 1_000_000_000 + int(frac)
+
+
+def format_stamp(stamp_ns: int) -> str:
+    """Seconds with 6 decimals (µs), as TUM writes them (rounded to the nearest µs)."""
+    us = (int(stamp_ns) + 500) // 1000
+    return f"{us // 1_000_000}.{us % 1_000_000:06d}"
+
+
+def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            for lineno, line in enumerate(fh, start=1):
+                text = line.strip()
+                if text and not text.startswith("#"):
+                    yield lineno, text.split()
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def read_image_list(path: Path) -> tuple[NDArray[np.int64], list[str]]:
+    """Read ``rgb.txt`` / ``depth.txt``: stamps (ns) and relative paths, sorted by time."""
+    stamps: list[int] = []
+    files: list[str] = []
+    for lineno, parts in _data_lines(path):
+        if len(parts) < 2:
+            raise InputError(f"{path}:{lineno}: expected 'timestamp path', got {' '.join(parts)!r}")
+        stamps.append(parse_stamp_ns(parts[0], f"{path}:{lineno}"))
+        files.append(parts[1])
+    if not stamps:
+        raise InputError(f"{path}: no entries")
+    arr = np.asarray(stamps, dtype=np.int64)
+    order = np.argsort(arr, kind="stable")
+    if np.any(np.diff(arr[order]) == 0):
+        i = int(np.argmax(np.diff(arr[order]) == 0))
+        raise InputError(f"{path}: duplicate timestamp {files[order[i]]!r}")
+    return arr[order], [files[i] for i in order]
+
+
+def read_tum_trajectory(path: Path) -> Trajectory3D:
+    """Read a TUM trajectory (``t tx ty tz qx qy qz qw``); quaternions are renormalised
+    (TUM rounds them to 4 decimals) after checking they are close to unit length."""
+    rows: list[list[float]] = []
+    stamps: list[int] = []
+    for lineno, parts in _data_lines(path):
+        where = f"{path}:{lineno}"
+        if len(parts) != 8:
+            raise InputError(f"{where}: expected 8 values 't tx ty tz qx qy qz qw', got {len(parts)}")
+        stamps.append(parse_stamp_ns(parts[0], where))
+        try:
+            vals = [float(v) for v in parts[1:]]
+        except ValueError:
+            raise InputError(f"{where}: non-numeric pose value in {' '.join(parts)!r}") from None
+        if not all(np.isfinite(vals)):
+            raise InputError(f"{where}: non-finite pose value in {' '.join(parts)!r}")
+        norm = float(np.linalg.norm(vals[3:]))
+        if abs(norm - 1.0) > 1e-2:
+            raise InputError(f"{where}: quaternion norm {norm:.4g} is not 1")
+        rows.append(vals[:3] + [v / norm for v in vals[3:]])
+    if not rows:
+        raise InputError(f"{path}: no poses")
+    data = np.asarray(rows, dtype=np.float64)
+    return Trajectory3D(
+        stamp_ns=np.asarray(stamps, dtype=np.int64),
+        position_m=data[:, :3].copy(),
+        quat_xyzw=data[:, 3:].copy(),
+        source=str(path),
+    )
+
+
+def write_tum_trajectory(
+    path: Path,
+    stamp_ns: NDArray[np.int64],
+    position_m: NDArray[np.float64],
+    quat_xyzw: NDArray[np.float64],
+    header: str = "",
+) -> None:
+    """Write a TUM trajectory file (stamps in µs precision, values with 9 decimals)."""
+    lines = [f"# {line}" for line in header.splitlines()] if header else []
+    lines.append("# timestamp tx ty tz qx qy qz qw")
+    for t, p, q in zip(stamp_ns.tolist(), position_m.tolist(), quat_xyzw.tolist(), strict=True):
+        vals = " ".join(f"{v:.9f}" for v in (*p, *q))
+        lines.append(f"{format_stamp(t)} {vals}")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def associate(
+    rgb_ns: NDArray[np.int64], depth_ns: NDArray[np.int64], max_dt_ns: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Pair each colour stamp with the nearest depth stamp within ``max_dt_ns``.
+
+    One-to-one, greedy by ascending |Δt| like TUM's ``associate.py``.
+
+    Returns:
+        Index arrays into ``rgb_ns`` and ``depth_ns``, in colour time order.
+    """
+    right = np.clip(np.searchsorted(depth_ns, rgb_ns), 0, len(depth_ns) - 1)
+    left = np.clip(right - 1, 0, len(depth_ns) - 1)
+    cand = np.stack([left, right], axis=1)
+    dt = np.abs(depth_ns[cand] - rgb_ns[:, None])
+    ri = np.repeat(np.arange(len(rgb_ns)), 2)
+    di = cand.reshape(-1)
+    d = dt.reshape(-1)
+    order = np.lexsort((di, ri, d))
+    used_r = np.zeros(len(rgb_ns), dtype=bool)
+    used_d = np.zeros(len(depth_ns), dtype=bool)
+    pairs: list[tuple[int, int]] = []
+    for k in order.tolist():  # ≤ 2 candidates per colour frame
+        if d[k] > max_dt_ns:
+            break
+        r, q = int(ri[k]), int(di[k])
+        if not used_r[r] and not used_d[q]:
+            used_r[r] = used_d[q] = True
+            pairs.append((r, q))
+    pairs.sort()
+    arr = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+    return arr[:, 0], arr[:, 1]
+
+
+def read_accelerometer(path: Path) -> NDArray[np.float64]:
+    """``accelerometer.txt`` as an (n, 4) array ``t_s, ax, ay, az`` (m/s²)."""
+    rows = []
+    for lineno, parts in _data_lines(path):
+        try:
+            vals = [float(v) for v in parts[:4]]
+        except ValueError:
+            raise InputError(f"{path}:{lineno}: non-numeric accelerometer value") from None
+        if len(vals) != 4 or not all(np.isfinite(vals)):
+            raise InputError(f"{path}:{lineno}: expected 't ax ay az'")
+        rows.append(vals)
+    if not rows:
+        raise InputError(f"{path}: no samples")
+    return np.asarray(rows, dtype=np.float64)
+
+
+def read_depth_png(path: Path, scale: float) -> NDArray[np.float32]:
+    """A 16-bit depth PNG as metres (0 = no reading)."""
+    raw = _imread(path, cv2.IMREAD_UNCHANGED)
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise InputError(
+            f"{path}: depth image must be 16-bit single-channel, got {raw.dtype} "
+            f"with shape {raw.shape}"
+        )
+    return (raw.astype(np.float32) / np.float32(scale)).astype(np.float32)
+
+
+def _imread(path: Path, flags: int) -> NDArray[np.generic]:
+    try:
+        buf = np.fromfile(path, dtype=np.uint8)
+    except FileNotFoundError:
+        raise InputError(f"{path}: image file not found") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read image: {exc.strerror}") from None
+    if buf.size == 0:
+        raise InputError(f"{path}: empty image file")
+    img = cv2.imdecode(buf, flags)
+    if img is None:
+        raise InputError(f"{path}: corrupt or unsupported image")
+    if max(img.shape[:2]) > _MAX_DIM:
+        raise InputError(f"{path}: image dimensions {img.shape[:2]} too large")
+    return np.asarray(img)
+
+
+class TumSource:
+    """A TUM RGB-D folder as a frame source. Validates the lists in ``open()``."""
+
+    def __init__(self, path: Path, cfg: Config) -> None:
+        self.path = Path(path)
+        self.cfg = cfg
+        self._rgb: list[Path] = []
+        self._depth: list[Path] = []
+        self._stamps = np.zeros(0, dtype=np.int64)
+
+    def __enter__(self) -> TumSource:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        return None
+
+    def open(self) -> None:
+        """Read and check both image lists and the existence of every listed image."""
+        if not self.path.is_dir():
+            raise InputError(f"{self.path}: not a folder")
+        rgb_ns, rgb_files = read_image_list(self.path / "rgb.txt")
+        depth_ns, depth_files = read_image_list(self.path / "depth.txt")
+        max_dt_ns = round(self.cfg.association.max_dt_s * 1e9)
+        ri, di = associate(rgb_ns, depth_ns, max_dt_ns)
+        if len(ri) == 0:
+            raise InputError(
+                f"{self.path}: no colour frame has a depth frame within "
+                f"{self.cfg.association.max_dt_s} s (association.max_dt_s)"
+            )
+        self._stamps = rgb_ns[ri]
+        self._rgb = [self.path / rgb_files[i] for i in ri.tolist()]
+        self._depth = [self.path / depth_files[i] for i in di.tolist()]
+        for listed, name in ((self._rgb, "rgb.txt"), (self._depth, "depth.txt")):
+            for p in listed:
+                if not os.path.isfile(p):
+                    raise InputError(f"{self.path / name}: listed image {str(p)!r} is missing")
+
+    def __len__(self) -> int:
+        return len(self._rgb)
+
+    @property
+    def stamps_ns(self) -> NDArray[np.int64]:
+        """(n,) colour stamps of the associated frames, ns."""
+        return self._stamps
+
+    def frames(self) -> Iterator[RGBDFrame]:
+        """Decode the associated frames one at a time, in time order."""
+        scale = self.cfg.camera.depth_scale
+        for stamp, rgb_path, depth_path in zip(
+            self._stamps.tolist(), self._rgb, self._depth, strict=True
+        ):
+            bgr = _imread(rgb_path, cv2.IMREAD_COLOR)
+            depth = read_depth_png(depth_path, scale)
+            if depth.shape != bgr.shape[:2]:
+                raise InputError(
+                    f"{depth_path}: depth size {depth.shape[::-1]} differs from colour "
+                    f"size {bgr.shape[1::-1]} of {rgb_path.name}"
+                )
+            yield RGBDFrame(
+                stamp_ns=int(stamp),
+                bgr=bgr.astype(np.uint8, copy=False),
+                depth_m=depth,
+                source=str(rgb_path),
+            )
+
+    def ground_truth(self) -> Trajectory3D | None:
+        """``groundtruth.txt`` if present (an empty or malformed one is an error)."""
+        path = self.path / "groundtruth.txt"
+        return read_tum_trajectory(path) if path.exists() else None
+
+    def odometry(self) -> Trajectory3D | None:
+        """``odometry.txt`` (wheel odometry, TUM format) if present."""
+        path = self.path / "odometry.txt"
+        return read_tum_trajectory(path) if path.exists() else None
+
+    def accelerometer(self) -> NDArray[np.float64] | None:
+        """``accelerometer.txt`` if present."""
+        path = self.path / "accelerometer.txt"
+        return read_accelerometer(path) if path.exists() else None
+
+    def camera(self) -> CameraConfig | None:
+        """TUM folders carry no calibration: the config states it."""
+        return None

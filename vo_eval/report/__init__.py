@@ -1,0 +1,1 @@
+"""Reports: tables and figures from a results folder (pandas, matplotlib ``Figure`` + Agg)."""

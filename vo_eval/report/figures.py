@@ -1,0 +1,537 @@
+"""Figures like the paper's, drawn from a results folder (docs/ARCHITECTURE.md).
+
+Every ``plot_*`` function draws into Axes it is given; the ``*_figure`` functions
+build a :class:`matplotlib.figure.Figure` (no pyplot, rendered by Agg) and
+:func:`write_figures` writes them under ``<results>/figures/``:
+
+- ``<trial>_cumulative`` — Fig. 5/7: cumulative distance ΣL and heading Σθ12 of
+  every method against mocap, and the errors e_dt(S_gt), e_h(Ψ_gt) with their
+  zero-intercept fit lines (the trial's percent error is the slope);
+- ``<trial>_trajectory`` — top view, VO (SE(2)-aligned) against ground truth;
+- ``<trial>_matches`` — matches per frame, frames that fell back to the prior marked;
+- ``percent_errors`` — Fig. 6/8: per-trial percent errors of every method, their
+  predicted bounds and the average over trials.
+
+The fit lines use the slopes in ``summary.csv`` (the numbers the tables print),
+so a figure never disagrees with its table.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import matplotlib as mpl
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from vo_eval.errors import ReportError
+from vo_eval.report._files import atomic_write
+from vo_eval.report.tables import SUMMARY_CSV, ordered_methods, read_summary_csv
+
+FORMATS = ("png", "svg", "pdf")
+DPI = 150
+
+# Paper-like defaults: serif-free, legible at the written size (~10 cm wide per panel).
+STYLE: dict[str, Any] = {
+    "font.size": 9.0,
+    "axes.titlesize": 10.0,
+    "axes.labelsize": 9.0,
+    "legend.fontsize": 8.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.5,
+    "lines.linewidth": 1.4,
+    "savefig.dpi": DPI,
+}
+
+MOCAP_COLOR = "black"
+METHOD_COLORS: dict[str, str] = {
+    "unweighted": "#1f77b4",
+    "error_weighted": "#d62728",
+    "inverse_variance": "#2ca02c",
+}
+_EXTRA_COLORS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+
+# Figure metadata that would otherwise embed the creation time (SVG/PDF), so
+# re-rendering an unchanged folder gives the same file.
+_METADATA: dict[str, dict[str, Any]] = {
+    "png": {"Software": None},
+    "svg": {"Date": None, "Creator": None},
+    "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
+}
+
+
+def method_color(method: str, methods: Sequence[str] = ()) -> str:
+    """A fixed colour per method, so every figure of a run agrees."""
+    if method in METHOD_COLORS:
+        return METHOD_COLORS[method]
+    others = [m for m in methods if m not in METHOD_COLORS] or [method]
+    index = others.index(method) if method in others else 0
+    return _EXTRA_COLORS[index % len(_EXTRA_COLORS)]
+
+
+def method_label(method: str) -> str:
+    """``error_weighted`` → ``error-weighted`` for legends."""
+    return method.replace("_", "-")
+
+
+@contextlib.contextmanager
+def figure_style() -> Iterator[None]:
+    """The house figure style, applied while figures are built and saved."""
+    with mpl.rc_context(STYLE):
+        yield
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def series_methods(series_df: pd.DataFrame) -> list[str]:
+    """Methods with a cumulative VO distance column ``S_vo_m_<m>`` in ``series.csv``."""
+    found = [str(c)[len("S_vo_m_") :] for c in series_df.columns if str(c).startswith("S_vo_m_")]
+    return [m for m in ("unweighted", "error_weighted", "inverse_variance") if m in found] + [
+        m for m in found if m not in ("unweighted", "error_weighted", "inverse_variance")
+    ]
+
+
+def read_trial_csv(path: Path, required: Sequence[str]) -> pd.DataFrame:
+    """A per-trial CSV (``frames.csv``, ``series.csv``) with its required columns.
+
+    Raises:
+        ReportError: missing, unreadable or lacking a required column.
+    """
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise ReportError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise ReportError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
+    except pd.errors.EmptyDataError:
+        raise ReportError(f"{path}: empty file (no header)") from None
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(map(repr, missing))}")
+    return df
+
+
+def _as_bool(values: pd.Series[Any]) -> np.ndarray[Any, np.dtype[np.bool_]]:
+    """``true``/``false``, ``True``/``False``, 1/0 and booleans as a bool array (missing → False)."""
+    if values.dtype == bool:
+        return np.asarray(values, dtype=bool)
+    text = values.astype(str).str.strip().str.lower()
+    out: np.ndarray[Any, np.dtype[np.bool_]] = text.isin(("true", "1", "1.0", "yes")).to_numpy()
+    return out
+
+
+def _col(df: pd.DataFrame, name: str) -> np.ndarray[Any, np.dtype[np.float64]]:
+    out: np.ndarray[Any, np.dtype[np.float64]] = pd.to_numeric(
+        df[name], errors="coerce"
+    ).to_numpy(dtype=np.float64, na_value=np.nan)
+    return out
+
+
+def _time_axis(df: pd.DataFrame) -> tuple[np.ndarray[Any, np.dtype[np.float64]], str]:
+    if "t_s" in df.columns:
+        t = _col(df, "t_s")
+        return t - t[0] if t.size else t, "time (s)"
+    return np.arange(len(df), dtype=np.float64), "frame"
+
+
+# --------------------------------------------------------------------------- Fig. 5/7
+
+
+def plot_cumulative(
+    ax_dist: Axes, ax_head: Axes, series_df: pd.DataFrame, methods: Sequence[str]
+) -> None:
+    """Cumulative distance ΣL and heading Σθ12 of each method against mocap, over time.
+
+    Args:
+        ax_dist: gets ``S_vo_m_<m>`` and ``S_gt_m`` (m).
+        ax_head: gets ``Theta_vo_rad_<m>`` and ``Theta_gt_rad`` (rad, signed).
+        series_df: a trial's ``series.csv``.
+        methods: which ``<m>`` to draw.
+    """
+    t, t_label = _time_axis(series_df)
+    for ax, vo, gt, label in (
+        (ax_dist, "S_vo_m_", "S_gt_m", r"cumulative distance $\Sigma L$ (m)"),
+        (ax_head, "Theta_vo_rad_", "Theta_gt_rad", r"cumulative heading $\Sigma\theta_{12}$ (rad)"),
+    ):
+        ax.plot(t, _col(series_df, gt), color=MOCAP_COLOR, lw=2.2, alpha=0.8, label="mocap")
+        for m in methods:
+            ax.plot(t, _col(series_df, vo + m), color=method_color(m, methods), lw=1.1,
+                    label=method_label(m))
+        ax.set_xlabel(t_label)
+        ax.set_ylabel(label)
+        ax.legend(loc="best")
+    ax_dist.set_title("(a) distance travelled")
+    ax_head.set_title("(b) change in heading")
+
+
+def zero_intercept_slope(x: np.ndarray[Any, Any], y: np.ndarray[Any, Any]) -> float:
+    """Least-squares slope of ``y = s x`` (Σxy/Σx²) over finite pairs; NaN without data."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    ok = np.isfinite(x) & np.isfinite(y)
+    sxx = float(np.sum(x[ok] ** 2))
+    return float(np.sum(x[ok] * y[ok]) / sxx) if sxx > 0 else math.nan
+
+
+def plot_cumulative_errors(
+    ax_dist: Axes,
+    ax_head: Axes,
+    series_df: pd.DataFrame,
+    methods: Sequence[str],
+    slopes_pct: Mapping[str, tuple[float, float]] | None = None,
+) -> None:
+    """Errors e_dt against S_gt and e_h against Ψ_gt with the zero-intercept fit lines.
+
+    Args:
+        ax_dist: gets ``e_dt_m_<m>`` (m) against ``S_gt_m`` (m).
+        ax_head: gets ``e_h_rad_<m>`` (rad) against ``Psi_gt_rad`` (rad, Σ|Δψ|).
+        series_df: a trial's ``series.csv``.
+        methods: which ``<m>`` to draw.
+        slopes_pct: per method ``(distance_error_pct, heading_error_pct)`` from
+            ``summary.csv``; a method missing here gets Σxy/Σx² of the drawn data.
+            A NaN slope (below the evaluation floor) draws no line and says so.
+    """
+    s_gt = _col(series_df, "S_gt_m")
+    psi_gt = _col(series_df, "Psi_gt_rad")
+    for i, (ax, x, prefix, x_label, y_label) in enumerate(
+        (
+            (ax_dist, s_gt, "e_dt_m_", r"mocap distance $S_{gt}$ (m)", r"distance error $e_{dt}$ (m)"),
+            (ax_head, psi_gt, "e_h_rad_", r"mocap total turning $\Psi_{gt}$ (rad)",
+             r"heading error $e_h$ (rad)"),
+        )
+    ):
+        finite_x = x[np.isfinite(x)]
+        x_end = float(finite_x.max()) if finite_x.size else 1.0
+        for m in methods:
+            y = _col(series_df, prefix + m)
+            color = method_color(m, methods)
+            ax.plot(x, y, color=color, lw=1.1)
+            if slopes_pct is not None and m in slopes_pct:
+                slope = slopes_pct[m][i] / 100.0
+            else:
+                slope = zero_intercept_slope(x, y)
+            if math.isfinite(slope):
+                ax.plot([0.0, x_end], [0.0, slope * x_end], color=color, ls="--", lw=1.2)
+                text = f"{method_label(m)}: fit {100.0 * slope:+.2f} %"
+            else:
+                text = f"{method_label(m)}: fit n/a (too little motion)"
+            ax.plot([], [], color=color, label=text)
+        ax.axhline(0.0, color="0.4", lw=0.6)
+        ax.set_xlim(left=0.0)
+        ax.set_xlabel(x_label)
+        ax.set_ylabel(y_label)
+        handles, labels = ax.get_legend_handles_labels()
+        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2))
+        labels.append("zero-intercept fit")
+        ax.legend(handles, labels, loc="best")
+    ax_dist.set_title("(c) distance error, dashed: fit through the origin")
+    ax_head.set_title("(d) heading error, dashed: fit through the origin")
+
+
+def cumulative_figure(
+    series_df: pd.DataFrame,
+    methods: Sequence[str],
+    slopes_pct: Mapping[str, tuple[float, float]] | None = None,
+    title: str = "",
+) -> Figure:
+    """Fig. 5/7 for one trial: 2×2, cumulative series on top, errors with fits below."""
+    fig = Figure(figsize=(10.0, 7.6), layout="constrained")
+    axes = fig.subplots(2, 2)
+    plot_cumulative(axes[0, 0], axes[0, 1], series_df, methods)
+    plot_cumulative_errors(axes[1, 0], axes[1, 1], series_df, methods, slopes_pct)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 6/8
+
+
+_METRIC = {
+    "distance": (
+        "distance_error_pct",
+        "distance_bound_pct",
+        r"distance error $e_{dt}$ (% of distance)",
+        "(a) distance travelled",
+    ),
+    "heading": (
+        "heading_error_pct",
+        "heading_bound_pct",
+        r"heading error $e_h$ (% of total turning)",
+        "(b) heading",
+    ),
+}
+
+
+def plot_percent_errors(
+    ax: Axes, summary_df: pd.DataFrame, metric: str, legend: bool = True
+) -> None:
+    """Fig. 6/8: per-trial percent errors per method, their predicted bounds, the average.
+
+    Bars are the signed percent errors (slopes of the zero-intercept fits); the
+    black ticks are the predicted bounds ±d (E26/E27 over the trial's distance or
+    turning); the last group is the mean over trials (error bar: sample std) with
+    the mean bound. A trial whose percentage is n/a (too little motion) is labelled.
+
+    Args:
+        ax: target Axes.
+        summary_df: ``summary.csv`` as :func:`read_summary_csv` returns it.
+        metric: ``"distance"`` or ``"heading"``.
+        legend: draw the legend above the Axes (a figure with several panels may
+            draw one shared legend instead, see :func:`percent_error_legend`).
+    """
+    if metric not in _METRIC:
+        raise ReportError(f"unknown metric {metric!r} (known: distance, heading)")
+    err_col, bound_col, y_label, title = _METRIC[metric]
+    trials = list(dict.fromkeys(str(t) for t in summary_df["trial"]))
+    methods = ordered_methods(summary_df)
+    n_m = max(len(methods), 1)
+    width = 0.8 / n_m
+    groups = [*trials, "mean"]
+    for j, m in enumerate(methods):
+        sub = summary_df[summary_df["method"] == m].set_index("trial")
+        err = np.array([_cell(sub, t, err_col) for t in trials], dtype=np.float64)
+        bound = np.array([_cell(sub, t, bound_col) for t in trials], dtype=np.float64)
+        fin = err[np.isfinite(err)]
+        mean = float(fin.mean()) if fin.size else math.nan
+        std = float(fin.std(ddof=1)) if fin.size > 1 else math.nan
+        fin_b = bound[np.isfinite(bound)]
+        mean_b = float(fin_b.mean()) if fin_b.size else math.nan
+        x = np.arange(len(groups)) + (j - (n_m - 1) / 2.0) * width
+        color = method_color(m, methods)
+        values = np.append(err, mean)
+        ax.bar(x, np.nan_to_num(values), width=width * 0.92, color=color,
+               label=method_label(m), zorder=2)
+        ax.errorbar(x[-1:], [mean], yerr=[std] if math.isfinite(std) else None, fmt="none",
+                    ecolor="black", elinewidth=1.0, capsize=3, zorder=3)
+        bounds = np.append(bound, mean_b)
+        for sign in (1.0, -1.0):
+            ax.scatter(x, sign * bounds, marker="_", s=(72.0 * width * 2.2) ** 2 / 4.0,
+                       color="black", linewidths=1.6, zorder=4)
+        for xi, v in zip(x, values, strict=True):
+            if not math.isfinite(v):
+                ax.text(xi, 0.0, "n/a", rotation=90, ha="center", va="bottom", fontsize=7,
+                        color=color)
+    ax.axhline(0.0, color="0.3", lw=0.7, zorder=1)
+    ax.axvline(len(trials) - 0.5, color="0.5", lw=0.8, ls=":")
+    ax.set_xticks(np.arange(len(groups)))
+    ax.set_xticklabels(groups, rotation=30 if len(groups) > 6 else 0, ha="right"
+                       if len(groups) > 6 else "center")
+    ax.set_xlim(-0.6, len(groups) - 0.4)
+    ax.set_ylabel(y_label)
+    ax.set_title(title)
+    ax.grid(axis="x", visible=False)
+    if legend:
+        handles, labels = percent_error_legend(ax)
+        ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=4,
+                  frameon=False, borderaxespad=0.0)
+
+
+def percent_error_legend(ax: Axes) -> tuple[list[Any], list[str]]:
+    """Legend entries of a :func:`plot_percent_errors` panel: the methods and the bound tick."""
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(
+        Line2D([], [], color="black", marker="_", ls="none", markersize=12, markeredgewidth=1.6)
+    )
+    labels.append("predicted bound ±d")
+    return list(handles), list(labels)
+
+
+def _cell(sub: pd.DataFrame, trial: str, column: str) -> float:
+    if trial not in sub.index:
+        return math.nan
+    value = sub.loc[trial, column]
+    if isinstance(value, pd.Series):  # a trial listed twice for one method: take the first
+        value = value.iloc[0]
+    return math.nan if pd.isna(value) else float(value)
+
+
+def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
+    """Fig. 6/8 for a run: distance (top) and heading (bottom) percent errors."""
+    n_trials = int(summary_df["trial"].nunique())
+    width = max(7.0, min(16.0, 2.0 + 0.9 * (n_trials + 1)))
+    fig = Figure(figsize=(width, 7.0), layout="constrained")
+    ax_d, ax_h = fig.subplots(2, 1)
+    plot_percent_errors(ax_d, summary_df, "distance", legend=False)
+    plot_percent_errors(ax_h, summary_df, "heading", legend=False)
+    ax_h.set_xlabel("trial")
+    if title:
+        fig.suptitle(title)
+    handles, labels = percent_error_legend(ax_d)
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), frameon=False)
+    return fig
+
+
+# --------------------------------------------------------------------------- trajectory, matches
+
+
+def plot_trajectory(ax: Axes, series_df: pd.DataFrame, methods: Sequence[str] | None = None) -> None:
+    """Top view of the planar track: VO of each method (SE(2)-aligned) against ground truth.
+
+    Args:
+        ax: target Axes (equal aspect is set).
+        series_df: a trial's ``series.csv`` (``gt_x_m``, ``gt_y_m``, ``vo_x_m_<m>``, ``vo_y_m_<m>``).
+        methods: which ``<m>`` to draw; default all in the file.
+    """
+    methods = list(methods) if methods is not None else series_methods(series_df)
+    gx, gy = _col(series_df, "gt_x_m"), _col(series_df, "gt_y_m")
+    ax.plot(gx, gy, color=MOCAP_COLOR, lw=2.2, alpha=0.8, label="mocap")
+    for m in methods:
+        if f"vo_x_m_{m}" not in series_df.columns:
+            continue
+        ax.plot(_col(series_df, f"vo_x_m_{m}"), _col(series_df, f"vo_y_m_{m}"),
+                color=method_color(m, methods), lw=1.1, label=method_label(m))
+    ok = np.isfinite(gx) & np.isfinite(gy)
+    if ok.any():
+        ax.plot(gx[ok][0], gy[ok][0], "o", color=MOCAP_COLOR, ms=6, label="start")
+        ax.plot(gx[ok][-1], gy[ok][-1], "s", color=MOCAP_COLOR, ms=6, mfc="white", label="end")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x in the ground plane (m)")
+    ax.set_ylabel("y in the ground plane (m)")
+    ax.legend(loc="best")
+
+
+def trajectory_figure(series_df: pd.DataFrame, title: str = "") -> Figure:
+    """Top-view trajectory of one trial."""
+    fig = Figure(figsize=(6.4, 6.0), layout="constrained")
+    ax = fig.subplots()
+    plot_trajectory(ax, series_df)
+    ax.set_title(title or "top view, VO aligned to mocap by SE(2)")
+    return fig
+
+
+def plot_matches(ax: Axes, frames_df: pd.DataFrame) -> None:
+    """Matches per frame; frames with no match (fell back to the prior) marked in red.
+
+    Args:
+        ax: target Axes.
+        frames_df: a trial's ``frames.csv`` (``n_matches``, ``fallback``; ``t_s`` if present).
+    """
+    t, t_label = _time_axis(frames_df)
+    n = _col(frames_df, "n_matches")
+    ax.plot(t, n, color="#1f77b4", lw=0.9, drawstyle="steps-mid", label="matches per frame")
+    steps = n[1:][np.isfinite(n[1:])]  # frame 0 has no previous frame to match against
+    if steps.size:
+        mean = float(steps.mean())
+        ax.axhline(mean, color="#1f77b4", ls="--", lw=1.0, label=f"mean {mean:.1f}")
+    fallback = _as_bool(frames_df["fallback"]) if "fallback" in frames_df.columns else None
+    if fallback is not None and fallback.any():
+        for ti in t[fallback]:
+            ax.axvline(float(ti), color="#d62728", lw=0.8, alpha=0.6, zorder=0)
+        ax.plot(t[fallback], np.ones(int(fallback.sum())), "v", color="#d62728", ms=5,
+                transform=ax.get_xaxis_transform(), clip_on=False,
+                label=f"no match: fell back to the prior ({int(fallback.sum())} frames)")
+    # Head room so the legend sits above the data rather than on it.
+    top = float(np.nanmax(n)) if np.isfinite(n).any() else 1.0
+    ax.set_ylim(0.0, max(top, 1.0) * 1.35)
+    ax.set_xlabel(t_label)
+    ax.set_ylabel("matched features per frame")
+    ax.legend(loc="upper right", ncols=3)
+
+
+def matches_figure(frames_df: pd.DataFrame, title: str = "") -> Figure:
+    """Matches per frame of one trial."""
+    fig = Figure(figsize=(10.0, 3.4), layout="constrained")
+    ax = fig.subplots()
+    plot_matches(ax, frames_df)
+    ax.set_title(title or "3-D spatial matches per frame")
+    return fig
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def save_figure(fig: Figure, path: Path, fmt: str) -> Path:
+    """Render ``fig`` atomically to ``path`` in ``fmt`` (png, svg, pdf) with Agg."""
+    if fmt not in FORMATS:
+        raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
+
+    def write(fh: BinaryIO) -> None:
+        fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
+
+    atomic_write(path, write)
+    return path
+
+
+_UNSAFE = re.compile(r"[^\w.+-]+")
+
+
+def _stem(trial: str) -> str:
+    return _UNSAFE.sub("_", trial).strip("_") or "trial"
+
+
+_SERIES_REQUIRED = ("S_gt_m", "Psi_gt_rad", "Theta_gt_rad", "gt_x_m", "gt_y_m")
+_FRAMES_REQUIRED = ("n_matches",)
+
+
+def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
+    """Write every figure of a results folder into ``<results_dir>/figures/``.
+
+    Per trial (in ``summary.csv`` order): ``<trial>_cumulative``, ``<trial>_trajectory``
+    (both from ``series.csv``, skipped when it has no evaluated frame),
+    ``<trial>_matches`` (from ``frames.csv``); then ``percent_errors`` for the run.
+
+    Returns:
+        The files written.
+
+    Raises:
+        ReportError: a file is missing or malformed, or ``fmt`` is unknown.
+    """
+    if fmt not in FORMATS:
+        raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
+    results_dir = Path(results_dir)
+    summary = read_summary_csv(results_dir / SUMMARY_CSV)
+    out_dir = results_dir / "figures"
+    written: list[Path] = []
+    with figure_style():
+        for trial in dict.fromkeys(str(t) for t in summary["trial"]):
+            trial_dir = results_dir / "trials" / trial
+            stem = _stem(trial)
+            series = read_trial_csv(trial_dir / "series.csv", _SERIES_REQUIRED)
+            rows = summary[summary["method"].notna() & (summary["trial"] == trial)]
+            slopes = {
+                str(r["method"]): (float(r["distance_error_pct"]), float(r["heading_error_pct"]))
+                for _, r in rows.iterrows()
+            }
+            methods = [m for m in ordered_methods(rows) if f"S_vo_m_{m}" in series.columns]
+            if len(series):
+                fig = cumulative_figure(
+                    series, methods, slopes, title=f"{trial}: VO against mocap (cf. Fig. 5/7)"
+                )
+                written.append(save_figure(fig, out_dir / f"{stem}_cumulative.{fmt}", fmt))
+                fig = trajectory_figure(series, title=f"{trial}: top view (VO aligned by SE(2))")
+                written.append(save_figure(fig, out_dir / f"{stem}_trajectory.{fmt}", fmt))
+            frames = read_trial_csv(trial_dir / "frames.csv", _FRAMES_REQUIRED)
+            fig = matches_figure(frames, title=f"{trial}: 3-D spatial matches per frame")
+            written.append(save_figure(fig, out_dir / f"{stem}_matches.{fmt}", fmt))
+        fig = percent_errors_figure(summary, title="Percent errors per trial against the predicted bounds (cf. Fig. 6/8)")
+        written.append(save_figure(fig, out_dir / f"percent_errors.{fmt}", fmt))
+    return written
+
+
+__all__ = [
+    "FORMATS",
+    "cumulative_figure",
+    "matches_figure",
+    "percent_errors_figure",
+    "plot_cumulative",
+    "plot_cumulative_errors",
+    "plot_matches",
+    "plot_percent_errors",
+    "plot_trajectory",
+    "save_figure",
+    "trajectory_figure",
+    "write_figures",
+]

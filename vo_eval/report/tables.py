@@ -1,0 +1,600 @@
+"""Tables of a results folder: ``summary.csv`` (the source of truth) and what derives from it.
+
+``summary.csv`` holds one row per trial × method in the column order of
+:data:`SUMMARY_COLUMNS` (docs/ARCHITECTURE.md); columns a writer adds beyond those
+follow in first-seen order. Cells: NaN/None → empty field, booleans → ``true``/
+``false``, integers in decimal, floats as Python's ``repr`` (the shortest string
+that reads back to the same double, so read → write reproduces the file byte for
+byte), strings quoted by the csv module only when needed. Lines end in ``\\n``.
+
+The derived tables (``summary.md``, ``summary.json``, ``summary.tex``) are pure
+functions of ``summary.csv`` and ``run.json``, so ``vo-eval report`` rewrites them
+byte for byte.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vo_eval.errors import ReportError
+from vo_eval.report._files import atomic_write_text
+
+REQUIRED_COLUMNS: tuple[str, ...] = (
+    "trial",
+    "method",
+    "prior",
+    "frames",
+    "frames_evaluated",
+    "fallback_frames",
+    "mean_matches",
+    "gt_distance_m",
+    "gt_heading_rad",
+    "distance_error_pct",
+    "heading_error_pct",
+    "distance_bound_pct",
+    "heading_bound_pct",
+    "within_distance_bound",
+    "within_heading_bound",
+    "ate_rmse_m",
+    "rpe_trans_m_s",
+    "rpe_rot_deg_s",
+    "planar_warning",
+)
+EXTRA_COLUMNS: tuple[str, ...] = (
+    "distance_final_ratio_pct",
+    "heading_final_ratio_pct",
+    "distance_r2",
+    "heading_r2",
+    "drift_pct",
+    "weight_fallback_frames",
+    "out_of_plane_m",
+    "tilt_rms_deg",
+    "detector",
+    "vertical",
+    "run_label",
+    "notes",
+)
+SUMMARY_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + EXTRA_COLUMNS
+
+STRING_COLUMNS = frozenset(
+    {"trial", "method", "prior", "detector", "vertical", "run_label", "notes"}
+)
+INT_COLUMNS = frozenset({"frames", "frames_evaluated", "fallback_frames", "weight_fallback_frames"})
+BOOL_COLUMNS = frozenset({"within_distance_bound", "within_heading_bound", "planar_warning"})
+FLOAT_COLUMNS = frozenset(SUMMARY_COLUMNS) - STRING_COLUMNS - INT_COLUMNS - BOOL_COLUMNS
+
+METHOD_ORDER: tuple[str, ...] = ("unweighted", "error_weighted", "inverse_variance")
+
+SUMMARY_CSV = "summary.csv"
+SUMMARY_MD = "summary.md"
+SUMMARY_JSON = "summary.json"
+SUMMARY_TEX = "summary.tex"
+RUN_JSON = "run.json"
+
+
+# --------------------------------------------------------------------------- cells
+
+
+def _is_missing(value: object) -> bool:
+    if value is None or value is pd.NA or value is pd.NaT:
+        return True
+    return isinstance(value, float | np.floating) and math.isnan(value)
+
+
+def format_cell(value: object) -> str:
+    """One CSV cell in the fixed format of the module docstring."""
+    if _is_missing(value):
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        return repr(float(value))
+    return str(value)
+
+
+def _native(value: object) -> object:
+    """A JSON-ready Python scalar: None for missing, plain bool/int/float/str."""
+    if _is_missing(value):
+        return None
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        x = float(value)
+        return x if math.isfinite(x) else None
+    return str(value)
+
+
+def _columns_of(rows: Sequence[Mapping[str, object]]) -> list[str]:
+    columns = list(SUMMARY_COLUMNS)
+    known = set(columns)
+    for row in rows:
+        for key in row:
+            if key not in known:
+                known.add(key)
+                columns.append(key)
+    return columns
+
+
+def summary_csv_text(rows: Sequence[Mapping[str, object]]) -> str:
+    """The exact text :func:`write_summary_csv` writes."""
+    columns = _columns_of(rows)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([format_cell(row.get(c)) for c in columns])
+    return buf.getvalue()
+
+
+def write_summary_csv(path: Path, rows: Sequence[Mapping[str, object]]) -> None:
+    """Write ``summary.csv`` atomically, columns in :data:`SUMMARY_COLUMNS` order.
+
+    Args:
+        path: target file.
+        rows: one mapping per trial × method; missing keys become empty fields.
+    """
+    atomic_write_text(Path(path), summary_csv_text(rows))
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _parse_column(path: Path, name: str, raw: list[str]) -> pd.Series[Any]:
+    def bad(i: int, what: str) -> ReportError:
+        # Row numbers count the header as line 1, like a text editor.
+        return ReportError(f"{path}: line {i + 2}, column {name!r}: {what}, got {raw[i]!r}")
+
+    if name in INT_COLUMNS:
+        ints: list[int | None] = []
+        for i, s in enumerate(raw):
+            if s == "":
+                ints.append(None)
+                continue
+            try:
+                ints.append(int(s))
+            except ValueError:
+                raise bad(i, "expected an integer") from None
+        return pd.Series(ints, dtype="Int64", name=name)
+    if name in BOOL_COLUMNS:
+        bools: list[bool | None] = []
+        for i, s in enumerate(raw):
+            if s == "":
+                bools.append(None)
+            elif s == "true":
+                bools.append(True)
+            elif s == "false":
+                bools.append(False)
+            else:
+                raise bad(i, "expected true or false")
+        return pd.Series(bools, dtype="boolean", name=name)
+    if name in FLOAT_COLUMNS:
+        floats: list[float] = []
+        for i, s in enumerate(raw):
+            try:
+                floats.append(float(s) if s != "" else math.nan)
+            except ValueError:
+                raise bad(i, "expected a number") from None
+        return pd.Series(floats, dtype="float64", name=name)
+    return pd.Series(raw, dtype=object, name=name)
+
+
+def read_summary_csv(path: Path) -> pd.DataFrame:
+    """Read a ``summary.csv`` into typed columns.
+
+    Integers become nullable ``Int64``, booleans nullable ``boolean``, floats
+    ``float64`` (empty → NaN), strings ``object`` (empty stays ``""``).
+
+    Raises:
+        ReportError: the file is missing, unreadable, has ragged rows, lacks a
+            required column or holds a value of the wrong type.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ReportError(f"{path}: summary file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: cannot read summary: {exc}") from None
+    try:
+        records = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise ReportError(f"{path}: not a valid CSV file: {exc}") from None
+    if not records or not records[0]:
+        raise ReportError(f"{path}: empty summary file (no header)")
+    header = records[0]
+    if len(set(header)) != len(header):
+        dup = next(c for c in header if header.count(c) > 1)
+        raise ReportError(f"{path}: duplicate column {dup!r}")
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(map(repr, missing))}")
+    body = records[1:]
+    for i, rec in enumerate(body):
+        if len(rec) != len(header):
+            raise ReportError(
+                f"{path}: line {i + 2} has {len(rec)} fields, the header has {len(header)}"
+            )
+    data = {
+        name: _parse_column(path, name, [rec[j] for rec in body]) for j, name in enumerate(header)
+    }
+    return pd.DataFrame(data, columns=header)
+
+
+def summary_rows(df: pd.DataFrame) -> list[dict[str, object]]:
+    """The rows of a summary frame as JSON-ready dicts (None for missing)."""
+    columns = [str(c) for c in df.columns]
+    return [
+        {c: _native(v) for c, v in zip(columns, rec, strict=True)}
+        for rec in df.itertuples(index=False, name=None)
+    ]
+
+
+def read_run_json(results_dir: Path) -> dict[str, Any]:
+    """``run.json`` of a results folder, or ``{}`` when there is none.
+
+    Raises:
+        ReportError: the file exists but is not a JSON object.
+    """
+    path = Path(results_dir) / RUN_JSON
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ReportError(f"{path}: cannot read run provenance: {exc}") from None
+    if not isinstance(data, dict):
+        raise ReportError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+# --------------------------------------------------------------------------- aggregates
+
+
+def _finite(values: pd.Series[Any]) -> np.ndarray[Any, np.dtype[np.float64]]:
+    arr: np.ndarray[Any, np.dtype[np.float64]] = np.asarray(
+        pd.to_numeric(values, errors="coerce"), dtype=np.float64
+    )
+    finite: np.ndarray[Any, np.dtype[np.float64]] = arr[np.isfinite(arr)]
+    return finite
+
+
+def ordered_methods(df: pd.DataFrame) -> list[str]:
+    """Methods present in ``df``: the known ones in paper order, then any others."""
+    present = list(dict.fromkeys(str(m) for m in df["method"]))
+    return [m for m in METHOD_ORDER if m in present] + [m for m in present if m not in METHOD_ORDER]
+
+
+def aggregate(df: pd.DataFrame) -> pd.DataFrame:
+    """Per method over trials (Fig. 6/8): mean, spread and within-bound counts.
+
+    Columns: method, trials, then for ``distance`` and ``heading``:
+    ``<q>_mean_pct`` (signed mean), ``<q>_std_pct`` (sample std, NaN for one
+    trial), ``<q>_mean_abs_pct``, ``<q>_bound_mean_pct``, ``<q>_within`` (count),
+    ``<q>_evaluated`` (trials with a finite percentage), and
+    ``<q>_improvement_pct``: ``100 (1 - mean|e_m| / mean|e_unweighted|)`` over the
+    trials where both are finite (NaN for ``unweighted`` itself or without it).
+    """
+    rows: list[dict[str, object]] = []
+    base = df[df["method"] == "unweighted"].set_index("trial")
+    for method in ordered_methods(df):
+        sub = df[df["method"] == method]
+        row: dict[str, object] = {"method": method, "trials": int(sub["trial"].nunique())}
+        for q in ("distance", "heading"):
+            err = _finite(sub[f"{q}_error_pct"])
+            row[f"{q}_mean_pct"] = float(err.mean()) if err.size else math.nan
+            row[f"{q}_std_pct"] = float(err.std(ddof=1)) if err.size > 1 else math.nan
+            row[f"{q}_mean_abs_pct"] = float(np.abs(err).mean()) if err.size else math.nan
+            bound = _finite(sub[f"{q}_bound_pct"])
+            row[f"{q}_bound_mean_pct"] = float(bound.mean()) if bound.size else math.nan
+            row[f"{q}_within"] = int(sub[f"within_{q}_bound"].fillna(False).astype(bool).sum())
+            row[f"{q}_evaluated"] = int(err.size)
+            improvement = math.nan
+            if method != "unweighted" and len(base):
+                mine = sub.set_index("trial")[f"{q}_error_pct"]
+                pair = pd.concat(
+                    [mine.rename("m"), base[f"{q}_error_pct"].rename("u")], axis=1, join="inner"
+                ).dropna()
+                denom = float(pair["u"].abs().mean()) if len(pair) else math.nan
+                if len(pair) and denom > 0:
+                    improvement = 100.0 * (1.0 - float(pair["m"].abs().mean()) / denom)
+            row[f"{q}_improvement_pct"] = improvement
+        ate = _finite(sub["ate_rmse_m"])
+        row["ate_mean_m"] = float(ate.mean()) if ate.size else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- text formats
+
+
+def _fmt(value: object, digits: int, missing: str = "n/a") -> str:
+    if _is_missing(value):
+        return missing
+    x = float(value)  # type: ignore[arg-type]
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{digits}f}"
+
+
+def _flag(value: object, yes: str, no: str, missing: str) -> str:
+    if _is_missing(value):
+        return missing
+    return yes if bool(value) else no
+
+
+def _cfg(run: Mapping[str, Any], *keys: str) -> Any:
+    node: Any = run.get("config", {})
+    for key in keys:
+        if not isinstance(node, Mapping) or key not in node:
+            return None
+        node = node[key]
+    return node
+
+
+def _distinct(df: pd.DataFrame, column: str) -> str | None:
+    if column not in df.columns:
+        return None
+    values = [str(v) for v in dict.fromkeys(df[column]) if not _is_missing(v) and str(v) != ""]
+    return ", ".join(values) if values else None
+
+
+def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
+    """Plain-text notes for a summary: how the run was set up and what to watch for."""
+    out: list[str] = []
+    prior = _distinct(df, "prior") or _cfg(run, "prior", "kind")
+    if prior:
+        out.append(f"Motion prior: {prior}.")
+    detector = _distinct(df, "detector") or _cfg(run, "features", "detector")
+    if detector:
+        undistort = _cfg(run, "features", "undistort")
+        tail = ""
+        if undistort is not None:
+            tail = "; feature coordinates undistorted" if undistort else "; no undistortion"
+        out.append(f"Feature detector: {detector}{tail}.")
+    vertical = _distinct(df, "vertical")
+    cfg_vertical = _cfg(run, "evaluation", "vertical")
+    if vertical or cfg_vertical:
+        text = f"Ground-truth vertical: {vertical or cfg_vertical}"
+        if vertical and cfg_vertical and str(cfg_vertical) != vertical:
+            text += f" (configured: {cfg_vertical})"
+        out.append(text + ".")
+    smoothing = _cfg(run, "evaluation", "smoothing")
+    if smoothing is not None:
+        window = _cfg(run, "evaluation", "smoothing_window_s")
+        if smoothing == "none" or window is None:
+            out.append(f"Ground-truth smoothing: {smoothing}.")
+        else:
+            out.append(f"Ground-truth smoothing: {smoothing}, window {float(window):g} s.")
+    sensor = _cfg(run, "sensor", "source")
+    if sensor:
+        out.append(f"Sensor error model: {sensor}.")
+    floor_d = _cfg(run, "evaluation", "min_distance_m")
+    floor_h = _cfg(run, "evaluation", "min_heading_rad")
+    if floor_d is not None and floor_h is not None:
+        out.append(
+            f"Percent errors are n/a below {float(floor_d):g} m of travel or "
+            f"{float(floor_h):g} rad of turning."
+        )
+    warnings = run.get("warnings", [])
+    if isinstance(warnings, list):
+        out.extend(f"Warning: {w}" for w in warnings)
+    planar = df[df["planar_warning"].fillna(False).astype(bool)]
+    for trial in dict.fromkeys(planar["trial"]):
+        out.append(
+            f"Warning: trial {trial} is not planar (out-of-plane motion or tilt above limit)."
+        )
+    if "notes" in df.columns:
+        for trial, method, note in zip(df["trial"], df["method"], df["notes"], strict=True):
+            if not _is_missing(note) and str(note).strip():
+                out.append(f"{trial} / {method}: {str(note).strip()}")
+    return out
+
+
+_MD_HEADER = (
+    "trial", "method", "frames", "matches/frame", "fallback",
+    "dist err %", "dist bound %", "within", "head err %", "head bound %", "within",
+    "ATE m", "RPE m/s", "RPE deg/s", "planar",
+)
+
+
+def _md_row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+
+def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
+    """``summary.md``: the per-trial table, the per-method aggregate and the notes."""
+    lines = ["# vo-eval summary", ""]
+    provenance = [
+        f"{k}: {run[k]}" for k in ("version", "created", "command") if isinstance(run.get(k), str)
+    ]
+    if provenance:
+        lines += ["; ".join(provenance), ""]
+    lines.append(_md_row(_MD_HEADER))
+    lines.append("|" + "|".join("---" if i < 2 else "---:" for i in range(len(_MD_HEADER))) + "|")
+    for r in summary_rows(df):
+        lines.append(
+            _md_row(
+                [
+                    str(r["trial"]), str(r["method"]),
+                    _fmt(r["frames"], 0), _fmt(r["mean_matches"], 1), _fmt(r["fallback_frames"], 0),
+                    _fmt(r["distance_error_pct"], 2), _fmt(r["distance_bound_pct"], 2),
+                    _flag(r["within_distance_bound"], "yes", "no", "n/a"),
+                    _fmt(r["heading_error_pct"], 2), _fmt(r["heading_bound_pct"], 2),
+                    _flag(r["within_heading_bound"], "yes", "no", "n/a"),
+                    _fmt(r["ate_rmse_m"], 4), _fmt(r["rpe_trans_m_s"], 4),
+                    _fmt(r["rpe_rot_deg_s"], 3), _flag(r["planar_warning"], "warn", "ok", "n/a"),
+                ]
+            )
+        )
+    agg = aggregate(df)
+    if len(agg):
+        lines += ["", "## Per method over trials", ""]
+        head = (
+            "method", "trials", "dist err % mean ± std", "mean |dist err| %", "within dist",
+            "dist improvement %", "head err % mean ± std", "mean |head err| %", "within head",
+            "head improvement %", "mean ATE m",
+        )
+        lines.append(_md_row(head))
+        lines.append("|---|" + "---:|" * (len(head) - 1))
+        for a in agg.to_dict("records"):
+            cells = [str(a["method"]), str(a["trials"])]
+            for q in ("distance", "heading"):
+                mean, std = _fmt(a[f"{q}_mean_pct"], 2), _fmt(a[f"{q}_std_pct"], 2)
+                cells += [
+                    mean if "n/a" in (mean, std) else f"{mean} ± {std}",
+                    _fmt(a[f"{q}_mean_abs_pct"], 2),
+                    f"{a[f'{q}_within']}/{a[f'{q}_evaluated']}",
+                    _fmt(a[f"{q}_improvement_pct"], 1, "–"),
+                ]
+            cells.append(_fmt(a["ate_mean_m"], 4))
+            lines.append(_md_row(cells))
+        lines += [
+            "",
+            "Improvement: 100 (1 − mean |error| / mean |error| of unweighted) over the "
+            "trials both evaluate.",
+        ]
+    note_lines = notes(df, run)
+    if note_lines:
+        lines += ["", "## Notes", ""]
+        lines += [f"- {n}" for n in note_lines]
+    return "\n".join(lines) + "\n"
+
+
+def summary_json(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
+    """``summary.json``: ``{"run": <run.json>, "rows": [<summary.csv rows>]}``."""
+    doc = {"run": dict(run), "rows": summary_rows(df)}
+    return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+_TEX_SPECIAL = {
+    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+    "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+}
+
+
+def tex_escape(text: str) -> str:
+    """Escape LaTeX's special characters in plain text."""
+    return "".join(_TEX_SPECIAL.get(ch, ch) for ch in text)
+
+
+def _tex_pct(value: object, within: object) -> str:
+    cell = _fmt(value, 2, "--")
+    if cell != "--" and not _is_missing(within) and not bool(within):
+        return rf"\textbf{{{cell}}}"
+    return cell
+
+
+def summary_latex(df: pd.DataFrame) -> str:
+    """``summary.tex``: a booktabs table (needs ``\\usepackage{booktabs}``)."""
+    lines = [
+        "% Generated by vo-eval from summary.csv. Needs \\usepackage{booktabs}.",
+        r"\begin{table}[t]",
+        r"\centering",
+        r"\caption{Visual odometry against motion capture. Percent errors are the slopes of "
+        r"zero-intercept fits; bounds are predicted by E24/E25 accumulated by E26/E27. "
+        r"Bold: outside the predicted bound.}",
+        r"\label{tab:vo-eval-summary}",
+        r"\begin{tabular}{llrrrrrrr}",
+        r"\toprule",
+        r"Trial & Method & $e_{dt}$ (\%) & $d_L$ (\%) & $e_h$ (\%) & $d_\theta$ (\%) "
+        r"& ATE (m) & RPE (m/s) & RPE ($^\circ$/s) \\",
+        r"\midrule",
+    ]
+    previous: object = None
+    for r in summary_rows(df):
+        if previous is not None and r["trial"] != previous:
+            lines.append(r"\addlinespace")
+        previous = r["trial"]
+        cells = [
+            tex_escape(str(r["trial"])), tex_escape(str(r["method"]).replace("_", " ")),
+            _tex_pct(r["distance_error_pct"], r["within_distance_bound"]),
+            _fmt(r["distance_bound_pct"], 2, "--"),
+            _tex_pct(r["heading_error_pct"], r["within_heading_bound"]),
+            _fmt(r["heading_bound_pct"], 2, "--"),
+            _fmt(r["ate_rmse_m"], 4, "--"), _fmt(r["rpe_trans_m_s"], 4, "--"),
+            _fmt(r["rpe_rot_deg_s"], 3, "--"),
+        ]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_derived_tables(results_dir: Path) -> list[Path]:
+    """Write ``summary.md``, ``summary.json`` and ``summary.tex`` from ``summary.csv``.
+
+    Each file is written atomically; the output depends only on ``summary.csv``
+    and ``run.json`` (if present), so rerunning reproduces it byte for byte.
+
+    Returns:
+        The paths written, in the order above.
+
+    Raises:
+        ReportError: ``summary.csv`` or ``run.json`` cannot be read, or a file
+            cannot be written.
+    """
+    results_dir = Path(results_dir)
+    df = read_summary_csv(results_dir / SUMMARY_CSV)
+    run = read_run_json(results_dir)
+    outputs = [
+        (results_dir / SUMMARY_MD, summary_markdown(df, run)),
+        (results_dir / SUMMARY_JSON, summary_json(df, run)),
+        (results_dir / SUMMARY_TEX, summary_latex(df)),
+    ]
+    for path, text in outputs:
+        atomic_write_text(path, text)
+    return [path for path, _ in outputs]
+
+
+# --------------------------------------------------------------------------- console
+
+
+def fixed_width(header: Sequence[str], rows: Sequence[Sequence[str]], right: Sequence[bool]) -> str:
+    """Rows padded into columns (two spaces apart), a rule under the header."""
+    widths = [len(h) for h in header]
+    for row in rows:
+        widths = [max(w, len(c)) for w, c in zip(widths, row, strict=True)]
+
+    def line(cells: Sequence[str]) -> str:
+        parts = [
+            c.rjust(w) if r else c.ljust(w) for c, w, r in zip(cells, widths, right, strict=True)
+        ]
+        return "  ".join(parts).rstrip()
+
+    out = [line(header), "  ".join("-" * w for w in widths)]
+    out += [line(row) for row in rows]
+    return "\n".join(out)
+
+
+def render_console(df: pd.DataFrame) -> str:
+    """A compact fixed-width table of a summary for the terminal (no trailing newline)."""
+    header = (
+        "trial", "method", "dist%", "bound%", "ok", "head%", "bound%", "ok",
+        "ATE m", "RPE m/s", "planar",
+    )
+    right = (False, False, True, True, False, True, True, False, True, True, False)
+    rows = [
+        (
+            str(r["trial"]), str(r["method"]),
+            _fmt(r["distance_error_pct"], 2, "-"), _fmt(r["distance_bound_pct"], 2, "-"),
+            _flag(r["within_distance_bound"], "✓", "✗", "-"),
+            _fmt(r["heading_error_pct"], 2, "-"), _fmt(r["heading_bound_pct"], 2, "-"),
+            _flag(r["within_heading_bound"], "✓", "✗", "-"),
+            _fmt(r["ate_rmse_m"], 4, "-"), _fmt(r["rpe_trans_m_s"], 4, "-"),
+            _flag(r["planar_warning"], "WARN", "", "-"),
+        )
+        for r in summary_rows(df)
+    ]
+    return fixed_width(header, rows, right)

@@ -1,0 +1,295 @@
+"""One function per trial: frames → odometry → evaluation → a :class:`TrialResult`.
+
+This module is the library side of ``vo-eval run``; it reads nothing but what a
+frame source hands it and writes nothing (``vo_eval.io.results`` writes).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vo_eval.bounds import accumulate_bounds
+from vo_eval.config import Config, PriorKind, Weighting
+from vo_eval.errors import EvaluationError
+from vo_eval.evaluation import (
+    align_se2,
+    ate_rmse_m,
+    cumulative_series,
+    drift_pct,
+    percent_errors,
+    rpe,
+)
+from vo_eval.features import FeatureExtractor, Features, level_from_gravity
+from vo_eval.frames import RGBDFrame
+from vo_eval.groundtruth import (
+    PlanarTrack,
+    choose_vertical,
+    interpolate_track,
+    is_planar,
+    planar_track,
+    planarity,
+    smooth_track,
+)
+from vo_eval.kinematics import integrate_poses
+from vo_eval.odometry import OdometryResult, make_prior, run_odometry
+from vo_eval.trajectory import Trajectory3D
+
+
+class FrameSource(Protocol):
+    """What the runner needs from a reader (see docs/ARCHITECTURE.md)."""
+
+    def __len__(self) -> int: ...
+    def frames(self) -> Iterator[RGBDFrame]: ...
+    def ground_truth(self) -> Trajectory3D | None: ...
+    def odometry(self) -> Trajectory3D | None: ...
+    def accelerometer(self) -> NDArray[np.float64] | None: ...
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method's trajectory and metrics on one trial."""
+
+    method: Weighting
+    poses: NDArray[np.float64]  # (n, 3) [Θ, X, Z] per frame (E15)
+    row: dict[str, Any]  # the summary.csv row
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Everything ``run`` writes for one trial."""
+
+    name: str
+    odometry: OdometryResult
+    methods: list[MethodResult]
+    valid: NDArray[np.bool_]  # (n,) frames with ground truth within max_gap
+    gt_at_frames: PlanarTrack  # ground truth interpolated at all frame stamps
+    series: dict[str, NDArray[np.float64]]  # series.csv columns (evaluated frames)
+    notes: list[str] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _shift(traj: Trajectory3D, offset_s: float) -> Trajectory3D:
+    if offset_s == 0.0:
+        return traj
+    return Trajectory3D(
+        stamp_ns=traj.stamp_ns + np.int64(round(offset_s * 1e9)),
+        position_m=traj.position_m,
+        quat_xyzw=traj.quat_xyzw,
+        source=traj.source,
+    )
+
+
+def _step_function(track: PlanarTrack, max_gap_s: float) -> Callable[[int, int], tuple[float, float] | None]:
+    """(L̂, θ̂) between two stamps from a planar track: chord length and heading change."""
+
+    def step(t0: int, t1: int) -> tuple[float, float] | None:
+        at, ok = interpolate_track(track, np.array([t0, t1], dtype=np.int64), max_gap_s)
+        if not bool(np.all(ok)):
+            return None
+        length = float(np.linalg.norm(at.xy_m[1] - at.xy_m[0]))
+        return length, float(at.yaw_rad[1] - at.yaw_rad[0])
+
+    return step
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def evaluate_trial(
+    name: str,
+    source: FrameSource,
+    cfg: Config,
+    progress: Callable[[int], None] | None = None,
+) -> TrialResult:
+    """Run the VO over ``source`` and evaluate every configured method against its
+    ground truth (SPEC: evaluation section)."""
+    ev = cfg.evaluation
+    gt_raw = source.ground_truth()
+    if gt_raw is None:
+        raise EvaluationError(f"{name}: no ground truth (groundtruth.txt or a pose topic) to evaluate against")
+    gt_raw = _shift(gt_raw, ev.time_offset_s)
+    vertical = choose_vertical(gt_raw, ev.vertical)
+    gt_track = smooth_track(planar_track(gt_raw, vertical.up), ev.smoothing_window_s, ev.smoothing)
+    notes: list[str] = []
+
+    # The prior.
+    step_fn = None
+    odom_label = ""
+    if cfg.prior.kind is PriorKind.GROUND_TRUTH:
+        step_fn = _step_function(gt_track, ev.max_gap_s)
+    elif cfg.prior.kind is PriorKind.WHEEL_ODOMETRY:
+        odom = source.odometry()
+        if odom is None:
+            raise EvaluationError(
+                f"{name}: prior.kind = 'wheel_odometry' but the log has no wheel odometry"
+            )
+        odom_vertical = choose_vertical(odom, ev.vertical)
+        step_fn = _step_function(planar_track(odom, odom_vertical.up), ev.max_gap_s)
+        odom_label = f" ({odom.source})"
+    prior = make_prior(cfg, step_fn, odom_label)
+
+    # Levelling from the accelerometer: mean specific force over the trial's first second.
+    extrinsic = cfg.camera.extrinsic
+    if extrinsic.level_from_accelerometer:
+        acc = source.accelerometer()
+        if acc is None:
+            raise EvaluationError(
+                f"{name}: camera.extrinsic.level_from_accelerometer is set but there is no accelerometer data"
+            )
+        lev = level_from_gravity(np.mean(acc[: max(1, min(len(acc), 200)), 1:4], axis=0))
+        extrinsic = type(extrinsic)(
+            pitch_rad=lev.pitch_rad, roll_rad=lev.roll_rad, offset_m=extrinsic.offset_m,
+            level_from_accelerometer=True,
+        )
+        notes.append(
+            f"levelled from the accelerometer: pitch {math.degrees(lev.pitch_rad):.2f} deg, "
+            f"roll {math.degrees(lev.roll_rad):.2f} deg"
+        )
+    extract = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor, extrinsic)
+
+    def features() -> Iterator[tuple[int, Features]]:
+        for frame in source.frames():
+            yield frame.stamp_ns, extract(frame.bgr, frame.depth_m)
+
+    odo = run_odometry(features(), cfg, prior, progress)
+    stamps = odo.stamps_ns
+    if len(stamps) < 2:
+        raise EvaluationError(f"{name}: needs at least 2 frames, got {len(stamps)}")
+
+    gt_at, valid = interpolate_track(gt_track, stamps, ev.max_gap_s)
+    idx = np.flatnonzero(valid)
+    if len(idx) < 2:
+        raise EvaluationError(
+            f"{name}: ground truth {gt_raw.source!r} overlaps only {len(idx)} of {len(stamps)} "
+            f"frames within evaluation.max_gap_s = {ev.max_gap_s} s"
+        )
+    excluded = len(stamps) - len(idx)
+    if excluded:
+        notes.append(f"{excluded} frames excluded: no ground truth within {ev.max_gap_s} s")
+    gt_v = PlanarTrack(
+        stamp_ns=gt_at.stamp_ns[idx],
+        xy_m=gt_at.xy_m[idx],
+        yaw_rad=gt_at.yaw_rad[idx],
+        out_of_plane_m=gt_at.out_of_plane_m[idx],
+    )
+
+    # Planarity over the evaluated span.
+    span = (gt_raw.stamp_ns >= stamps[idx[0]]) & (gt_raw.stamp_ns <= stamps[idx[-1]])
+    plan = planarity(
+        Trajectory3D(
+            stamp_ns=gt_raw.stamp_ns[span],
+            position_m=gt_raw.position_m[span],
+            quat_xyzw=gt_raw.quat_xyzw[span],
+            source=gt_raw.source,
+        ),
+        vertical.up,
+    )
+    planar_ok, planar_text = is_planar(plan, ev)
+    if not planar_ok:
+        notes.append(planar_text)
+
+    fallback_frames = sum(r.fallback for r in odo.records[1:])
+    mean_matches = float(np.mean([r.n_matches for r in odo.records[1:]]))
+    series: dict[str, NDArray[np.float64]] = {
+        "stamp_ns": gt_v.stamp_ns.astype(np.float64),
+    }
+    results: list[MethodResult] = []
+    for method in cfg.methods:
+        length, theta = odo.steps(method)
+        d_len, d_theta = odo.step_bounds(method)
+        poses = integrate_poses(theta, length)  # E15
+        # VO steps between consecutive evaluated frames (excluded frames are summed over).
+        c_len = np.concatenate([[0.0], np.cumsum(length)])
+        c_th = np.concatenate([[0.0], np.cumsum(theta)])
+        ser = cumulative_series(gt_v, np.diff(c_th[idx]), np.diff(c_len[idx]))
+        lo, hi = idx[0], idx[-1]
+        dl_final = accumulate_bounds(d_len[lo:hi])  # E26 over the evaluated steps
+        dth_final = accumulate_bounds(d_theta[lo:hi])  # E27
+        errs = percent_errors(ser, dl_final, dth_final, ev)
+        est_xy = poses[idx][:, 1:3]
+        est_yaw = poses[idx][:, 0]
+        rot, trans = align_se2(est_xy, gt_v.xy_m)
+        aligned = est_xy @ rot.T + trans
+        ate = ate_rmse_m(est_xy, gt_v.xy_m)
+        rpe_t, rpe_r = rpe(gt_v.stamp_ns, est_xy, est_yaw, gt_v.xy_m, gt_v.yaw_rad, ev.rpe_delta_s)
+        drift = drift_pct(est_xy, gt_v.xy_m, float(ser.S_gt_m[-1]))
+        weight_fb = sum(r.weight_fallback.get(method, False) for r in odo.records[1:])
+        m = method.value
+        series.update(
+            {
+                f"S_vo_m_{m}": ser.S_vo_m,
+                f"Theta_vo_rad_{m}": ser.Theta_vo_rad,
+                f"e_dt_m_{m}": ser.e_dt_m,
+                f"e_h_rad_{m}": ser.e_h_rad,
+                f"vo_x_m_{m}": aligned[:, 0],
+                f"vo_y_m_{m}": aligned[:, 1],
+                f"vo_yaw_rad_{m}": est_yaw + math.atan2(rot[1, 0], rot[0, 0]),
+            }
+        )
+        row: dict[str, Any] = {
+            "trial": name,
+            "method": m,
+            "prior": odo.prior_label,
+            "frames": len(stamps),
+            "frames_evaluated": len(idx),
+            "fallback_frames": fallback_frames,
+            "mean_matches": mean_matches,
+            "gt_distance_m": float(ser.S_gt_m[-1]),
+            "gt_heading_rad": float(ser.Psi_gt_rad[-1]),
+            "distance_error_pct": errs.distance_error_pct,
+            "heading_error_pct": errs.heading_error_pct,
+            "distance_bound_pct": errs.distance_bound_pct,
+            "heading_bound_pct": errs.heading_bound_pct,
+            "within_distance_bound": errs.within_distance_bound,
+            "within_heading_bound": errs.within_heading_bound,
+            "ate_rmse_m": ate,
+            "rpe_trans_m_s": rpe_t,
+            "rpe_rot_deg_s": rpe_r,
+            "planar_warning": not planar_ok,
+            "distance_final_ratio_pct": errs.distance_final_ratio_pct,
+            "heading_final_ratio_pct": errs.heading_final_ratio_pct,
+            "distance_r2": errs.distance_r2,
+            "heading_r2": errs.heading_r2,
+            "drift_pct": drift,
+            "weight_fallback_frames": weight_fb,
+            "out_of_plane_m": plan.out_of_plane_range_m,
+            "tilt_rms_deg": plan.tilt_rms_deg,
+            "detector": cfg.features.detector.value,
+            "vertical": vertical.label,
+            "notes": "; ".join(errs.notes),
+        }
+        results.append(MethodResult(method=method, poses=poses, row=row))
+    series.update(
+        {
+            "S_gt_m": ser.S_gt_m,
+            "Psi_gt_rad": ser.Psi_gt_rad,
+            "Theta_gt_rad": ser.Theta_gt_rad,
+            "gt_x_m": gt_v.xy_m[:, 0],
+            "gt_y_m": gt_v.xy_m[:, 1],
+            "gt_yaw_rad": gt_v.yaw_rad,
+        }
+    )
+    info = {
+        "prior": odo.prior_label,
+        "vertical": vertical.label,
+        "planarity": planar_text,
+        "fallback_frames": fallback_frames,
+        "prior_gaps": getattr(prior, "gaps", 0),
+    }
+    return TrialResult(
+        name=name,
+        odometry=odo,
+        methods=results,
+        valid=valid,
+        gt_at_frames=gt_at,
+        series=series,
+        notes=notes,
+        info=info,
+    )
