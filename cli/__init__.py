@@ -17,3 +17,18 @@ def main() -> None:
 from vo_eval.cli.run import run  # noqa: E402
 
 main.add_command(run)
+from vo_eval.cli.inspect_cmd import inspect  # noqa: E402
+
+main.add_command(inspect)
+from vo_eval.cli.convert import convert  # noqa: E402
+
+main.add_command(convert)
+from vo_eval.cli.report import report  # noqa: E402
+
+main.add_command(report)
+from vo_eval.cli.compare import compare  # noqa: E402
+
+main.add_command(compare)
+from vo_eval.cli.check import check  # noqa: E402
+
+main.add_command(check)

@@ -25,8 +25,10 @@ RATE_HZ = 100.0
 AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.eye(3)[2]}
 
 
-def _stamps(duration_s: float, rate_hz: float = RATE_HZ, start_s: float = 1.0e9) -> NDArray[np.int64]:
-    n = int(round(duration_s * rate_hz)) + 1
+def _stamps(
+    duration_s: float, rate_hz: float = RATE_HZ, start_s: float = 1.0e9
+) -> NDArray[np.int64]:
+    n = round(duration_s * rate_hz) + 1
     return np.int64(start_s * 1e9) + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
 
 
@@ -35,7 +37,11 @@ def _traj(stamp_ns: NDArray[np.int64], pos: NDArray[np.float64], rot: Rotation) 
 
 
 def _circle_world(
-    rng: np.random.Generator, up: str, radius: float = 1.5, omega: float = 0.4, duration: float = 20.0
+    rng: np.random.Generator,
+    up: str,
+    radius: float = 1.5,
+    omega: float = 0.4,
+    duration: float = 20.0,
 ) -> tuple[Trajectory3D, NDArray[np.float64]]:
     """A CCW circle seen from above (rotation about +up), randomly mounted body, 1 mm noise.
 
@@ -66,7 +72,11 @@ def test_auto_vertical_rotation_in_place_uses_rotation_axis(up: str) -> None:
     stamp_ns = _stamps(10.0)
     t = (stamp_ns - stamp_ns[0]) * 1e-9
     noise = Rotation.from_rotvec(rng.normal(0.0, np.radians(0.1), (t.size, 3)))
-    rot = noise * Rotation.from_rotvec(np.outer(0.6 * t, AXES[up])) * Rotation.random(random_state=rng)
+    rot = (
+        noise
+        * Rotation.from_rotvec(np.outer(0.6 * t, AXES[up]))
+        * Rotation.random(random_state=rng)
+    )
     pos = np.array([0.3, -1.2, 0.9]) + rng.normal(0.0, 1e-3, (t.size, 3))  # a point + noise
     choice = choose_vertical(_traj(stamp_ns, pos, rot), Vertical.AUTO)
     assert np.degrees(np.arccos(choice.up @ AXES[up])) < 0.5
@@ -108,7 +118,9 @@ def test_ccw_circle_seen_from_above_has_increasing_yaw(up: str) -> None:
     assert angle[-1] - angle[0] == pytest.approx(psi[-1], abs=0.01)
 
 
-def _track(stamp_ns: NDArray[np.int64], xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> PlanarTrack:
+def _track(
+    stamp_ns: NDArray[np.int64], xy: NDArray[np.float64], yaw: NDArray[np.float64]
+) -> PlanarTrack:
     return PlanarTrack(stamp_ns, xy, yaw, np.zeros(stamp_ns.shape[0]))
 
 

@@ -114,3 +114,22 @@ def test_no_association_within_tolerance(sample_copy: Path) -> None:
     cfg = load_config(overrides=["association.max_dt_s=0.000001"])
     with pytest.raises(InputError, match="no colour frame has a depth frame within"):
         TumSource(sample_copy, cfg).open()
+
+
+def test_accelerometer_in_optical_frame_agrees_with_ground_truth() -> None:
+    """Independent check of the axis map and of TUM's z-up world: the specific force,
+    rotated into the world by the ground-truth orientation, points along world +z."""
+    from scipy.spatial.transform import Rotation
+
+    from conftest import shared_dataset
+
+    src = TumSource(shared_dataset("tum_fr1_rpy"), load_config())
+    acc = src.accelerometer()
+    gt = src.ground_truth()
+    assert acc is not None and gt is not None
+    stamps = np.round(acc[:, 0] * 1e9).astype(np.int64)
+    near = np.clip(np.searchsorted(gt.stamp_ns, stamps), 0, len(gt) - 1)
+    world = Rotation.from_quat(gt.quat_xyzw[near]).apply(acc[:, 1:4])
+    mean = world.mean(axis=0)
+    assert np.degrees(np.arccos(mean[2] / np.linalg.norm(mean))) < 5.0
+    assert 9.0 < np.linalg.norm(mean) < 10.6

@@ -55,6 +55,19 @@ def _planar(p: ArrayLike) -> FloatArray:
     return np.asarray(p, dtype=np.float64).reshape(-1, 2)
 
 
+def _l_jacobian(
+    prev: FloatArray, cur: FloatArray, valid: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``∂L/∂(x_{k-1}, z_{k-1}, x_k, z_k)`` of E12 ∘ E13 (see :func:`correct_match_bounds`)."""
+    x1, z1 = cur[:, 0], cur[:, 1]
+    a = prev[:, 0] - x1
+    b = prev[:, 1] + z1
+    rho = np.sqrt(np.where(valid, a**2 + b**2, np.nan))
+    s1, c1 = b / rho, a / rho  # sin θ1, cos θ1 of E13
+    h = -2.0 * (c1 * z1 + s1 * x1)  # ∂L/∂θ1 at fixed ρ, x_k, z_k
+    return c1 - h * s1 / rho, s1 + h * c1 / rho, c1 + h * s1 / rho, -s1 + h * c1 / rho
+
+
 def correct_match_bounds(
     p_prev: ArrayLike,
     p_cur: ArrayLike,
@@ -94,20 +107,13 @@ def correct_match_bounds(
     """
     prev, cur = _planar(p_prev), _planar(p_cur)
     e0, e1 = _planar(err_prev), _planar(err_cur)
-    x1, z1 = cur[:, 0], cur[:, 1]
-    a = prev[:, 0] - x1
-    b = prev[:, 1] + z1
+    a = prev[:, 0] - cur[:, 0]
+    b = prev[:, 1] + cur[:, 1]
     rho2 = np.where(solution.valid, a**2 + b**2, np.nan)
-    rho = np.sqrt(rho2)
     d_theta1 = np.sqrt(  # E23
         a**2 * (e0[:, 1] ** 2 + e1[:, 1] ** 2) + b**2 * (e0[:, 0] ** 2 + e1[:, 0] ** 2)
     ) / rho2
-    s1, c1 = b / rho, a / rho  # sin θ1, cos θ1 of E13
-    h = -2.0 * (c1 * z1 + s1 * x1)  # ∂L/∂θ1 at fixed ρ, x_k, z_k
-    j_x0 = c1 - h * s1 / rho
-    j_z0 = s1 + h * c1 / rho
-    j_x1 = c1 + h * s1 / rho
-    j_z1 = -s1 + h * c1 / rho
+    j_x0, j_z0, j_x1, j_z1 = _l_jacobian(prev, cur, solution.valid)
     d_L = np.sqrt(  # E24
         (j_x0 * e0[:, 0]) ** 2 + (j_z0 * e0[:, 1]) ** 2
         + (j_x1 * e1[:, 0]) ** 2 + (j_z1 * e1[:, 1]) ** 2

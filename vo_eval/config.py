@@ -162,6 +162,11 @@ class EvaluationConfig:
     planar_max_out_of_plane_m: float = 0.05
     planar_max_tilt_deg: float = 5.0
     time_offset_s: float = 0.0  # added to ground-truth stamps
+    # Body-frame axis of the ground-truth body that points forward (the VO heading):
+    # (0, 0, 1) for a camera-optical-frame pose such as TUM's, (1, 0, 0) for a ROS
+    # base_link. All zeros: the body axis most perpendicular to the vertical, which
+    # gives the right heading *changes* but may offset absolute-heading metrics (RPE).
+    gt_forward_axis: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -210,7 +215,7 @@ def _coerce(value: Any, tp: Any, key: str, origin: str) -> Any:
         try:
             return tp(value)
         except ValueError:
-            allowed = ", ".join(repr(m.value) for m in tp)  # type: ignore[attr-defined]
+            allowed = ", ".join(repr(m.value) for m in tp)
             raise ConfigError(f"{where} = {value!r} is not one of {allowed}") from None
     if tp is bool:
         if not isinstance(value, bool):

@@ -235,6 +235,15 @@ def zero_intercept_fit(x: ArrayLike, y: ArrayLike) -> Fit:
     return Fit(slope=slope, r2=r2, final_ratio=final_ratio)
 
 
+def _floor_note(what: str, total: float, floor: float, unit: str) -> str:
+    """Why a percentage of ``total`` would be noise, or "" when it is not."""
+    if total < floor:
+        return f"gt {what} {total:.3g} {unit} < floor {floor:.3g} {unit}"
+    if not total > 0.0:
+        return f"gt {what} {total:.3g} {unit}: nothing to divide by"
+    return ""
+
+
 def _within(error_pct: float, bound_pct: float) -> bool | None:
     if math.isnan(error_pct) or math.isnan(bound_pct):
         return None
@@ -257,19 +266,18 @@ def percent_errors(
     psi_n = float(series.Psi_gt_rad[-1])
     nan_fit = Fit(math.nan, math.nan, math.nan)
 
-    distance_note = heading_note = ""
-    if s_n < cfg.min_distance_m or s_n == 0.0:
-        distance_note = f"gt distance {s_n:.3g} m < floor {cfg.min_distance_m:.3g} m"
+    distance_note = _floor_note("distance", s_n, cfg.min_distance_m, "m")
+    if distance_note:
         dist, dist_bound = nan_fit, math.nan
     else:
         dist = zero_intercept_fit(series.S_gt_m, series.e_dt_m)
-        dist_bound = 100.0 * d_L_final_m / s_n
-    if psi_n < cfg.min_heading_rad or psi_n == 0.0:
-        heading_note = f"gt heading {psi_n:.3g} rad < floor {cfg.min_heading_rad:.3g} rad"
+        dist_bound = 100.0 * d_L_final_m / s_n  # Fig. 6, E26
+    heading_note = _floor_note("heading", psi_n, cfg.min_heading_rad, "rad")
+    if heading_note:
         head, head_bound = nan_fit, math.nan
     else:
         head = zero_intercept_fit(series.Psi_gt_rad, series.e_h_rad)
-        head_bound = 100.0 * d_theta12_final_rad / psi_n
+        head_bound = 100.0 * d_theta12_final_rad / psi_n  # Fig. 6, E27
 
     return TrialErrors(
         gt_distance_m=s_n,

@@ -178,11 +178,10 @@ def odometry_step(
             record.dtheta12_rad[m] = cfg.matching.alpha_max_rad
             record.weight_fallback[m] = False
         return
-    wrong = incorrect_match_bounds(
-        sol.theta12[ok], sol.theta1[ok], matches.eps_x[ok], matches.eps_z[ok], p_cur[ok]
-    )
-    record.eL_max_m = float(np.mean(wrong.eL_max_e34))
-    record.etheta_max_rad = float(np.mean(wrong.etheta_max_e42))
+    wrong = incorrect_match_bounds(p_prev, p_cur, matches.eps_x, matches.eps_z, sol)
+    wrong_l, wrong_th = wrong.eL_max_e34[ok], wrong.etheta_max_e42[ok]
+    record.eL_max_m = float(np.mean(wrong_l))
+    record.etheta_max_rad = float(np.mean(wrong_th))
     for m in cfg.methods:
         motion = combine_matches(
             sol.theta12[ok], sol.L_m[ok], bounds.d_theta12[ok], bounds.d_L_m[ok], m

@@ -19,11 +19,13 @@ from vo_eval.config import Config, PriorKind, Weighting
 from vo_eval.errors import EvaluationError
 from vo_eval.evaluation import (
     align_se2,
+    apply_se2,
     ate_rmse_m,
     cumulative_series,
     drift_pct,
     percent_errors,
     rpe,
+    sum_steps_between_valid,
 )
 from vo_eval.features import FeatureExtractor, Features, level_from_gravity
 from vo_eval.frames import RGBDFrame
@@ -98,8 +100,11 @@ def _step_function(track: PlanarTrack, max_gap_s: float) -> Callable[[int, int],
     return step
 
 
-def _finite(x: float) -> float | None:
-    return x if math.isfinite(x) else None
+def vo_pose_2d(poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """E15 poses ``[Θ, X, Z]`` as 2-D poses in the right-handed plane frame (x̂, ẑ):
+    position (X, Z) and the heading of the forward axis, which points along ẑ at Θ = 0,
+    i.e. yaw = Θ + π/2 (the ground truth's yaw is likewise its forward axis's)."""
+    return poses[:, 1:3], poses[:, 0] + math.pi / 2
 
 
 def evaluate_trial(
@@ -116,7 +121,10 @@ def evaluate_trial(
         raise EvaluationError(f"{name}: no ground truth (groundtruth.txt or a pose topic) to evaluate against")
     gt_raw = _shift(gt_raw, ev.time_offset_s)
     vertical = choose_vertical(gt_raw, ev.vertical)
-    gt_track = smooth_track(planar_track(gt_raw, vertical.up), ev.smoothing_window_s, ev.smoothing)
+    forward = ev.gt_forward_axis if any(ev.gt_forward_axis) else None
+    gt_track = smooth_track(
+        planar_track(gt_raw, vertical.up, forward), ev.smoothing_window_s, ev.smoothing
+    )
     notes: list[str] = []
 
     # The prior.
@@ -135,7 +143,8 @@ def evaluate_trial(
         odom_label = f" ({odom.source})"
     prior = make_prior(cfg, step_fn, odom_label)
 
-    # Levelling from the accelerometer: mean specific force over the trial's first second.
+    # Levelling from the accelerometer: gravity is minus the mean specific force over the
+    # first 200 samples (the trial's first second or so, before the robot accelerates).
     extrinsic = cfg.camera.extrinsic
     if extrinsic.level_from_accelerometer:
         acc = source.accelerometer()
@@ -143,7 +152,7 @@ def evaluate_trial(
             raise EvaluationError(
                 f"{name}: camera.extrinsic.level_from_accelerometer is set but there is no accelerometer data"
             )
-        lev = level_from_gravity(np.mean(acc[: max(1, min(len(acc), 200)), 1:4], axis=0))
+        lev = level_from_gravity(-np.mean(acc[:200, 1:4], axis=0))
         extrinsic = type(extrinsic)(
             pitch_rad=lev.pitch_rad, roll_rad=lev.roll_rad, offset_m=extrinsic.offset_m,
             level_from_accelerometer=True,
@@ -206,20 +215,21 @@ def evaluate_trial(
         d_len, d_theta = odo.step_bounds(method)
         poses = integrate_poses(theta, length)  # E15
         # VO steps between consecutive evaluated frames (excluded frames are summed over).
-        c_len = np.concatenate([[0.0], np.cumsum(length)])
-        c_th = np.concatenate([[0.0], np.cumsum(theta)])
-        ser = cumulative_series(gt_v, np.diff(c_th[idx]), np.diff(c_len[idx]))
+        ser = cumulative_series(
+            gt_v, sum_steps_between_valid(theta, valid), sum_steps_between_valid(length, valid)
+        )
         lo, hi = idx[0], idx[-1]
         dl_final = accumulate_bounds(d_len[lo:hi])  # E26 over the evaluated steps
         dth_final = accumulate_bounds(d_theta[lo:hi])  # E27
         errs = percent_errors(ser, dl_final, dth_final, ev)
-        est_xy = poses[idx][:, 1:3]
-        est_yaw = poses[idx][:, 0]
+        est_xy, est_yaw = vo_pose_2d(poses[idx])
         rot, trans = align_se2(est_xy, gt_v.xy_m)
-        aligned = est_xy @ rot.T + trans
+        aligned, aligned_yaw = apply_se2(rot, trans, est_xy, est_yaw)
         ate = ate_rmse_m(est_xy, gt_v.xy_m)
         rpe_t, rpe_r = rpe(gt_v.stamp_ns, est_xy, est_yaw, gt_v.xy_m, gt_v.yaw_rad, ev.rpe_delta_s)
-        drift = drift_pct(est_xy, gt_v.xy_m, float(ser.S_gt_m[-1]))
+        drift = drift_pct(
+            est_xy, gt_v.xy_m, float(ser.S_gt_m[-1]), est_yaw, gt_v.yaw_rad, ev.min_distance_m
+        )
         weight_fb = sum(r.weight_fallback.get(method, False) for r in odo.records[1:])
         m = method.value
         series.update(
@@ -230,7 +240,7 @@ def evaluate_trial(
                 f"e_h_rad_{m}": ser.e_h_rad,
                 f"vo_x_m_{m}": aligned[:, 0],
                 f"vo_y_m_{m}": aligned[:, 1],
-                f"vo_yaw_rad_{m}": est_yaw + math.atan2(rot[1, 0], rot[0, 0]),
+                f"vo_yaw_rad_{m}": aligned_yaw,
             }
         )
         row: dict[str, Any] = {
@@ -263,7 +273,7 @@ def evaluate_trial(
             "tilt_rms_deg": plan.tilt_rms_deg,
             "detector": cfg.features.detector.value,
             "vertical": vertical.label,
-            "notes": "; ".join(errs.notes),
+            "notes": "; ".join(n for n in (errs.distance_note, errs.heading_note) if n),
         }
         results.append(MethodResult(method=method, poses=poses, row=row))
     series.update(

@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from vo_eval.io.tum import write_tum_trajectory
 from vo_eval.report._files import atomic_write_text
 from vo_eval.report.tables import format_cell
-from vo_eval.runner import TrialResult
+from vo_eval.runner import TrialResult, vo_pose_2d
 
 
 def table_csv_text(columns: Mapping[str, Sequence[Any] | np.ndarray[Any, Any]]) -> str:
@@ -72,7 +72,7 @@ def series_columns(result: TrialResult) -> dict[str, Any]:
 
 
 def _yaw_quat(yaw: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
-    return np.asarray(Rotation.from_euler("z", yaw).as_quat(), dtype=np.float64)  # xyzw
+    return np.asarray(Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_quat(), dtype=np.float64)  # xyzw
 
 
 def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
@@ -87,11 +87,12 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
         written.append(trial_dir / name)
     stamps = result.odometry.stamps_ns
     for m in result.methods:
-        # Planar VO pose as a 3-D TUM pose: (X, Z) in the plane, z = 0, yaw Θ about +z.
-        xyz = np.column_stack([m.poses[:, 1], m.poses[:, 2], np.zeros(len(stamps))])
+        # Planar VO pose as a 3-D TUM pose: (X, Z) in the plane, z = 0, body x forward.
+        xy, yaw = vo_pose_2d(m.poses)
+        xyz = np.column_stack([xy, np.zeros(len(stamps))])
         path = trial_dir / f"traj_{m.method.value}.txt"
         write_tum_trajectory(
-            path, stamps, xyz, _yaw_quat(m.poses[:, 0]),
+            path, stamps, xyz, _yaw_quat(yaw),
             header=f"vo-eval {m.method.value} trajectory of {result.name} (planar, start frame)",
         )
         written.append(path)

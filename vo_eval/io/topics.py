@@ -168,7 +168,15 @@ def _collapse(candidates: list[str]) -> list[str]:
     return [t for t in candidates if t == _strip_codec(t) or _strip_codec(t) not in present]
 
 
-def _one_of(found: list[str], prefer: re.Pattern[str] | None = None) -> tuple[str | None, list[str]]:
+def _reason(label: str, chosen: str | None, found: list[str]) -> str:
+    if chosen is not None:
+        return label
+    return f"{label}: none found" if not found else f"{label}: {len(found)} candidates"
+
+
+def _one_of(
+    found: list[str], prefer: re.Pattern[str] | None = None
+) -> tuple[str | None, list[str]]:
     """Pick the only candidate, or the only preferred one; else report all of them."""
     if len(found) == 1:
         return found[0], []
@@ -179,9 +187,7 @@ def _one_of(found: list[str], prefer: re.Pattern[str] | None = None) -> tuple[st
     return None, found
 
 
-def select_topics(
-    types: Mapping[str, str], options: TopicOptions, source: str
-) -> TopicSelection:
+def select_topics(types: Mapping[str, str], options: TopicOptions, source: str) -> TopicSelection:
     """Choose the topic for each role.
 
     Args:
@@ -233,16 +239,18 @@ def select_topics(
                 if topics[role] is None:
                     found = [next(t for t in getattr(p, attr) if t in types) for p in matched]
                     candidates[role] = tuple(found)
-                    how[role] = "several driver presets match: " + ", ".join(p.name for p in matched)
+                    how[role] = "several driver presets match: " + ", ".join(
+                        p.name for p in matched
+                    )
     if topics["rgb"] is None and "rgb" not in candidates:
         found = _collapse([t for t in images if not _NOT_COLOUR.search(t)])
         topics["rgb"], rest = _one_of(found)
-        how["rgb"] = "by type" if topics["rgb"] else f"by type: {len(found)} candidates"
+        how["rgb"] = _reason("by type", topics["rgb"], found)
         candidates.update({"rgb": tuple(rest)} if rest else {})
     if topics["depth"] is None and "depth" not in candidates:
         found = _collapse([t for t in images if re.search("depth", t, re.IGNORECASE)])
         topics["depth"], rest = _one_of(found, re.compile("aligned|registered"))
-        how["depth"] = "by type" if topics["depth"] else f"by type: {len(found)} candidates"
+        how["depth"] = _reason("by type", topics["depth"], found)
         candidates.update({"depth": tuple(rest)} if rest else {})
 
     if topics["camera_info"] is None:
@@ -262,7 +270,7 @@ def select_topics(
         if "/odom" in found:
             found = ["/odom"]
         topics["odom"], rest = _one_of(found)
-        how["odom"] = "by type" if topics["odom"] else f"by type: {len(found)} candidates"
+        how["odom"] = _reason("by type", topics["odom"], found)
         candidates.update({"odom": tuple(rest)} if rest else {})
 
     return TopicSelection(topics, how, candidates, types)
@@ -294,6 +302,6 @@ def _select_gt(
             found = sorted(t for t, v in types.items() if v in {POSE_STAMPED, TRANSFORM_STAMPED})
             label = "by type"
     topics["gt"], rest = _one_of(found)
-    how["gt"] = label if topics["gt"] else f"{label}: {len(found)} candidates"
+    how["gt"] = _reason(label, topics["gt"], found)
     if rest:
         candidates["gt"] = tuple(rest)

@@ -282,9 +282,17 @@ class TumSource:
         return read_tum_trajectory(path) if path.exists() else None
 
     def accelerometer(self) -> NDArray[np.float64] | None:
-        """``accelerometer.txt`` if present."""
+        """``accelerometer.txt`` as (n, 4) ``t_s, fx, fy, fz``: the specific force (points
+        up at rest, m/s²) in the colour camera's optical frame, or None.
+
+        The Kinect's accelerometer axes map to the optical frame as (−ax, −ay, az): with
+        that map the force, rotated by TUM's ground truth, is constant in the world.
+        """
         path = self.path / "accelerometer.txt"
-        return read_accelerometer(path) if path.exists() else None
+        if not path.exists():
+            return None
+        acc = read_accelerometer(path)
+        return acc * np.array([1.0, -1.0, -1.0, 1.0])
 
     def camera(self) -> CameraConfig | None:
         """TUM folders carry no calibration: the config states it."""

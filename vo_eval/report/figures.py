@@ -23,7 +23,7 @@ import math
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, cast
 
 import matplotlib as mpl
 import numpy as np
@@ -33,8 +33,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from vo_eval.errors import ReportError
+from vo_eval.evaluation import zero_intercept_fit
 from vo_eval.report._files import atomic_write
-from vo_eval.report.tables import SUMMARY_CSV, ordered_methods, read_summary_csv
+from vo_eval.report.tables import FAILED, SUMMARY_CSV, ordered_methods, read_summary_csv
 
 FORMATS = ("png", "svg", "pdf")
 DPI = 150
@@ -88,7 +89,7 @@ def method_label(method: str) -> str:
 @contextlib.contextmanager
 def figure_style() -> Iterator[None]:
     """The house figure style, applied while figures are built and saved."""
-    with mpl.rc_context(STYLE):
+    with mpl.rc_context(cast(Any, STYLE)):  # the stubs want literal keys
         yield
 
 
@@ -124,7 +125,7 @@ def read_trial_csv(path: Path, required: Sequence[str]) -> pd.DataFrame:
 
 
 def _as_bool(values: pd.Series[Any]) -> np.ndarray[Any, np.dtype[np.bool_]]:
-    """``true``/``false``, ``True``/``False``, 1/0 and booleans as a bool array (missing → False)."""
+    """``true``/``false``, ``True``/``False``, 1/0 or booleans as a bool array (missing: False)."""
     if values.dtype == bool:
         return np.asarray(values, dtype=bool)
     text = values.astype(str).str.strip().str.lower()
@@ -176,15 +177,6 @@ def plot_cumulative(
     ax_head.set_title("(b) change in heading")
 
 
-def zero_intercept_slope(x: np.ndarray[Any, Any], y: np.ndarray[Any, Any]) -> float:
-    """Least-squares slope of ``y = s x`` (Σxy/Σx²) over finite pairs; NaN without data."""
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    ok = np.isfinite(x) & np.isfinite(y)
-    sxx = float(np.sum(x[ok] ** 2))
-    return float(np.sum(x[ok] * y[ok]) / sxx) if sxx > 0 else math.nan
-
-
 def plot_cumulative_errors(
     ax_dist: Axes,
     ax_head: Axes,
@@ -207,7 +199,8 @@ def plot_cumulative_errors(
     psi_gt = _col(series_df, "Psi_gt_rad")
     for i, (ax, x, prefix, x_label, y_label) in enumerate(
         (
-            (ax_dist, s_gt, "e_dt_m_", r"mocap distance $S_{gt}$ (m)", r"distance error $e_{dt}$ (m)"),
+            (ax_dist, s_gt, "e_dt_m_", r"mocap distance $S_{gt}$ (m)",
+             r"distance error $e_{dt}$ (m)"),
             (ax_head, psi_gt, "e_h_rad_", r"mocap total turning $\Psi_{gt}$ (rad)",
              r"heading error $e_h$ (rad)"),
         )
@@ -221,7 +214,8 @@ def plot_cumulative_errors(
             if slopes_pct is not None and m in slopes_pct:
                 slope = slopes_pct[m][i] / 100.0
             else:
-                slope = zero_intercept_slope(x, y)
+                ok = np.isfinite(x) & np.isfinite(y)
+                slope = zero_intercept_fit(x[ok], y[ok]).slope
             if math.isfinite(slope):
                 ax.plot([0.0, x_end], [0.0, slope * x_end], color=color, ls="--", lw=1.2)
                 text = f"{method_label(m)}: fit {100.0 * slope:+.2f} %"
@@ -355,7 +349,7 @@ def _cell(sub: pd.DataFrame, trial: str, column: str) -> float:
     value = sub.loc[trial, column]
     if isinstance(value, pd.Series):  # a trial listed twice for one method: take the first
         value = value.iloc[0]
-    return math.nan if pd.isna(value) else float(value)
+    return math.nan if pd.isna(value) else float(cast(Any, value))
 
 
 def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
@@ -377,12 +371,15 @@ def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
 # --------------------------------------------------------------------------- trajectory, matches
 
 
-def plot_trajectory(ax: Axes, series_df: pd.DataFrame, methods: Sequence[str] | None = None) -> None:
+def plot_trajectory(
+    ax: Axes, series_df: pd.DataFrame, methods: Sequence[str] | None = None
+) -> None:
     """Top view of the planar track: VO of each method (SE(2)-aligned) against ground truth.
 
     Args:
         ax: target Axes (equal aspect is set).
-        series_df: a trial's ``series.csv`` (``gt_x_m``, ``gt_y_m``, ``vo_x_m_<m>``, ``vo_y_m_<m>``).
+        series_df: a trial's ``series.csv`` (``gt_x_m``, ``gt_y_m``, ``vo_x_m_<m>``,
+            ``vo_y_m_<m>``).
         methods: which ``<m>`` to draw; default all in the file.
     """
     methods = list(methods) if methods is not None else series_methods(series_df)
@@ -493,6 +490,8 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
     results_dir = Path(results_dir)
     summary = read_summary_csv(results_dir / SUMMARY_CSV)
+    # A trial that failed has only a placeholder row and no trial folder.
+    summary = summary[summary["method"] != FAILED].reset_index(drop=True)
     out_dir = results_dir / "figures"
     written: list[Path] = []
     with figure_style():
@@ -500,7 +499,7 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
             trial_dir = results_dir / "trials" / trial
             stem = _stem(trial)
             series = read_trial_csv(trial_dir / "series.csv", _SERIES_REQUIRED)
-            rows = summary[summary["method"].notna() & (summary["trial"] == trial)]
+            rows = summary[summary["trial"] == trial]
             slopes = {
                 str(r["method"]): (float(r["distance_error_pct"]), float(r["heading_error_pct"]))
                 for _, r in rows.iterrows()
@@ -516,8 +515,11 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
             frames = read_trial_csv(trial_dir / "frames.csv", _FRAMES_REQUIRED)
             fig = matches_figure(frames, title=f"{trial}: 3-D spatial matches per frame")
             written.append(save_figure(fig, out_dir / f"{stem}_matches.{fmt}", fmt))
-        fig = percent_errors_figure(summary, title="Percent errors per trial against the predicted bounds (cf. Fig. 6/8)")
-        written.append(save_figure(fig, out_dir / f"percent_errors.{fmt}", fmt))
+        if len(summary):
+            fig = percent_errors_figure(
+                summary, title="Percent errors against the predicted bounds (cf. Fig. 6/8)"
+            )
+            written.append(save_figure(fig, out_dir / f"percent_errors.{fmt}", fmt))
     return written
 
 

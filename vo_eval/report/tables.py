@@ -18,6 +18,7 @@ import csv
 import io
 import json
 import math
+import shlex
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,7 @@ BOOL_COLUMNS = frozenset({"within_distance_bound", "within_heading_bound", "plan
 FLOAT_COLUMNS = frozenset(SUMMARY_COLUMNS) - STRING_COLUMNS - INT_COLUMNS - BOOL_COLUMNS
 
 METHOD_ORDER: tuple[str, ...] = ("unweighted", "error_weighted", "inverse_variance")
+FAILED = "failed"  # the method of the placeholder row ``run`` writes for a trial that failed
 
 SUMMARY_CSV = "summary.csv"
 SUMMARY_MD = "summary.md"
@@ -272,8 +274,11 @@ def _finite(values: pd.Series[Any]) -> np.ndarray[Any, np.dtype[np.float64]]:
 
 
 def ordered_methods(df: pd.DataFrame) -> list[str]:
-    """Methods present in ``df``: the known ones in paper order, then any others."""
-    present = list(dict.fromkeys(str(m) for m in df["method"]))
+    """Methods present in ``df``: the known ones in paper order, then any others.
+
+    The placeholder rows of trials that failed (method ``failed``) are left out.
+    """
+    present = [m for m in dict.fromkeys(str(m) for m in df["method"]) if m != FAILED]
     return [m for m in METHOD_ORDER if m in present] + [m for m in present if m not in METHOD_ORDER]
 
 
@@ -397,9 +402,25 @@ def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
             f"Warning: trial {trial} is not planar (out-of-plane motion or tilt above limit)."
         )
     if "notes" in df.columns:
-        for trial, method, note in zip(df["trial"], df["method"], df["notes"], strict=True):
-            if not _is_missing(note) and str(note).strip():
-                out.append(f"{trial} / {method}: {str(note).strip()}")
+        out.extend(_row_notes(df))
+    return out
+
+
+def _row_notes(df: pd.DataFrame) -> list[str]:
+    """Each row's note once; a note every method of a trial shares is listed once per trial."""
+    out: list[str] = []
+    for trial in dict.fromkeys(str(t) for t in df["trial"]):
+        sub = df[df["trial"].astype(str) == trial]
+        by_method = {
+            str(m): str(n).strip()
+            for m, n in zip(sub["method"], sub["notes"], strict=True)
+            if not _is_missing(n) and str(n).strip()
+        }
+        shared = set(by_method.values())
+        if len(shared) == 1 and len(by_method) == len(sub):
+            out.append(f"{trial}: {shared.pop()}")
+            continue
+        out.extend(f"{trial} / {m}: {n}" for m, n in by_method.items())
     return out
 
 
@@ -414,14 +435,24 @@ def _md_row(cells: Sequence[str]) -> str:
     return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
 
 
+def _provenance(run: Mapping[str, Any]) -> str:
+    parts = []
+    if isinstance(run.get("tool"), str):
+        parts.append(f"Written by {run['tool']}")
+    command = run.get("command")
+    if isinstance(command, list) and command:
+        parts.append("command: `" + shlex.join(str(c) for c in command) + "`")
+    elif isinstance(command, str) and command:
+        parts.append(f"command: `{command}`")
+    return "; ".join(parts) + "." if parts else ""
+
+
 def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
     """``summary.md``: the per-trial table, the per-method aggregate and the notes."""
     lines = ["# vo-eval summary", ""]
-    provenance = [
-        f"{k}: {run[k]}" for k in ("version", "created", "command") if isinstance(run.get(k), str)
-    ]
+    provenance = _provenance(run)
     if provenance:
-        lines += ["; ".join(provenance), ""]
+        lines += [provenance, ""]
     lines.append(_md_row(_MD_HEADER))
     lines.append("|" + "|".join("---" if i < 2 else "---:" for i in range(len(_MD_HEADER))) + "|")
     for r in summary_rows(df):

@@ -1,0 +1,99 @@
+"""VO stage time per frame against image decode and OpenCV's RGB-D odometry.
+
+Usage:
+    python benchmarks/vo_speed.py [TUM_FOLDER] [--frames N] [--config TOML]
+
+On the same real 640×480 frames, in one process, one core:
+- decode: reading the colour and depth PNGs (``TumSource.frames``);
+- vo-eval VO stage: features → matching → 1-pt solutions → bounds → all weightings
+  (``FeatureExtractor`` + ``odometry_step``), excluding decode;
+- ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) on the same decoded frame pairs.
+Prints ms/frame for each and the ratios against our VO stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vo_eval.config import load_config  # noqa: E402
+from vo_eval.features import FeatureExtractor  # noqa: E402
+from vo_eval.io.tum import TumSource  # noqa: E402
+from vo_eval.odometry import ConstantVelocityPrior, FrameRecord, odometry_step  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder", nargs="?", type=Path, default=ROOT / "datasets" / "tum_fr1_xyz_60")
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--config", type=Path, action="append", default=[])
+    parser.add_argument("--repeat", type=int, default=3, help="passes over the frames; the best is kept")
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    cfg = load_config(args.config, dataset_dir=args.folder)
+
+    with TumSource(args.folder, cfg) as src:
+        t0 = time.perf_counter()
+        frames = [f for _, f in zip(range(args.frames), src.frames(), strict=False)]
+        decode_s = (time.perf_counter() - t0) / len(frames)
+    n = len(frames)
+
+    extract = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor)
+
+    def vo_pass() -> tuple[float, float]:
+        prior = ConstantVelocityPrior()
+        t = time.perf_counter()
+        prev = extract(frames[0].bgr, frames[0].depth_m)
+        matches = 0
+        for a, b in zip(frames[:-1], frames[1:], strict=True):
+            cur = extract(b.bgr, b.depth_m)
+            rec = FrameRecord(stamp_ns=b.stamp_ns, n_features=len(cur))
+            odometry_step(prev, cur, prior.predict(a.stamp_ns, b.stamp_ns), cfg, rec)
+            m0 = cfg.methods[0]
+            prior.observe(a.stamp_ns, b.stamp_ns, rec.L_m[m0], rec.theta12_rad[m0])
+            matches += rec.n_matches
+            prev = cur
+        return (time.perf_counter() - t) / (n - 1), matches / (n - 1)
+
+    vo_s, mean_matches = min(vo_pass() for _ in range(args.repeat))
+
+    k = np.array(
+        [[cfg.camera.fx, 0, cfg.camera.cx], [0, cfg.camera.fy, cfg.camera.cy], [0, 0, 1]],
+        dtype=np.float32,
+    )
+    settings = cv2.OdometrySettings()
+    settings.setCameraMatrix(k)
+    grays = [cv2.cvtColor(f.bgr, cv2.COLOR_BGR2GRAY) for f in frames]
+    depths = [np.nan_to_num(f.depth_m, nan=0.0) for f in frames]
+    timings = {}
+    for name, kind in (("RGB_DEPTH", cv2.OdometryType_RGB_DEPTH), ("DEPTH", cv2.OdometryType_DEPTH)):
+        odo = cv2.Odometry(kind, settings, cv2.OdometryAlgoType_COMMON)
+        t = time.perf_counter()
+        for i in range(n - 1):
+            if kind == cv2.OdometryType_RGB_DEPTH:
+                odo.compute(depths[i], grays[i], depths[i + 1], grays[i + 1])
+            else:
+                odo.compute(depths[i], depths[i + 1])
+        timings[name] = (time.perf_counter() - t) / (n - 1)
+
+    print(f"frames: {n} from {args.folder} (detector {cfg.features.detector.value}, "
+          f"max {cfg.features.max_features} features, mean matches {mean_matches:.1f})")
+    print(f"decode (colour + depth PNG)      {decode_s * 1e3:8.2f} ms/frame")
+    print(f"vo-eval VO stage (no decode)     {vo_s * 1e3:8.2f} ms/frame")
+    for name, sec in timings.items():
+        print(f"cv2.Odometry {name:<10}           {sec * 1e3:8.2f} ms/frame   "
+              f"= {sec / vo_s:6.1f}x our VO stage")
+    print(f"VO stage / decode                 {vo_s / decode_s:8.2f}")
+
+
+if __name__ == "__main__":
+    main()

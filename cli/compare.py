@@ -1,0 +1,28 @@
+"""``vo-eval compare``: two results folders side by side, per trial × method."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from vo_eval.cli._common import handle_errors
+from vo_eval.report.compare import compare_runs, render_comparison, write_comparison
+
+
+@click.command("compare")
+@click.argument("a", type=click.Path(path_type=Path))
+@click.argument("b", type=click.Path(path_type=Path))
+@click.option("--out", "-o", type=click.Path(path_type=Path),
+              help="Also write the comparison: .csv or .md by the file's suffix.")
+@handle_errors
+def compare(a: Path, b: Path, out: Path | None) -> None:
+    """Compare results folders A and B: each metric's B − A and which run is better.
+
+    Better means a smaller |percent error| (distance, heading, drift) and a lower
+    ATE and RPE; `=` when equal up to float noise, n/a when either is missing.
+    """
+    cmp = compare_runs(a, b)
+    click.echo(render_comparison(cmp))
+    if out is not None:
+        click.echo(f"wrote {write_comparison(cmp, out)}")

@@ -1,0 +1,119 @@
+"""``vo-eval inspect``: what is in an MCAP log and which topics ``run`` would use.
+
+Also home of :func:`topic_options`, the click options that pick topics, for any
+command that reads MCAP logs.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+from vo_eval.cli._common import handle_errors
+
+from vo_eval.io.mcap_reader import McapInspection, inspect_mcap
+from vo_eval.io.topics import ROLES, TopicOptions
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_TOPIC_FLAGS = (
+    ("--rgb-topic", "rgb_topic", "Colour image topic (Image or CompressedImage)."),
+    (
+        "--depth-topic",
+        "depth_topic",
+        "Depth image topic (Image, CompressedImage, compressedDepth).",
+    ),
+    (
+        "--camera-info-topic",
+        "camera_info_topic",
+        "CameraInfo topic (intrinsics override the config).",
+    ),
+    (
+        "--gt-topic",
+        "gt_topic",
+        "Ground-truth pose topic (PoseStamped, TransformStamped, TF, Odometry).",
+    ),
+    ("--odom-topic", "odom_topic", "Wheel odometry topic (nav_msgs/Odometry) for the prior."),
+    ("--gt-child-frame", "gt_child_frame", "TF frame of the tracked body."),
+    ("--gt-parent-frame", "gt_parent_frame", "TF frame of the mocap world."),
+)
+
+
+def topic_options(func: F) -> F:
+    """Add the topic-selection options; read them back with :func:`topics_from_options`."""
+    func = click.option("--gt-is-odometry", is_flag=True,
+                        help="Accept nav_msgs/Odometry as ground truth.")(func)  # fmt: skip
+    func = click.option("--use-log-time", is_flag=True,
+                        help="Use MCAP log times instead of header stamps.")(func)  # fmt: skip
+    for flag, name, text in reversed(_TOPIC_FLAGS):
+        func = click.option(flag, name, default=None, help=text)(func)
+    return func
+
+
+def topics_from_options(kwargs: dict[str, Any]) -> TopicOptions:
+    """Pop the :func:`topic_options` values from a command's keyword arguments."""
+    names = [name for _, name, _ in _TOPIC_FLAGS] + ["use_log_time", "gt_is_odometry"]
+    return TopicOptions(**{name: kwargs.pop(name) for name in names})
+
+
+def _utc(stamp_ns: int) -> str:
+    when = dt.datetime.fromtimestamp(stamp_ns / 1e9, tz=dt.UTC)
+    return when.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def render_inspection(result: McapInspection) -> str:
+    """The inspection as a plain-text table plus the topic choice."""
+    roles: dict[str, list[str]] = {}
+    for role in ROLES:
+        topic = result.selection.get(role)
+        if topic:
+            roles.setdefault(topic, []).append(role)
+    header = ("topic", "type", "count", "rate Hz", "span s", "used as")
+    rows = [header]
+    for s in result.topics:
+        rate = "" if math.isnan(s.rate_hz) else f"{s.rate_hz:.2f}"
+        span = f"{(s.last_ns - s.first_ns) / 1e9:.3f}" if s.count else ""
+        kind = s.type or "(no schema)"
+        if s.schema_encoding not in ("", "ros2msg"):
+            kind += f" [{s.schema_encoding}]"
+        rows.append((s.topic, kind, str(s.count), rate, span, ",".join(roles.get(s.topic, []))))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    right = {2, 3, 4}
+    lines = [f"{result.path}  ({'indexed' if result.indexed else 'no index: scanned'})"]
+    if result.end_ns:
+        duration = (result.end_ns - result.start_ns) / 1e9
+        lines.append(
+            f"log time {_utc(result.start_ns)} .. {_utc(result.end_ns)} ({duration:.3f} s)"
+        )
+    for i, row in enumerate(rows):
+        cells = [
+            c.rjust(w) if j in right else c.ljust(w)
+            for j, (c, w) in enumerate(zip(row, widths, strict=True))
+        ]
+        lines.append("  ".join(cells).rstrip())
+        if i == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    lines.append("")
+    lines.append("run would use:")
+    for role in ROLES:
+        topic = result.selection.get(role)
+        how = result.selection.how.get(role, "")
+        found = result.selection.candidates.get(role, ())
+        shown = topic or ("ambiguous: " + ", ".join(found) if found else "-")
+        lines.append(f"  {role:<12} {shown}  ({how})")
+    lines.extend(f"note: {n}" for n in result.notes)
+    return "\n".join(lines)
+
+
+@click.command("inspect")
+@click.argument("log", type=click.Path(path_type=Path))
+@topic_options
+@handle_errors
+def inspect(log: Path, **kwargs: Any) -> None:
+    """List the topics of the MCAP file LOG (types, counts, rates, time span) and
+    the topics `vo-eval run` would use with the same topic options."""
+    click.echo(render_inspection(inspect_mcap(log, topics_from_options(kwargs))))

@@ -1,0 +1,255 @@
+"""Trial metrics: cumulative series, zero-intercept fits, floors, ATE/RPE/drift (and evo)."""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from vo_eval.config import EvaluationConfig
+from vo_eval.errors import EvaluationError
+from vo_eval.evaluation import (
+    align_se2,
+    apply_se2,
+    ate_rmse_m,
+    cumulative_series,
+    drift_pct,
+    percent_errors,
+    rpe,
+    rpe_pairs,
+    sum_steps_between_valid,
+    zero_intercept_fit,
+)
+from vo_eval.groundtruth import PlanarTrack, planar_track
+from vo_eval.trajectory import Trajectory3D
+
+
+def _track(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> PlanarTrack:
+    n = yaw.shape[0]
+    stamp_ns = np.arange(n, dtype=np.int64) * 33_333_333
+    return PlanarTrack(stamp_ns, np.asarray(xy, dtype=np.float64), yaw, np.zeros(n))
+
+
+def _rot2(a: float) -> NDArray[np.float64]:
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+def test_steps_are_summed_between_valid_frames() -> None:
+    steps = np.array([1.0, 2.0, 3.0, 4.0, 5.0])  # frames 0…5, step k−1 → k
+    valid = np.array([False, True, True, False, False, True])
+    # Valid frames 1, 2, 5: step into frame 2 = 2; into frames 3, 4, 5 = 3 + 4 + 5 = 12.
+    np.testing.assert_array_equal(sum_steps_between_valid(steps, valid), [2.0, 12.0])
+    with pytest.raises(EvaluationError, match="expected N−1"):
+        sum_steps_between_valid(steps, valid[:-1])
+
+
+def test_cumulative_series_by_hand() -> None:
+    gt = _track(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 10.0]]), np.array([0.0, 0.5, 0.2]))
+    series = cumulative_series(gt, theta12_rad=[0.4, -0.3], L_m=[5.5, 6.0])
+    # ΔS = 5, 6; Δψ = 0.5, −0.3.
+    np.testing.assert_allclose(series.S_gt_m, [0.0, 5.0, 11.0])
+    np.testing.assert_allclose(series.Psi_gt_rad, [0.0, 0.5, 0.8])
+    np.testing.assert_allclose(series.Theta_gt_rad, [0.0, 0.5, 0.2])
+    np.testing.assert_allclose(series.S_vo_m, [0.0, 5.5, 11.5])
+    np.testing.assert_allclose(series.Theta_vo_rad, [0.0, 0.4, 0.1])
+    np.testing.assert_allclose(series.e_dt_m, [0.0, 0.5, 0.5])
+    np.testing.assert_allclose(series.e_h_rad, [0.0, -0.1, -0.1], atol=1e-15)
+    with pytest.raises(EvaluationError, match="need 2 VO steps"):
+        cumulative_series(gt, [0.1], [0.1])
+
+
+def test_zero_intercept_fit_by_hand() -> None:
+    # x = 0, 1, 2, 3; y = 0, 0.02, 0.03, 0.07.
+    # Σxy = 0.02 + 0.06 + 0.21 = 0.29, Σx² = 14 → slope = 0.29 / 14 = 0.020714285714.
+    # Σy² = 0.0004 + 0.0009 + 0.0049 = 0.0062; through the origin Σres² = Σy² − slope·Σxy
+    # = 0.0062 − 0.0841 / 14 = 0.000192857142857 → R² = 1 − 0.000192857142857 / 0.0062
+    # = 0.968894009217; final ratio = 0.07 / 3 = 0.023333333333.
+    fit = zero_intercept_fit([0.0, 1.0, 2.0, 3.0], [0.0, 0.02, 0.03, 0.07])
+    assert fit.slope == pytest.approx(0.020714285714, rel=1e-10)
+    assert fit.r2 == pytest.approx(0.968894009217, rel=1e-10)
+    assert fit.final_ratio == pytest.approx(0.023333333333, rel=1e-10)
+    degenerate = zero_intercept_fit([0.0, 0.0], [0.1, 0.2])
+    assert math.isnan(degenerate.slope) and math.isnan(degenerate.r2)
+    assert zero_intercept_fit([1.0, 2.0], [0.0, 0.0]).r2 == 1.0
+
+
+def _straight_trial(
+    n: int, step_m: float, dpsi_rad: float, l_scale: float, theta_scale: float
+) -> tuple[PlanarTrack, NDArray[np.float64], NDArray[np.float64]]:
+    yaw = dpsi_rad * np.arange(n, dtype=np.float64)
+    heading = yaw[:-1] + dpsi_rad / 2
+    xy = np.vstack(
+        [
+            [0.0, 0.0],
+            np.cumsum(step_m * np.column_stack([np.cos(heading), np.sin(heading)]), axis=0),
+        ]
+    )
+    steps = np.full(n - 1, step_m)
+    return _track(xy, yaw), l_scale * steps, theta_scale * np.full(n - 1, dpsi_rad)
+
+
+def test_percent_errors_bounds_and_flags() -> None:
+    # 200 steps of 1 cm (S_gt = 1.99 m) turning 5 mrad each (Ψ_gt = 0.995 rad); VO +2 % in
+    # distance and −3 % in heading at every step → exact lines through the origin.
+    gt, length, theta = _straight_trial(200, 0.01, 0.005, 1.02, 0.97)
+    series = cumulative_series(gt, theta, length)
+    err = percent_errors(series, d_L_final_m=0.03, d_theta12_final_rad=0.05, cfg=EvaluationConfig())
+    assert err.gt_distance_m == pytest.approx(1.99)
+    assert err.gt_heading_rad == pytest.approx(0.995)
+    assert err.distance_error_pct == pytest.approx(2.0)
+    assert err.heading_error_pct == pytest.approx(-3.0)
+    assert err.distance_final_ratio_pct == pytest.approx(2.0)
+    assert err.heading_final_ratio_pct == pytest.approx(-3.0)
+    assert err.distance_r2 == pytest.approx(1.0) and err.heading_r2 == pytest.approx(1.0)
+    assert err.distance_bound_pct == pytest.approx(100 * 0.03 / 1.99)
+    assert err.heading_bound_pct == pytest.approx(100 * 0.05 / 0.995)
+    assert err.within_distance_bound is False  # 2 % > 1.51 %
+    assert err.within_heading_bound is True  # 3 % ≤ 5.03 %
+    assert err.distance_note == "" and err.heading_note == ""
+
+
+def test_percent_errors_below_floor_are_nan_with_reason() -> None:
+    # 3 cm of travel (< 0.1 m) with 0.3 rad of turning: distance NaN, heading kept.
+    gt, length, theta = _straight_trial(4, 0.01, 0.1, 1.5, 1.1)
+    err = percent_errors(cumulative_series(gt, theta, length), 0.001, 0.01, EvaluationConfig())
+    assert math.isnan(err.distance_error_pct) and math.isnan(err.distance_bound_pct)
+    assert math.isnan(err.distance_final_ratio_pct) and math.isnan(err.distance_r2)
+    assert err.within_distance_bound is None
+    assert err.distance_note == "gt distance 0.03 m < floor 0.1 m"
+    assert err.heading_error_pct == pytest.approx(10.0) and err.within_heading_bound is False
+    # A rotation in place has no distance; a straight line has no heading.
+    line, length, theta = _straight_trial(50, 0.01, 0.0, 1.0, 1.0)
+    err = percent_errors(cumulative_series(line, theta, length), 0.001, 0.01, EvaluationConfig())
+    assert err.heading_note == "gt heading 0 rad < floor 0.2 rad"
+    assert err.within_heading_bound is None and math.isnan(err.heading_error_pct)
+
+
+def test_ate_is_zero_for_a_rigidly_moved_copy_and_known_for_a_scaled_one() -> None:
+    rng = np.random.default_rng(31)
+    gt = rng.normal(0.0, 1.0, (50, 2))
+    est = (gt - [0.5, 2.0]) @ _rot2(0.7).T  # est = R(0.7)(gt − t): a rigid copy
+    rot, t = align_se2(est, gt)
+    np.testing.assert_allclose(est @ rot.T + t, gt, atol=1e-12)
+    assert ate_rmse_m(est, gt) < 1e-12
+    moved_xy, moved_yaw = apply_se2(rot, t, est, np.zeros(50))
+    np.testing.assert_allclose(moved_xy, gt, atol=1e-12)
+    np.testing.assert_allclose(moved_yaw, -0.7)
+    # A square of half-side 1 scaled by 1.1: by symmetry R = I, t = 0, and every corner is
+    # off by 0.1 · √2 → ATE = 0.141421356.
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    assert ate_rmse_m(1.1 * square, square) == pytest.approx(0.1 * math.sqrt(2))
+
+
+def test_alignment_never_reflects() -> None:
+    rng = np.random.default_rng(32)
+    gt = rng.normal(0.0, 1.0, (30, 2))
+    rot, _ = align_se2(gt * [-1.0, 1.0], gt)  # a mirror image: the best fit is a reflection
+    assert np.linalg.det(rot) == pytest.approx(1.0)
+    assert ate_rmse_m(gt * [-1.0, 1.0], gt) > 0.1
+    rot, _ = align_se2(np.zeros((3, 2)), gt[:3])
+    np.testing.assert_array_equal(rot, np.eye(2))
+
+
+def test_rpe_pairs_use_the_first_stamp_after_delta() -> None:
+    stamps = np.array([0.0, 0.5, 1.2, 1.5, 2.6]) * 1e9
+    i, j = rpe_pairs(stamps.astype(np.int64), 1.0)
+    assert i.tolist() == [0, 1, 2, 3] and j.tolist() == [2, 3, 4, 4]
+
+
+def test_rpe_by_hand() -> None:
+    stamps = (np.arange(51) * 100_000_000).astype(np.int64)  # 10 Hz, 5 s
+    t = stamps * 1e-9
+    zeros = np.zeros(51)
+    gt_xy = np.column_stack([t, zeros])  # 1 m/s along x
+    est_xy = np.column_stack([1.1 * t, zeros])  # 10 % long: 0.1 m error per 1 s pair
+    assert rpe(stamps, est_xy, zeros, gt_xy, zeros, 1.0) == pytest.approx((0.1, 0.0))
+    # Pairs 2 s apart are normalised by their span: still 0.1 m/s.
+    assert rpe(stamps, est_xy, zeros, gt_xy, zeros, 2.0)[0] == pytest.approx(0.1)
+    # At rest, the estimate's heading drifts 0.02 rad/s: 1.1459 deg/s, no translation error.
+    still = np.zeros((51, 2))
+    trans, rot = rpe(stamps, still, 0.02 * t, still, zeros, 1.0)
+    assert trans == pytest.approx(0.0) and rot == pytest.approx(math.degrees(0.02))
+    assert all(math.isnan(v) for v in rpe(stamps, est_xy, zeros, gt_xy, zeros, 6.0))
+
+
+def test_drift_by_hand() -> None:
+    # Ground truth 2 m along +x from (1, 1); the estimate in its own frame (start (0, 0),
+    # heading +y) goes 2 m along +y then drifts 0.1 m to the left (−x). Aligning the start
+    # pose rotates by −π/2: the final error is 0.1 m to the left of +x, i.e. +y → 5 %.
+    gt_xy = np.array([[1.0, 1.0], [3.0, 1.0]])
+    est_xy = np.array([[0.0, 0.0], [-0.1, 2.0]])
+    assert drift_pct(est_xy, gt_xy, 2.0, [math.pi / 2, 0.0], [0.0, 0.0]) == pytest.approx(5.0)
+    assert math.isnan(drift_pct(est_xy, gt_xy, 0.05, [0.0, 0.0], [0.0, 0.0], 0.1))
+
+
+def _write_tum(
+    path: Path, stamp_s: NDArray[np.float64], xy: NDArray[np.float64], yaw: NDArray[np.float64]
+) -> None:
+    quat = Rotation.from_rotvec(np.outer(yaw, [0.0, 0.0, 1.0])).as_quat()  # xyzw
+    rows = np.column_stack([stamp_s, xy, np.zeros(len(yaw)), quat])
+    np.savetxt(path, rows, fmt="%.9f")
+
+
+def _read_planar(path: Path) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    rows = np.loadtxt(path)
+    traj = Trajectory3D(np.round(rows[:, 0] * 1e9).astype(np.int64), rows[:, 1:4], rows[:, 4:8])
+    track = planar_track(traj, [0.0, 0.0, 1.0], forward_axis=[1.0, 0.0, 0.0])
+    return track.stamp_ns, track.xy_m, track.yaw_rad
+
+
+def test_metrics_agree_with_evo_on_the_same_tum_files(tmp_path: Path) -> None:
+    evo_metrics = pytest.importorskip("evo.core.metrics")
+    file_interface = pytest.importorskip("evo.tools.file_interface")
+    rng = np.random.default_rng(33)
+    rate_hz, n = 25.0, 1000  # 40 s; Δ = 1 s is exactly 25 frames
+    stamp_s = 1000.0 + np.arange(n) / rate_hz
+    t = stamp_s - stamp_s[0]
+    yaw = 0.3 * t + 0.5 * np.sin(0.2 * t)
+    xy = np.cumsum(0.4 / rate_hz * np.column_stack([np.cos(yaw), np.sin(yaw)]), axis=0)
+    # The estimate: noisy, drifting steps integrated in its own frame (start pose moved).
+    d_yaw = np.diff(yaw) * 0.97 + rng.normal(0.0, 2e-3, n - 1)
+    est_yaw = 0.9 + np.concatenate([[0.0], np.cumsum(d_yaw)])
+    steps = np.linalg.norm(np.diff(xy, axis=0), axis=1) * 1.02 + rng.normal(0.0, 1e-3, n - 1)
+    increments = steps[:, None] * np.column_stack([np.cos(est_yaw[:-1]), np.sin(est_yaw[:-1])])
+    est_xy = np.vstack([np.zeros(2), np.cumsum(increments, axis=0)]) + np.array([2.0, -1.0])
+    _write_tum(tmp_path / "gt.txt", stamp_s, xy, yaw)
+    _write_tum(tmp_path / "est.txt", stamp_s, est_xy, est_yaw)
+
+    stamps, gt_xy_r, gt_yaw_r = _read_planar(tmp_path / "gt.txt")
+    _, est_xy_r, est_yaw_r = _read_planar(tmp_path / "est.txt")
+    ref = file_interface.read_tum_trajectory_file(str(tmp_path / "gt.txt"))
+    est = file_interface.read_tum_trajectory_file(str(tmp_path / "est.txt"))
+    rmse = evo_metrics.StatisticsType.rmse
+
+    # APE after SE(3) Umeyama without scale = SE(2) alignment for planar data.
+    aligned = copy.deepcopy(est)
+    aligned.align(ref, correct_scale=False)
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data((ref, aligned))
+    assert ate_rmse_m(est_xy_r, gt_xy_r) == pytest.approx(ape.get_statistic(rmse), rel=1e-6)
+
+    # RPE over all pairs 25 frames (= 1 s) apart, divided by the 1 s span.
+    ours = rpe(stamps, est_xy_r, est_yaw_r, gt_xy_r, gt_yaw_r, 1.0)
+    theirs = []
+    for relation in (
+        evo_metrics.PoseRelation.translation_part,
+        evo_metrics.PoseRelation.rotation_angle_deg,
+    ):
+        metric = evo_metrics.RPE(relation, 25, evo_metrics.Unit.frames, all_pairs=True)
+        metric.process_data((ref, est))
+        theirs.append(metric.get_statistic(rmse) / 1.0)
+    assert ours == pytest.approx(tuple(theirs), rel=1e-6)
+
+    # Drift: evo's origin alignment, then the final position error.
+    origin = copy.deepcopy(est)
+    origin.align_origin(ref)
+    final_error = float(np.linalg.norm(origin.positions_xyz[-1] - ref.positions_xyz[-1]))
+    distance = float(np.sum(np.linalg.norm(np.diff(gt_xy_r, axis=0), axis=1)))
+    assert drift_pct(est_xy_r, gt_xy_r, distance, est_yaw_r, gt_yaw_r) == pytest.approx(
+        100 * final_error / distance, rel=1e-6
+    )

@@ -1,0 +1,211 @@
+"""RGB-D frames → a ROS 2 bag in MCAP (``vo-eval convert tum``).
+
+Topics (an OpenNI/Kinect layout, so ``vo-eval run`` finds them without options):
+
+- ``/camera/rgb/image_color/compressed`` — ``sensor_msgs/CompressedImage``, png (lossless)
+  or jpeg;
+- ``/camera/depth/image`` — ``sensor_msgs/Image`` 16UC1 (mm, REP 118) or 32FC1 (m), or
+  ``/camera/depth/image/compressedDepth`` — image_transport's compressedDepth (16UC1 PNG);
+- ``/camera/rgb/camera_info`` — ``sensor_msgs/CameraInfo`` from the config's camera;
+- ``/groundtruth`` — ``geometry_msgs/PoseStamped`` in frame ``world``.
+
+Each frame is written at its colour stamp, depth included (the depth image of a frame
+is the one the source associated with it), so the log reproduces the source's frames.
+16UC1 rounds depth to whole millimetres; ``32FC1`` keeps the source's metres exactly.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from mcap_ros2.writer import Writer
+from numpy.typing import NDArray
+
+from vo_eval.config import CameraConfig, Config
+from vo_eval.errors import InputError
+from vo_eval.frames import RGBDFrame
+from vo_eval.io import ros_msgs
+from vo_eval.io.mcap_writer import atomic_output, ros_header
+from vo_eval.io.tum import TumSource
+from vo_eval.trajectory import Trajectory3D
+
+DEPTH_FORMATS = ("16UC1", "32FC1", "compressedDepth")
+COLOUR_FORMATS = ("png", "jpeg")
+RGB_TOPIC = "/camera/rgb/image_color/compressed"
+DEPTH_TOPIC = "/camera/depth/image"
+CAMERA_INFO_TOPIC = "/camera/rgb/camera_info"
+GT_TOPIC = "/groundtruth"
+OPTICAL_FRAME = "openni_rgb_optical_frame"
+WORLD_FRAME = "world"
+_JPEG_QUALITY = 95
+# compressed_depth_image_transport's ConfigHeader: format INV_DEPTH (0), depthQuantA/B
+# (unused for 16UC1).
+_DEPTH_HEADER = struct.pack("<iff", 0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class ConvertResult:
+    """What a conversion wrote.
+
+    Attributes:
+        path: the MCAP file.
+        frames: colour/depth pairs written.
+        ground_truth_poses: poses on the ground-truth topic (0 if the source has none).
+        topics: the topics written.
+    """
+
+    path: Path
+    frames: int
+    ground_truth_poses: int
+    topics: tuple[str, ...]
+
+
+def depth_to_mm(depth_m: NDArray[np.float32]) -> NDArray[np.uint16]:
+    """Metres → 16-bit millimetres, 0 where invalid or out of the 16-bit range."""
+    mm = np.rint(np.nan_to_num(depth_m, nan=0.0, posinf=0.0, neginf=0.0) * 1000.0)
+    return np.where((mm > 0) & (mm <= 65535), mm, 0).astype(np.uint16)
+
+
+def _encode(ext: str, img: NDArray[Any], params: list[int] | None = None) -> bytes:
+    ok, buf = cv2.imencode(ext, img, params or [])
+    if not ok:
+        raise InputError(f"cannot encode a {img.dtype} {img.shape} image as {ext}")
+    return bytes(buf.tobytes())
+
+
+def _camera_info(camera: CameraConfig, stamp_ns: int, width: int, height: int) -> dict[str, Any]:
+    fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
+    return {
+        "header": ros_header(stamp_ns, OPTICAL_FRAME),
+        "height": height,
+        "width": width,
+        "distortion_model": "rational_polynomial" if len(camera.distortion) > 5 else "plumb_bob",
+        "d": [float(v) for v in camera.distortion],
+        "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "p": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
+
+
+def write_rgbd_mcap(
+    dst: Path,
+    frames: Iterable[RGBDFrame],
+    camera: CameraConfig,
+    ground_truth: Trajectory3D | None,
+    *,
+    depth_format: str = "16UC1",
+    colour_format: str = "png",
+    overwrite: bool = False,
+) -> ConvertResult:
+    """Write frames, intrinsics and ground truth as a ROS 2 bag (layout: module docstring).
+
+    Raises:
+        InputError: a bad format, ``dst`` exists without ``overwrite``, or cannot be written.
+    """
+    if depth_format not in DEPTH_FORMATS:
+        raise InputError(f"depth format {depth_format!r} is not one of {', '.join(DEPTH_FORMATS)}")
+    if colour_format not in COLOUR_FORMATS:
+        raise InputError(
+            f"colour format {colour_format!r} is not one of {', '.join(COLOUR_FORMATS)}"
+        )
+    depth_topic = DEPTH_TOPIC + ("/compressedDepth" if depth_format == "compressedDepth" else "")
+    topics = [RGB_TOPIC, depth_topic, CAMERA_INFO_TOPIC]
+    n = 0
+    with atomic_output(Path(dst), overwrite=overwrite, error=InputError) as fh:
+        writer = Writer(fh, chunk_size=4 * 1024 * 1024)
+        compressed = writer.register_msgdef(
+            "sensor_msgs/msg/CompressedImage", ros_msgs.COMPRESSED_IMAGE
+        )
+        image = writer.register_msgdef("sensor_msgs/msg/Image", ros_msgs.IMAGE)
+        info = writer.register_msgdef("sensor_msgs/msg/CameraInfo", ros_msgs.CAMERA_INFO)
+        pose = writer.register_msgdef("geometry_msgs/msg/PoseStamped", ros_msgs.POSE_STAMPED)
+        gt_rows = _pose_rows(ground_truth)
+        g = 0
+        for frame in frames:
+            t = frame.stamp_ns
+            while g < len(gt_rows) and gt_rows[g][0] <= t:  # keep the log in time order
+                writer.write_message(GT_TOPIC, pose, gt_rows[g][1], gt_rows[g][0], gt_rows[g][0])
+                g += 1
+            header = ros_header(t, OPTICAL_FRAME)
+            if colour_format == "png":
+                data = _encode(".png", frame.bgr)
+            else:
+                data = _encode(".jpg", frame.bgr, [cv2.IMWRITE_JPEG_QUALITY, _JPEG_QUALITY])
+            colour = {"header": header, "format": colour_format, "data": data}
+            writer.write_message(RGB_TOPIC, compressed, colour, t, t)
+            h, w = frame.depth_m.shape
+            if depth_format == "compressedDepth":
+                png = _encode(".png", depth_to_mm(frame.depth_m))
+                msg: dict[str, Any] = {"header": header, "format": "16UC1; compressedDepth png",
+                       "data": _DEPTH_HEADER + png}  # fmt: skip
+                writer.write_message(depth_topic, compressed, msg, t, t)
+            else:
+                raw: NDArray[Any] = (
+                    depth_to_mm(frame.depth_m).astype("<u2")
+                    if depth_format == "16UC1"
+                    else frame.depth_m.astype("<f4")
+                )
+                msg = {"header": header, "height": h, "width": w, "encoding": depth_format,
+                       "is_bigendian": 0, "step": w * raw.itemsize,
+                       "data": np.ascontiguousarray(raw).tobytes()}  # fmt: skip
+                writer.write_message(depth_topic, image, msg, t, t)
+            writer.write_message(CAMERA_INFO_TOPIC, info, _camera_info(camera, t, w, h), t, t)
+            n += 1
+        for stamp, msg in gt_rows[g:]:
+            writer.write_message(GT_TOPIC, pose, msg, stamp, stamp)
+        writer.finish()  # type: ignore[no-untyped-call]
+    if gt_rows:
+        topics.append(GT_TOPIC)
+    return ConvertResult(Path(dst), n, len(gt_rows), tuple(topics))
+
+
+def _pose_rows(traj: Trajectory3D | None) -> list[tuple[int, dict[str, Any]]]:
+    if traj is None:
+        return []
+    rows = []
+    for t, p, q in zip(
+        traj.stamp_ns.tolist(), traj.position_m.tolist(), traj.quat_xyzw.tolist(), strict=True
+    ):
+        msg = {
+            "header": ros_header(t, WORLD_FRAME),
+            "pose": {
+                "position": {"x": p[0], "y": p[1], "z": p[2]},
+                "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+            },
+        }
+        rows.append((int(t), msg))
+    return rows
+
+
+def tum_to_mcap(
+    src_dir: Path,
+    dst: Path,
+    cfg: Config,
+    depth_format: str = "16UC1",
+    *,
+    colour_format: str = "png",
+    overwrite: bool = False,
+) -> ConvertResult:
+    """A TUM RGB-D folder → a ROS 2 bag (see the module docstring).
+
+    The intrinsics written are ``cfg.camera`` (TUM folders carry none).
+    """
+    with TumSource(Path(src_dir), cfg) as source:
+        return write_rgbd_mcap(
+            dst,
+            source.frames(),
+            cfg.camera,
+            source.ground_truth(),
+            depth_format=depth_format,
+            colour_format=colour_format,
+            overwrite=overwrite,
+        )

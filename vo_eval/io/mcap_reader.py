@@ -1,0 +1,832 @@
+"""ROS 2 logs in MCAP as a frame source: colour + depth + intrinsics + ground truth.
+
+Messages are read lazily, topic by topic, through the MCAP index when the file has
+one; a file without a usable summary (a recorder that died, a cut copy) is read by
+scanning its records up to the first one that is incomplete, with a note saying
+where the data stops. Every problem with the file is an :class:`InputError` naming
+the file and the topic; nothing from the mcap library escapes raw.
+
+Times are int ns: ``header.stamp`` by default, the MCAP log time with
+``TopicOptions.use_log_time``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+import zlib
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+import cv2
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message, MessageIndex, Schema
+from mcap.stream_reader import StreamReader
+from mcap.summary import Summary
+from mcap_ros2.decoder import DecoderFactory
+from numpy.typing import NDArray
+
+from vo_eval.config import CameraConfig, Config
+from vo_eval.errors import InputError
+from vo_eval.frames import RGBDFrame
+from vo_eval.io import topics as tp
+from vo_eval.io.ros_msgs import SCHEMAS, canonical_type
+from vo_eval.io.tum import associate
+from vo_eval.trajectory import Trajectory3D
+
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_LIMIT = 1 << 30  # a record longer than 1 GiB in a camera log is a corrupt length field
+
+try:  # the decompressors mcap uses raise their own exception types
+    from zstandard import ZstdError as _ZstdError
+except ImportError:  # pragma: no cover - zstandard is a dependency of mcap
+    _ZstdError = McapError  # type: ignore[assignment,misc]
+
+# What the mcap library raises on damaged or cut data (besides McapError).
+_DATA_ERRORS: tuple[type[BaseException], ...] = (
+    McapError,
+    _ZstdError,
+    struct.error,
+    zlib.error,
+    EOFError,
+    ValueError,
+    KeyError,
+    IndexError,
+    UnicodeDecodeError,
+    RuntimeError,  # lz4.frame
+    MemoryError,
+)
+_INDEX_ERRORS: tuple[type[BaseException], ...] = (*_DATA_ERRORS, StopIteration)
+_DECODE_ERRORS: tuple[type[BaseException], ...] = (*_DATA_ERRORS, TypeError, AttributeError)
+
+COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC1", "8UC3")
+DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
+MM_PER_M = 1000.0  # REP 118: 16-bit depth images are millimetres
+_PNG = b"\x89PNG\r\n\x1a\n"
+_DEPTH_HEADER = struct.Struct("<iff")  # compressed_depth_image_transport ConfigHeader
+
+
+# ---------------------------------------------------------------------------
+# Low-level access to one MCAP file.
+
+
+@dataclass(frozen=True)
+class TopicStats:
+    """One channel of a log.
+
+    Attributes:
+        topic, type: topic name and canonical message type.
+        schema_encoding, message_encoding: as recorded (``ros2msg`` / ``cdr`` for ROS 2).
+        count: messages readable.
+        first_ns, last_ns: log time of the first and last message, int ns (0 if none).
+    """
+
+    topic: str
+    type: str
+    schema_encoding: str
+    message_encoding: str
+    count: int
+    first_ns: int
+    last_ns: int
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean message rate over the topic's span, NaN with fewer than two messages."""
+        if self.count < 2 or self.last_ns <= self.first_ns:
+            return math.nan
+        return (self.count - 1) * 1e9 / (self.last_ns - self.first_ns)
+
+
+class _Log:
+    """An MCAP file opened for reading: its channels, and raw messages by topic."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.notes: list[str] = []
+        try:
+            size = path.stat().st_size
+            with open(path, "rb") as fh:
+                head = fh.read(len(MAGIC))
+                fh.seek(max(size - len(MAGIC), 0))
+                tail = fh.read(len(MAGIC))
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read MCAP file: {exc.strerror or exc}") from None
+        if size == 0:
+            raise InputError(f"{path}: empty file, not an MCAP log")
+        if head != MAGIC:
+            raise InputError(f"{path}: not an MCAP file (starts with {head!r})")
+        self.size = size
+        self._summary: Summary | None = None
+        if tail == MAGIC and size > 2 * len(MAGIC):
+            with open(path, "rb") as fh:
+                try:
+                    self._summary = SeekingReader(fh, record_size_limit=_RECORD_LIMIT).get_summary()
+                except _DATA_ERRORS:
+                    self._summary = None
+        if self._summary is not None and self._summary.chunk_indexes:
+            self.indexed = True
+            self.channels = dict(self._summary.channels)
+            self.schemas = dict(self._summary.schemas)
+            self._stats: dict[int, list[int]] | None = None
+        else:
+            self.indexed = False
+            why = "has no summary" if tail == MAGIC else "does not end with the MCAP magic"
+            self.channels, self.schemas, self._stats, end = self._scan_channels()
+            if end is not None:
+                self.notes.append(
+                    f"{path}: file {why} and its data stops being readable at byte {end} "
+                    f"of {size} (truncated?); read by scanning, later messages are lost"
+                )
+            elif self._summary is None:
+                self.notes.append(f"{path}: file {why}; read by scanning")
+
+    # -- channels ----------------------------------------------------------
+
+    def _scan(self, fh: IO[bytes]) -> Iterator[Schema | Channel | Message | int]:
+        """Records in file order; on damage, yield the byte offset reached and stop."""
+        records = StreamReader(fh, skip_magic=False, record_size_limit=_RECORD_LIMIT).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except _DATA_ERRORS:
+                yield fh.tell()
+                return
+            if isinstance(record, Schema | Channel | Message):
+                yield record
+
+    def _scan_channels(
+        self,
+    ) -> tuple[dict[int, Channel], dict[int, Schema], dict[int, list[int]], int | None]:
+        channels: dict[int, Channel] = {}
+        schemas: dict[int, Schema] = {}
+        stats: dict[int, list[int]] = {}
+        end: int | None = None
+        with open(self.path, "rb") as fh:
+            for record in self._scan(fh):
+                if isinstance(record, int):
+                    end = record
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif record.channel_id in channels:
+                    s = stats.setdefault(record.channel_id, [0, record.log_time, record.log_time])
+                    s[0] += 1
+                    s[1] = min(s[1], record.log_time)
+                    s[2] = max(s[2], record.log_time)
+        return channels, schemas, stats, end
+
+    def schema_of(self, channel: Channel) -> Schema | None:
+        return self.schemas.get(channel.schema_id)
+
+    def types(self) -> dict[str, str]:
+        """topic → canonical message type ("" when the channel has no schema)."""
+        out: dict[str, str] = {}
+        for ch in self.channels.values():
+            schema = self.schema_of(ch)
+            out[ch.topic] = canonical_type(schema.name) if schema else ""
+        return out
+
+    def channel(self, topic: str) -> Channel:
+        return next(ch for ch in self.channels.values() if ch.topic == topic)
+
+    def stats(self) -> list[TopicStats]:
+        """Per-topic counts and log-time spans (from the message indexes when present)."""
+        if self._stats is None:
+            self._stats = self._index_stats()
+        out = []
+        for cid, ch in sorted(self.channels.items(), key=lambda kv: kv[1].topic):
+            schema = self.schema_of(ch)
+            count, first, last = self._stats.get(cid, [0, 0, 0])
+            out.append(
+                TopicStats(
+                    ch.topic,
+                    canonical_type(schema.name) if schema else "",
+                    schema.encoding if schema else "",
+                    ch.message_encoding,
+                    count,
+                    first,
+                    last,
+                )
+            )
+        return out
+
+    def _index_stats(self) -> dict[int, list[int]]:
+        assert self._summary is not None
+        stats: dict[int, list[int]] = {}
+        with open(self.path, "rb") as fh:
+            for chunk in self._summary.chunk_indexes:
+                if not chunk.message_index_offsets:
+                    return self._scan_channels()[2]  # no per-chunk indexes: count by reading
+                for cid, offset in chunk.message_index_offsets.items():
+                    try:
+                        fh.seek(offset)
+                        record = next(
+                            StreamReader(
+                                fh, skip_magic=True, record_size_limit=_RECORD_LIMIT
+                            ).records
+                        )
+                    except _INDEX_ERRORS as exc:
+                        raise InputError(f"{self.path}: damaged message index: {exc}") from None
+                    if not isinstance(record, MessageIndex) or not record.records:
+                        continue
+                    times = [t for t, _ in record.records]
+                    s = stats.setdefault(cid, [0, min(times), max(times)])
+                    s[0] += len(times)
+                    s[1] = min(s[1], *times)
+                    s[2] = max(s[2], *times)
+        return stats
+
+    # -- messages ----------------------------------------------------------
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
+        """Raw messages of ``topics``: log-time order when indexed, else file order."""
+        wanted = set(topics)
+        with open(self.path, "rb") as fh:
+            if self.indexed:
+                reader = SeekingReader(fh, record_size_limit=_RECORD_LIMIT)
+                it = reader.iter_messages(topics=sorted(wanted), log_time_order=True)
+                while True:
+                    try:
+                        _, channel, message = next(it)
+                    except StopIteration:
+                        return
+                    except _DATA_ERRORS as exc:
+                        raise InputError(f"{self.path}: damaged MCAP data: {exc}") from None
+                    yield channel, message
+            else:
+                channels: dict[int, Channel] = {}
+                for record in self._scan(fh):
+                    if isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Message):
+                        ch = channels.get(record.channel_id)
+                        if ch is not None and ch.topic in wanted:
+                            yield ch, record
+
+
+# ---------------------------------------------------------------------------
+# Decoding.
+
+
+def _decoder(log: _Log, topic: str) -> Callable[[bytes], Any]:
+    """A CDR decoder for ``topic``, from its own schema or vo-eval's copy of a standard type."""
+    ch = log.channel(topic)
+    where = f"{log.path}: topic {topic!r}"
+    if ch.message_encoding != "cdr":
+        raise InputError(f"{where}: message encoding {ch.message_encoding!r} is not ROS 2 CDR")
+    schema = log.schema_of(ch)
+    if schema is None:
+        raise InputError(f"{where}: channel has no schema")
+    name = canonical_type(schema.name)
+    if schema.encoding != "ros2msg":
+        if name not in SCHEMAS:
+            raise InputError(
+                f"{where}: schema {schema.name!r} is written in {schema.encoding!r}, which the "
+                f"ROS 2 decoder cannot parse, and it is not a standard type vo-eval knows"
+            )
+        # The CDR layout of a standard type does not depend on how its schema is written.
+        schema = Schema(
+            id=schema.id, data=SCHEMAS[name].encode(), encoding="ros2msg", name=schema.name
+        )
+    try:
+        decoder = DecoderFactory().decoder_for("cdr", schema)
+    except _DECODE_ERRORS as exc:
+        raise InputError(f"{where}: cannot parse schema {schema.name!r}: {exc}") from None
+    if decoder is None:
+        raise InputError(f"{where}: no decoder for schema {schema.name!r}")
+
+    def decode(data: bytes) -> Any:
+        try:
+            return decoder(data)
+        except _DECODE_ERRORS as exc:
+            raise InputError(f"{where}: cannot decode a {name!r} message: {exc}") from None
+
+    return decode
+
+
+def _header_stamp_ns(data: bytes) -> int | None:
+    """``header.stamp`` read straight from plain CDR, without decoding the payload.
+
+    The header is the first field of every stamped type: after the 4-byte
+    encapsulation header come ``int32 sec`` and ``uint32 nanosec``.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _raw_image(msg: Any, where: str, allowed: tuple[str, ...]) -> NDArray[Any]:
+    """A ``sensor_msgs/Image`` as an (H, W[, C]) array in native byte order, padding removed."""
+    enc = str(msg.encoding)
+    layout = {
+        "rgb8": ("u1", 3), "bgr8": ("u1", 3), "8UC3": ("u1", 3), "rgba8": ("u1", 4),
+        "bgra8": ("u1", 4), "mono8": ("u1", 1), "8UC1": ("u1", 1), "16UC1": ("u2", 1),
+        "mono16": ("u2", 1), "32FC1": ("f4", 1),
+    }  # fmt: skip
+    if enc not in allowed or enc not in layout:
+        raise InputError(
+            f"{where}: unsupported image encoding {enc!r} (supported: {', '.join(allowed)})"
+        )
+    kind, channels = layout[enc]
+    dtype = np.dtype((">" if msg.is_bigendian else "<") + kind)
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    row = w * channels * dtype.itemsize
+    data = msg.data if isinstance(msg.data, bytes | bytearray) else bytes(msg.data)
+    if h <= 0 or w <= 0 or step < row or len(data) < step * (h - 1) + row:
+        raise InputError(
+            f"{where}: {enc} image {w}x{h} with step {step} does not fit its {len(data)} data bytes"
+        )
+    if len(data) < step * h:  # last row without its padding
+        data = bytes(data) + bytes(step * h - len(data))
+    rows = np.frombuffer(data, np.uint8, count=step * h).reshape(h, step)[:, :row]
+    out = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
+    out = out.astype(dtype.newbyteorder("="), copy=False)
+    return out[:, :, 0] if channels == 1 else out
+
+
+def _imdecode(data: bytes, flags: int, where: str, what: str) -> NDArray[Any]:
+    buf = np.frombuffer(data, np.uint8)
+    img = cv2.imdecode(buf, flags) if buf.size else None
+    if img is None:
+        raise InputError(f"{where}: cannot decode the {what} image data ({len(data)} bytes)")
+    return np.asarray(img)
+
+
+def decode_colour(msg: Any, type_name: str, where: str) -> NDArray[np.uint8]:
+    """A colour ``Image`` or ``CompressedImage`` (jpeg, png) → (H, W, 3) uint8 BGR."""
+    if canonical_type(type_name) == tp.COMPRESSED_IMAGE:
+        fmt = str(msg.format).lower()
+        if "compresseddepth" in fmt or not any(k in fmt for k in ("jpeg", "jpg", "png")):
+            raise InputError(f"{where}: unsupported colour image format {msg.format!r} (jpeg, png)")
+        return _imdecode(bytes(msg.data), cv2.IMREAD_COLOR, where, str(msg.format)).astype(np.uint8)
+    img = _raw_image(msg, where, COLOUR_ENCODINGS)
+    enc = str(msg.encoding)
+    if img.ndim == 2:
+        return np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), np.uint8)
+    code = {"rgb8": cv2.COLOR_RGB2BGR, "rgba8": cv2.COLOR_RGBA2BGR, "bgra8": cv2.COLOR_BGRA2BGR}
+    if enc in code:
+        return np.asarray(cv2.cvtColor(img, code[enc]), np.uint8)
+    return np.ascontiguousarray(img, np.uint8)
+
+
+def _decode_compressed_depth(msg: Any, where: str) -> NDArray[np.float32]:
+    """image_transport's ``compressedDepth``: ConfigHeader (int32, float32 A, float32 B) + PNG.
+
+    16UC1 carries millimetres; 32FC1 carries quantised inverse depth ``q = A / d + B``,
+    so ``d = A / (q - B)`` with ``q = 0`` meaning no reading.
+    """
+    fmt = str(msg.format)
+    encoding, _, codec = (s.strip() for s in fmt.partition(";"))
+    if codec and codec not in ("compressedDepth", "compressedDepth png"):
+        raise InputError(f"{where}: unsupported depth format {fmt!r} (compressedDepth png only)")
+    data = bytes(msg.data)
+    a = b = 0.0
+    if not data.startswith(_PNG):  # no header: some re-encoders drop it
+        if len(data) <= _DEPTH_HEADER.size or not data[_DEPTH_HEADER.size :].startswith(_PNG):
+            raise InputError(f"{where}: {fmt!r} data is not a compressedDepth header + PNG")
+        _, a, b = _DEPTH_HEADER.unpack_from(data)
+        data = data[_DEPTH_HEADER.size :]
+    raw = _imdecode(data, cv2.IMREAD_UNCHANGED, where, fmt)
+    if raw.dtype != np.uint16 or raw.ndim != 2:
+        raise InputError(f"{where}: {fmt!r} PNG is {raw.dtype} with shape {raw.shape}, not 16-bit")
+    if encoding in ("16UC1", "mono16"):
+        return (raw.astype(np.float32) / np.float32(MM_PER_M)).astype(np.float32)
+    if encoding == "32FC1":
+        q = raw.astype(np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = np.float32(a) / (q - np.float32(b))
+        return np.where((raw > 0) & (depth > 0), depth, np.float32(np.nan)).astype(np.float32)
+    raise InputError(f"{where}: unsupported compressedDepth encoding {encoding!r} (16UC1, 32FC1)")
+
+
+def decode_depth(msg: Any, type_name: str, where: str) -> NDArray[np.float32]:
+    """A depth ``Image`` (16UC1 mm, 32FC1 m), ``compressedDepth`` or 16-bit PNG → (H, W) m."""
+    if canonical_type(type_name) == tp.COMPRESSED_IMAGE:
+        fmt = str(msg.format)
+        if "compresseddepth" in fmt.lower():
+            return _decode_compressed_depth(msg, where)
+        if fmt.strip().lower() != "png" and not fmt.lower().endswith("png"):
+            raise InputError(f"{where}: unsupported depth image format {fmt!r}")
+        raw = _imdecode(bytes(msg.data), cv2.IMREAD_UNCHANGED, where, fmt)
+        if raw.dtype != np.uint16 or raw.ndim != 2:
+            raise InputError(f"{where}: depth PNG is {raw.dtype} {raw.shape}, not 16-bit")
+        return (raw.astype(np.float32) / np.float32(MM_PER_M)).astype(np.float32)
+    img = _raw_image(msg, where, DEPTH_ENCODINGS)
+    if img.dtype == np.uint16:
+        return (img.astype(np.float32) / np.float32(MM_PER_M)).astype(np.float32)
+    return np.ascontiguousarray(img, np.float32)
+
+
+def camera_from_info(msg: Any, base: CameraConfig, where: str) -> CameraConfig:
+    """``sensor_msgs/CameraInfo`` K and D → :class:`CameraConfig` (extrinsic kept from ``base``)."""
+    k = [float(v) for v in msg.k]
+    fx, fy, cx, cy = k[0], k[4], k[2], k[5]
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        raise InputError(
+            f"{where}: CameraInfo K has fx = {fx!r}, fy = {fy!r}: the camera is uncalibrated; "
+            f"calibrate it or name another topic with --camera-info-topic"
+        )
+    model = str(msg.distortion_model)
+    d = tuple(float(v) for v in msg.d)
+    if model not in ("", "plumb_bob", "rational_polynomial") and any(d):
+        raise InputError(
+            f"{where}: unsupported distortion model {model!r} (plumb_bob, rational_polynomial)"
+        )
+    if not d or not any(d):
+        d = (0.0,) * 5
+    if len(d) not in (4, 5, 8, 12, 14) or not all(math.isfinite(v) for v in d):
+        raise InputError(f"{where}: distortion {d!r} is not an OpenCV coefficient vector")
+    return dataclasses.replace(base, fx=fx, fy=fy, cx=cx, cy=cy, distortion=d, depth_scale=MM_PER_M)
+
+
+# ---------------------------------------------------------------------------
+# Poses.
+
+
+def _pose_samples(
+    msg: Any, type_name: str, log_time: int, opts: tp.TopicOptions
+) -> Iterator[tuple[int, str, str, tuple[float, ...]]]:
+    """(stamp_ns, parent, child, (x, y, z, qx, qy, qz, qw)) of one pose-carrying message."""
+
+    def pick(stamp: Any) -> int:
+        return log_time if opts.use_log_time else _stamp_ns(stamp)
+
+    def vec(p: Any, q: Any) -> tuple[float, ...]:
+        return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+
+    name = canonical_type(type_name)
+    if name == tp.POSE_STAMPED:
+        yield (
+            pick(msg.header.stamp),
+            msg.header.frame_id,
+            "",
+            vec(msg.pose.position, msg.pose.orientation),
+        )
+    elif name == tp.ODOMETRY:
+        p = msg.pose.pose
+        yield (
+            pick(msg.header.stamp),
+            msg.header.frame_id,
+            msg.child_frame_id,
+            vec(p.position, p.orientation),
+        )
+    elif name == tp.TRANSFORM_STAMPED:
+        t = msg.transform
+        yield (
+            pick(msg.header.stamp),
+            msg.header.frame_id,
+            msg.child_frame_id,
+            vec(t.translation, t.rotation),
+        )
+    elif name == tp.TF_MESSAGE:
+        for tr in msg.transforms:
+            t = tr.transform
+            yield (
+                pick(tr.header.stamp),
+                tr.header.frame_id,
+                tr.child_frame_id,
+                vec(t.translation, t.rotation),
+            )
+
+
+def _frame(name: str) -> str:
+    return name.strip().lstrip("/")
+
+
+class _PoseCollector:
+    """Gathers the samples of one pose topic, choosing the TF child/parent pair."""
+
+    def __init__(
+        self, topic: str, type_name: str, opts: tp.TopicOptions, child: str | None
+    ) -> None:
+        self.topic, self.type_name, self.opts = topic, type_name, opts
+        self.child = _frame(child) if child else None
+        self.parent = _frame(opts.gt_parent_frame) if opts.gt_parent_frame else None
+        self.is_tf = canonical_type(type_name) in (tp.TF_MESSAGE, tp.TRANSFORM_STAMPED)
+        self.samples: dict[tuple[str, str], list[tuple[int, tuple[float, ...]]]] = {}
+
+    def add(self, msg: Any, log_time: int) -> None:
+        for stamp, parent, child, values in _pose_samples(msg, self.type_name, log_time, self.opts):
+            key = (_frame(parent), _frame(child)) if self.is_tf else ("", "")
+            if self.is_tf and self.child is not None and key[1] != self.child:
+                continue
+            if self.is_tf and self.parent is not None and key[0] != self.parent:
+                continue
+            self.samples.setdefault(key, []).append((stamp, values))
+
+    def trajectory(self, where: str, notes: list[str]) -> Trajectory3D:
+        if self.is_tf:
+            pairs = sorted(self.samples)
+            listed = [f"{p}->{c}" for p, c in pairs]
+            if not pairs:
+                raise InputError(
+                    f"{where}: no transform with child frame {self.child!r}"
+                    + (f" and parent {self.parent!r}" if self.parent else "")
+                )
+            if len(pairs) > 1:
+                flag = "--gt-parent-frame" if self.child else "--gt-child-frame"
+                raise InputError(f"{where}: transforms {listed!r} all qualify; choose with {flag}")
+        rows = next(iter(self.samples.values()), [])
+        return _trajectory(rows, where, notes)
+
+
+def _trajectory(
+    rows: list[tuple[int, tuple[float, ...]]], where: str, notes: list[str]
+) -> Trajectory3D:
+    """Sorted, de-duplicated, finite, unit-quaternion samples as a :class:`Trajectory3D`."""
+    stamps = np.array([r[0] for r in rows], np.int64)
+    values = np.array([r[1] for r in rows], np.float64).reshape(-1, 7)
+    norms = np.linalg.norm(values[:, 3:], axis=1)
+    # Mocap drivers report a lost body as NaN or a zero quaternion; those samples carry no pose.
+    good = np.all(np.isfinite(values), axis=1) & (norms > 0.5)
+    if np.count_nonzero(~good):
+        notes.append(f"{where}: dropped {np.count_nonzero(~good)} samples without a valid pose")
+    stamps, values, norms = stamps[good], values[good], norms[good]
+    order = np.argsort(stamps, kind="stable")
+    stamps, values, norms = stamps[order], values[order], norms[order]
+    keep = np.ones(stamps.shape[0], bool)
+    keep[1:] = np.diff(stamps) > 0
+    if np.count_nonzero(~keep):
+        notes.append(f"{where}: dropped {np.count_nonzero(~keep)} samples repeating a timestamp")
+    values = values[keep]
+    return Trajectory3D(
+        stamp_ns=stamps[keep],
+        position_m=values[:, :3].copy(),
+        quat_xyzw=values[:, 3:] / norms[keep, None],
+        source=where,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Colour–depth association.
+
+
+def associate_stamps(
+    rgb_ns: NDArray[np.int64], depth_ns: NDArray[np.int64], max_dt_ns: int
+) -> NDArray[np.intp]:
+    """:func:`vo_eval.io.tum.associate` (the same rule as a TUM folder) on unsorted stamps.
+
+    Returns:
+        (k, 2) indices into ``rgb_ns`` and ``depth_ns``, in colour time order.
+    """
+    order_r = np.argsort(rgb_ns, kind="stable")
+    order_d = np.argsort(depth_ns, kind="stable")
+    ri, di = associate(rgb_ns[order_r], depth_ns[order_d], max_dt_ns)
+    return np.stack([order_r[ri], order_d[di]], axis=1).astype(np.intp).reshape(-1, 2)
+
+
+# ---------------------------------------------------------------------------
+# The frame source.
+
+
+class McapSource:
+    """A ROS 2 MCAP log as a FrameSource (docs/ARCHITECTURE.md).
+
+    Opening validates the file, the topics, their encodings, the intrinsics and the
+    pose topics, and reads every stamp once (payloads are not decoded); ``frames()``
+    then reads the images again, lazily.
+
+    Attributes:
+        path: the log.
+        selection: the topics chosen for each role and why.
+        notes: things the user should know (truncation, dropped samples).
+    """
+
+    def __init__(self, path: Path, cfg: Config, topics: tp.TopicOptions | None = None) -> None:
+        self.path = Path(path)
+        self.cfg = cfg
+        self.options = topics or tp.TopicOptions()
+        self.notes: list[str] = []
+        self._log: _Log | None = None
+
+    def __enter__(self) -> McapSource:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._log = None
+
+    def open(self) -> None:
+        """Validate everything and index the stamps (see the class docstring)."""
+        log = _Log(self.path)
+        self.notes = list(log.notes)
+        src = str(self.path)
+        sel = tp.select_topics(log.types(), self.options, src)
+        self.selection = sel
+        self._rgb = sel.require("rgb", src)
+        self._depth = sel.require("depth", src)
+        if self._rgb == self._depth:
+            raise InputError(f"{src}: colour and depth are the same topic {self._rgb!r}")
+        gt = sel.require("gt", src) if "gt" in sel.candidates else sel.get("gt")
+        info = self.options.camera_info_topic or sel.get("camera_info")
+        odom = sel.get("odom")
+        if odom == gt:
+            odom = None
+        types = sel.types
+        wanted = [t for t in (self._rgb, self._depth, info, gt, odom) if t]
+        decode = {t: _decoder(log, t) for t in wanted}
+        poses = {
+            t: _PoseCollector(t, types[t], self.options, self.options.gt_child_frame)
+            for t in (gt, odom)
+            if t
+        }
+        stamps: dict[str, list[int]] = {self._rgb: [], self._depth: []}
+        first: dict[str, bytes] = {}
+        info_msg: Any = None
+        for ch, message in log.messages(wanted):
+            topic = ch.topic
+            if topic in stamps:
+                stamp = (
+                    message.log_time
+                    if self.options.use_log_time
+                    else _header_stamp_ns(message.data)
+                )
+                if stamp is None:
+                    stamp = _stamp_ns(decode[topic](message.data).header.stamp)
+                stamps[topic].append(stamp)
+                first.setdefault(topic, message.data)
+            elif topic == info:
+                if info_msg is None:
+                    info_msg = decode[topic](message.data)
+            else:
+                poses[topic].add(decode[topic](message.data), message.log_time)
+        for topic in (self._rgb, self._depth):
+            if not stamps[topic]:
+                raise InputError(f"{src}: topic {topic!r} has no messages")
+        where = {t: f"{src}: topic {t!r}" for t in wanted}
+        colour0 = decode_colour(
+            decode[self._rgb](first[self._rgb]), types[self._rgb], where[self._rgb]
+        )
+        decode_depth(
+            decode[self._depth](first[self._depth]), types[self._depth], where[self._depth]
+        )
+        self._camera: CameraConfig | None = None
+        if info is not None:
+            if info_msg is None:
+                raise InputError(f"{where[info]}: no CameraInfo messages")
+            self._camera = camera_from_info(info_msg, self.cfg.camera, where[info])
+            w, h = int(info_msg.width), int(info_msg.height)
+            if (w, h) != (0, 0) and (w, h) != (colour0.shape[1], colour0.shape[0]):
+                raise InputError(
+                    f"{where[info]}: CameraInfo is for {w}x{h} images but {self._rgb!r} "
+                    f"is {colour0.shape[1]}x{colour0.shape[0]}"
+                )
+        self._gt = poses[gt].trajectory(where[gt], self.notes) if gt else None
+        self._odom = poses[odom].trajectory(where[odom], self.notes) if odom else None
+        rgb_ns = np.array(stamps[self._rgb], np.int64)
+        depth_ns = np.array(stamps[self._depth], np.int64)
+        max_dt_ns = round(self.cfg.association.max_dt_s * 1e9)
+        self._pairs = associate_stamps(rgb_ns, depth_ns, max_dt_ns)
+        if self._pairs.shape[0] == 0:
+            raise InputError(
+                f"{src}: no {self._rgb!r} image has a {self._depth!r} image within "
+                f"association.max_dt_s = {self.cfg.association.max_dt_s!r} s"
+            )
+        self._stamps = rgb_ns[self._pairs[:, 0]]
+        self._counts = {t: len(v) for t, v in stamps.items()}
+        self._decode = decode
+        self._log = log
+
+    def _opened(self) -> _Log:
+        if self._log is None:
+            raise RuntimeError("McapSource used outside its `with` block")
+        return self._log
+
+    def __len__(self) -> int:
+        self._opened()
+        return int(self._pairs.shape[0])
+
+    def frames(self) -> Iterator[RGBDFrame]:
+        """Associated frames in colour-stamp order, decoded one at a time."""
+        log = self._opened()
+        n = self._pairs.shape[0]
+        # message ordinal on its topic → the frame it belongs to (-1: unpaired)
+        slot = {t: np.full(self._counts[t], -1, np.intp) for t in (self._rgb, self._depth)}
+        slot[self._rgb][self._pairs[:, 0]] = np.arange(n)
+        slot[self._depth][self._pairs[:, 1]] = np.arange(n)
+        pending: dict[str, dict[int, bytes]] = {self._rgb: {}, self._depth: {}}
+        seen = {self._rgb: 0, self._depth: 0}
+        types = self.selection.types
+        source = f"{self.path}:{self._rgb}"
+        nxt = 0
+        for ch, message in log.messages((self._rgb, self._depth)):
+            topic = ch.topic
+            k, seen[topic] = seen[topic], seen[topic] + 1
+            if k < slot[topic].shape[0] and slot[topic][k] >= 0:
+                pending[topic][int(slot[topic][k])] = message.data
+            while nxt in pending[self._rgb] and nxt in pending[self._depth]:
+                colour = decode_colour(
+                    self._decode[self._rgb](pending[self._rgb].pop(nxt)),
+                    types[self._rgb],
+                    f"{self.path}: topic {self._rgb!r}",
+                )
+                depth = decode_depth(
+                    self._decode[self._depth](pending[self._depth].pop(nxt)),
+                    types[self._depth],
+                    f"{self.path}: topic {self._depth!r}",
+                )
+                if depth.shape != colour.shape[:2]:
+                    raise InputError(
+                        f"{self.path}: frame at {int(self._stamps[nxt])} ns: depth {depth.shape} "
+                        f"and colour {colour.shape[:2]} differ in size (is the depth registered?)"
+                    )
+                yield RGBDFrame(int(self._stamps[nxt]), colour, depth, source)
+                nxt += 1
+        if nxt < n:
+            raise InputError(f"{self.path}: the log changed while reading ({nxt} of {n} frames)")
+
+    def ground_truth(self) -> Trajectory3D | None:
+        self._opened()
+        return self._gt
+
+    def odometry(self) -> Trajectory3D | None:
+        self._opened()
+        if self._odom is None and "odom" in self.selection.candidates:
+            self.selection.require("odom", str(self.path))
+        return self._odom
+
+    def accelerometer(self) -> NDArray[np.float64] | None:
+        self._opened()
+        return None
+
+    def camera(self) -> CameraConfig | None:
+        """Intrinsics from the log's CameraInfo (they override the config), else ``None``."""
+        self._opened()
+        return self._camera
+
+
+# ---------------------------------------------------------------------------
+# Inspection.
+
+
+@dataclass(frozen=True)
+class McapInspection:
+    """What ``vo-eval inspect`` shows.
+
+    Attributes:
+        path: the log.
+        topics: per-topic statistics, sorted by topic.
+        start_ns, end_ns: log-time span of all messages, int ns (end inclusive).
+        indexed: the file has a summary with chunk indexes.
+        selection: the topics ``run`` would use and why.
+        notes: truncation and similar.
+    """
+
+    path: Path
+    topics: tuple[TopicStats, ...]
+    start_ns: int
+    end_ns: int
+    indexed: bool
+    selection: tp.TopicSelection
+    notes: tuple[str, ...]
+
+
+def inspect_mcap(path: Path, topics: tp.TopicOptions | None = None) -> McapInspection:
+    """Summarise a log without decoding its payloads; never fails on ambiguous topics."""
+    log = _Log(Path(path))
+    stats = tuple(log.stats())
+    used = [s for s in stats if s.count]
+    selection = tp.select_topics(log.types(), topics or tp.TopicOptions(), str(path))
+    return McapInspection(
+        path=Path(path),
+        topics=stats,
+        start_ns=min((s.first_ns for s in used), default=0),
+        end_ns=max((s.last_ns for s in used), default=0),
+        indexed=log.indexed,
+        selection=selection,
+        notes=tuple(log.notes),
+    )
+
+
+__all__ = [
+    "McapInspection",
+    "McapSource",
+    "TopicStats",
+    "associate_stamps",
+    "camera_from_info",
+    "decode_colour",
+    "decode_depth",
+    "inspect_mcap",
+]

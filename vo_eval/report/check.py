@@ -1,0 +1,532 @@
+"""CI regression gate: a results folder's ``summary.csv`` against a committed baseline.
+
+``summary.csv`` is the source of truth (the other tables derive from it). Each
+trial × method × metric of the baseline is one check. The metrics and which way
+is better are :data:`vo_eval.report.metrics.METRICS`; a check compares the
+metric's *badness* ``b`` — ``|value|`` for the signed percent errors and the
+drift, the value itself for ATE and RPE — with the baseline's ``b₀``:
+
+- **worse** (fails) when ``b > b₀ + abs + rel·b₀`` (``abs``/``rel`` from the
+  tolerance file, per metric, default 0: then only float noise, relative 1e-9,
+  is tolerated);
+- **better** (passes, reported so the baseline can be tightened) when
+  ``b < b₀ − (abs + rel·b₀)``;
+- otherwise **same** (passes).
+
+Missing values (NaN, empty in the CSV; ``null`` in the baseline):
+
+- n/a in both → skipped (e.g. a heading percentage below the evaluation floor);
+- n/a in the baseline only → passes as **new** (nothing to regress from);
+- n/a in the results only → **fails**: a number that disappears hides whatever
+  it measured (a trial that stopped evaluating, a method that broke);
+- a baseline trial × method absent from the results (or a trial that failed) →
+  every metric of it fails; a results row absent from the baseline passes as new.
+
+Files: the baseline is JSON ``{"format": "vo-eval-baseline", "version": 1,
+"source": {...}, "metrics": [...], "rows": [{"trial", "method", <metric>: float
+| null}]}``, written only by :func:`write_baseline` (``--update-baseline``). The
+tolerance file is TOML::
+
+    [default]                      # every metric without its own table
+    abs = 0.0
+    rel = 0.0
+    [metrics.distance_error_pct]   # percentage points, fraction of the baseline
+    abs = 0.1
+    rel = 0.05
+
+Any unreadable or malformed input raises :class:`ReportError` (exit 2 in the CLI).
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import os
+import tomllib
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from vo_eval.errors import ReportError
+from vo_eval.report._files import atomic_write_text
+from vo_eval.report.metrics import METRIC_BY_NAME, METRICS, Metric, same_value
+from vo_eval.report.tables import FAILED, SUMMARY_CSV, read_run_json, read_summary_csv
+
+BASELINE_FORMAT = "vo-eval-baseline"
+BASELINE_VERSION = 1
+
+
+class Status(enum.StrEnum):
+    """Outcome of one check."""
+
+    SAME = "same"
+    BETTER = "better"
+    NEW = "new"
+    SKIPPED = "n/a"
+    WORSE = "worse"
+    MISSING = "missing"
+
+    @property
+    def failed(self) -> bool:
+        return self in (Status.WORSE, Status.MISSING)
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Allowed growth of a metric's badness: ``abs + rel · baseline``."""
+
+    abs: float = 0.0
+    rel: float = 0.0
+
+    def margin(self, baseline_badness: float) -> float:
+        return self.abs + self.rel * abs(baseline_badness)
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Per-metric tolerances with a default."""
+
+    default: Tolerance = field(default_factory=Tolerance)
+    per_metric: Mapping[str, Tolerance] = field(default_factory=dict)
+    source: str = "(none: zero tolerance)"
+
+    def of(self, metric: str) -> Tolerance:
+        return self.per_metric.get(metric, self.default)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One check: a trial × method × metric (values NaN when missing)."""
+
+    trial: str
+    method: str
+    metric: Metric
+    baseline: float
+    value: float
+    limit: float  # the largest badness that passes; NaN when there is nothing to compare
+    status: Status
+    message: str
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """Every check of a results folder against a baseline."""
+
+    results: Path
+    baseline: Path
+    tolerances: Tolerances
+    cases: list[Case]
+
+    @property
+    def failures(self) -> list[Case]:
+        return [c for c in self.cases if c.status.failed]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    def count(self, status: Status) -> int:
+        return sum(c.status is status for c in self.cases)
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _number(value: Any, where: str) -> float:
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ReportError(f"{where} must be a number or null, got {value!r}")
+    return float(value)
+
+
+def read_tolerances(path: Path | None) -> Tolerances:
+    """Read a tolerance TOML file (module docstring); ``None`` → zero tolerance.
+
+    Raises:
+        ReportError: unreadable, invalid TOML, unknown metric or key, negative value.
+    """
+    if path is None:
+        return Tolerances()
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            table = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ReportError(f"{path}: tolerance file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ReportError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise ReportError(f"{path}: cannot read tolerances: {exc}") from None
+    unknown = sorted(set(table) - {"default", "metrics"})
+    if unknown:
+        raise ReportError(f"{path}: unknown table {unknown[0]!r} (known: default, metrics)")
+
+    def tolerance(entry: Any, where: str) -> Tolerance:
+        if not isinstance(entry, Mapping):
+            raise ReportError(f"{path}: {where} must be a table, got {entry!r}")
+        bad = sorted(set(entry) - {"abs", "rel"})
+        if bad:
+            raise ReportError(f"{path}: {where}: unknown key {bad[0]!r} (known: abs, rel)")
+        values = {}
+        for key in ("abs", "rel"):
+            v = entry.get(key, 0.0)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ReportError(f"{path}: {where}.{key} must be a finite number, got {v!r}")
+            if v < 0:
+                raise ReportError(f"{path}: {where}.{key} must be >= 0, got {v!r}")
+            values[key] = float(v)
+        return Tolerance(abs=values["abs"], rel=values["rel"])
+
+    default = tolerance(table.get("default", {}), "default")
+    metrics = table.get("metrics", {})
+    if not isinstance(metrics, Mapping):
+        raise ReportError(f"{path}: metrics must be a table, got {metrics!r}")
+    per_metric: dict[str, Tolerance] = {}
+    for name, entry in metrics.items():
+        if name not in METRIC_BY_NAME:
+            known = ", ".join(METRIC_BY_NAME)
+            raise ReportError(f"{path}: unknown metric {name!r} (known: {known})")
+        per_metric[name] = tolerance(entry, f"metrics.{name}")
+    return Tolerances(default=default, per_metric=per_metric, source=str(path))
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """A parsed baseline file."""
+
+    path: Path
+    metrics: tuple[Metric, ...]
+    rows: dict[tuple[str, str], dict[str, float]]
+
+
+def read_baseline(path: Path) -> Baseline:
+    """Read and validate a baseline JSON file (module docstring).
+
+    Raises:
+        ReportError: missing, not JSON, wrong format/version, malformed rows.
+    """
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ReportError(f"{path}: baseline not found (write one: --update-baseline)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: cannot read baseline: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ReportError(f"{path}: baseline is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("format") != BASELINE_FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise ReportError(f"{path}: not a vo-eval baseline (format {got!r})")
+    if doc.get("version") != BASELINE_VERSION:
+        raise ReportError(
+            f"{path}: baseline version {doc.get('version')!r}, expected {BASELINE_VERSION}"
+        )
+    names = doc.get("metrics")
+    if not isinstance(names, list) or not names:
+        raise ReportError(f"{path}: 'metrics' must be a non-empty list, got {names!r}")
+    metrics = []
+    for name in names:
+        if name not in METRIC_BY_NAME:
+            raise ReportError(
+                f"{path}: unknown metric {name!r} (known: {', '.join(METRIC_BY_NAME)})"
+            )
+        metrics.append(METRIC_BY_NAME[name])
+    raw_rows = doc.get("rows")
+    if not isinstance(raw_rows, list):
+        raise ReportError(f"{path}: 'rows' must be a list, got {type(raw_rows).__name__}")
+    rows: dict[tuple[str, str], dict[str, float]] = {}
+    for i, row in enumerate(raw_rows):
+        where = f"{path}: rows[{i}]"
+        if not isinstance(row, dict):
+            raise ReportError(f"{where} must be an object, got {row!r}")
+        trial, method = row.get("trial"), row.get("method")
+        if not isinstance(trial, str) or not isinstance(method, str):
+            raise ReportError(f"{where} needs string 'trial' and 'method', got {row!r}")
+        if (trial, method) in rows:
+            raise ReportError(f"{where}: trial {trial!r} method {method!r} listed twice")
+        rows[(trial, method)] = {
+            m.name: _number(row.get(m.name), f"{where}.{m.name}") for m in metrics
+        }
+    return Baseline(path=path, metrics=tuple(metrics), rows=rows)
+
+
+def _results_rows(results: Path) -> dict[tuple[str, str], dict[str, float]]:
+    path = Path(results) / SUMMARY_CSV
+    df = read_summary_csv(path)
+    out: dict[tuple[str, str], dict[str, float]] = {}
+    for rec in df.to_dict("records"):
+        key = (str(rec["trial"]), str(rec["method"]))
+        if key[1] == FAILED:
+            continue
+        if key in out:
+            raise ReportError(f"{path}: trial {key[0]!r} method {key[1]!r} twice")
+        out[key] = {
+            m.name: (math.nan if m.name not in rec or pd.isna(rec[m.name]) else float(rec[m.name]))
+            for m in METRICS
+        }
+    return out
+
+
+def baseline_document(results: Path, metrics: Sequence[Metric] = METRICS) -> dict[str, Any]:
+    """The baseline JSON object for a results folder (no timestamps: reproducible)."""
+    results = Path(results)
+    rows = _results_rows(results)
+    run = read_run_json(results)
+    source: dict[str, Any] = {"results": str(results)}
+    for key in ("tool", "command"):
+        if key in run:
+            source[key] = run[key]
+    return {
+        "format": BASELINE_FORMAT,
+        "version": BASELINE_VERSION,
+        "source": source,
+        "metrics": [m.name for m in metrics],
+        "rows": [
+            {
+                "trial": trial,
+                "method": method,
+                **{
+                    m.name: (None if math.isnan(v[m.name]) else v[m.name]) for m in metrics
+                },
+            }
+            for (trial, method), v in rows.items()
+        ],
+    }
+
+
+def write_baseline(results: Path, baseline: Path) -> Path:
+    """Write ``baseline`` from the results folder's ``summary.csv`` (atomically)."""
+    doc = baseline_document(results)
+    atomic_write_text(Path(baseline), json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    return Path(baseline)
+
+
+# --------------------------------------------------------------------------- the check
+
+
+def _fmt(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{x:.6g}"
+
+
+def _judge(metric: Metric, base: float, value: float, tol: Tolerance) -> tuple[Status, float, str]:
+    what = metric.describe()
+    if math.isnan(base) and math.isnan(value):
+        return Status.SKIPPED, math.nan, f"{what}: n/a in baseline and results"
+    if math.isnan(value):
+        return Status.MISSING, math.nan, f"{what}: n/a in results, baseline {_fmt(base)}"
+    if math.isnan(base):
+        return Status.NEW, math.nan, f"{what}: {_fmt(value)}, n/a in baseline"
+    b0, b = metric.badness(base), metric.badness(value)
+    margin = tol.margin(b0)
+    limit = b0 + margin
+    if b > limit and not same_value(b, b0):
+        return (
+            Status.WORSE,
+            limit,
+            f"{what} worse: {_fmt(b)} > limit {_fmt(limit)} (baseline {_fmt(b0)})",
+        )
+    if b < b0 - margin and not same_value(b, b0):
+        return Status.BETTER, limit, f"{what} better: {_fmt(b)} (baseline {_fmt(b0)})"
+    return Status.SAME, limit, f"{what}: {_fmt(b)} within limit {_fmt(limit)}"
+
+
+def check_results(results: Path, baseline: Path, tolerances: Path | None = None) -> CheckResult:
+    """Check a results folder against a baseline (see the module docstring for the rules).
+
+    Raises:
+        ReportError: the summary, the baseline or the tolerance file is unusable.
+    """
+    results, baseline = Path(results), Path(baseline)
+    base = read_baseline(baseline)
+    tols = read_tolerances(tolerances)
+    rows = _results_rows(results)
+    cases: list[Case] = []
+    nan = math.nan
+    for key in dict.fromkeys([*base.rows, *rows]):
+        trial, method = key
+        for metric in base.metrics:
+            if key not in rows:
+                b = base.rows[key][metric.name]
+                cases.append(
+                    Case(trial, method, metric, b, nan, nan, Status.MISSING,
+                         f"{metric.describe()}: trial × method not in the results "
+                         f"(baseline {_fmt(b)})")
+                )
+                continue
+            value = rows[key][metric.name]
+            if key not in base.rows:
+                cases.append(
+                    Case(trial, method, metric, nan, value, nan, Status.NEW,
+                         f"{metric.describe()}: {_fmt(value)}, trial × method not in baseline")
+                )
+                continue
+            b = base.rows[key][metric.name]
+            status, limit, message = _judge(metric, b, value, tols.of(metric.name))
+            cases.append(Case(trial, method, metric, b, value, limit, status, message))
+    return CheckResult(results=results, baseline=baseline, tolerances=tols, cases=cases)
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def console_lines(result: CheckResult) -> list[str]:
+    """What the CLI prints: one line per failure and per improvement, then a verdict."""
+    lines = [
+        f"{c.status.value.upper()}: {c.trial} / {c.method} / {c.message}"
+        for c in result.cases
+        if c.status.failed or c.status is Status.BETTER
+    ]
+    lines.append(verdict(result))
+    return lines
+
+
+def verdict(result: CheckResult) -> str:
+    """One line: pass/fail and the counts."""
+    n_fail = len(result.failures)
+    counts = (
+        f"{len(result.cases)} checks: {n_fail} worse or missing, "
+        f"{result.count(Status.BETTER)} better, {result.count(Status.NEW)} new, "
+        f"{result.count(Status.SKIPPED)} n/a"
+    )
+    head = "check passed" if result.ok else "check FAILED"
+    return f"{head}: {counts} (baseline {result.baseline}, tolerances {result.tolerances.source})"
+
+
+def junit_xml(result: CheckResult) -> str:
+    """JUnit XML: one ``testcase`` per trial × method × metric, class ``<trial>.<method>``."""
+    n_fail = len(result.failures)
+    n_skip = result.count(Status.SKIPPED)
+    attrs = {
+        "name": "vo-eval check",
+        "tests": str(len(result.cases)),
+        "failures": str(n_fail),
+        "errors": "0",
+        "skipped": str(n_skip),
+        "time": "0",
+    }
+    suites = ET.Element("testsuites", attrs)
+    suite = ET.SubElement(suites, "testsuite", attrs)
+    props = ET.SubElement(suite, "properties")
+    for name, value in (
+        ("results", str(result.results)),
+        ("baseline", str(result.baseline)),
+        ("tolerances", result.tolerances.source),
+    ):
+        ET.SubElement(props, "property", {"name": name, "value": value})
+    for c in result.cases:
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            {"classname": f"{c.trial}.{c.method}", "name": c.metric.name, "time": "0"},
+        )
+        detail = (
+            f"baseline={_fmt(c.baseline)} value={_fmt(c.value)} limit={_fmt(c.limit)} "
+            f"({c.metric.describe()}, {c.metric.unit})"
+        )
+        if c.status.failed:
+            failure = ET.SubElement(
+                case, "failure", {"message": c.message, "type": c.status.value}
+            )
+            failure.text = detail
+        elif c.status is Status.SKIPPED:
+            ET.SubElement(case, "skipped", {"message": c.message})
+        else:
+            out = ET.SubElement(case, "system-out")
+            out.text = f"{c.status.value}: {detail}"
+    ET.indent(suites)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(suites, "unicode") + "\n"
+
+
+def summary_markdown(result: CheckResult) -> str:
+    """A Markdown report for a CI job summary."""
+    icon = "✅" if result.ok else "❌"
+    lines = [
+        f"## {icon} vo-eval check: {'passed' if result.ok else 'FAILED'}",
+        "",
+        f"Results `{result.results}` against baseline `{result.baseline}`, "
+        f"tolerances `{result.tolerances.source}`.",
+        "",
+        verdict(result).split(": ", 1)[1].split(" (baseline")[0] + ".",
+        "",
+    ]
+    head = "| trial | method | metric | baseline | now | limit | status |"
+    rule = "|---|---|---|---:|---:|---:|---|"
+
+    def row(c: Case) -> str:
+        return (
+            f"| {c.trial} | {c.method} | {c.metric.describe()} ({c.metric.unit}) | "
+            f"{_fmt(c.baseline)} | {_fmt(c.value)} | {_fmt(c.limit)} | {c.status.value} |"
+        )
+
+    if result.failures:
+        lines += ["### Worse or missing", "", head, rule, *map(row, result.failures), ""]
+    better = [c for c in result.cases if c.status is Status.BETTER]
+    if better:
+        lines += [
+            "### Better than the baseline by more than the tolerance",
+            "",
+            "Consider `--update-baseline` to tighten the gate.",
+            "",
+            head,
+            rule,
+            *map(row, better),
+            "",
+        ]
+    lines += ["<details><summary>All checks</summary>", "", head, rule]
+    lines += [row(c) for c in result.cases]
+    lines += ["", "</details>"]
+    return "\n".join(lines) + "\n"
+
+
+def write_reports(
+    result: CheckResult, junit: Path | None = None, summary: Path | None = None
+) -> list[Path]:
+    """Write the JUnit XML and the Markdown summary where asked.
+
+    The summary is also appended to ``$GITHUB_STEP_SUMMARY`` when that is set
+    (GitHub Actions collects every step's appended Markdown).
+    """
+    written: list[Path] = []
+    if junit is not None:
+        atomic_write_text(Path(junit), junit_xml(result))
+        written.append(Path(junit))
+    text = summary_markdown(result)
+    if summary is not None:
+        atomic_write_text(Path(summary), text)
+        written.append(Path(summary))
+    step = os.environ.get("GITHUB_STEP_SUMMARY")
+    if step:
+        try:
+            with open(step, "a", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as exc:
+            raise ReportError(f"{step}: cannot append the job summary: {exc}") from None
+        written.append(Path(step))
+    return written
+
+
+__all__ = [
+    "BASELINE_FORMAT",
+    "Baseline",
+    "Case",
+    "CheckResult",
+    "Status",
+    "Tolerance",
+    "Tolerances",
+    "baseline_document",
+    "check_results",
+    "console_lines",
+    "junit_xml",
+    "read_baseline",
+    "read_tolerances",
+    "summary_markdown",
+    "verdict",
+    "write_baseline",
+    "write_reports",
+]

@@ -1,0 +1,360 @@
+"""``vo-eval simulate``: trials of a wheeled robot in a textured room, as TUM RGB-D folders.
+
+One trial folder holds ``rgb/`` and ``depth/`` PNGs (depth = m × 5000, 0 = no reading,
+registered to colour), ``rgb.txt``, ``depth.txt``, ``groundtruth.txt`` (mocap of
+``base_link``, 100 Hz, own clock, noisy), ``odometry.txt`` (wheel odometry at the frame
+times), ``truth.txt`` (exact base poses at the frame times), ``simulation.toml`` (this
+trial's fully resolved config: simulating it again gives the same bytes) and
+``vo-eval.toml`` (the run config: intrinsics as the VO believes them, extrinsic, sensor
+model matching the injected noise, prior). A benchmark of several trials writes
+``trial_00/ …`` subfolders with seeds derived from the config's seed and the index.
+
+Randomness is split into independent, seeded streams (trajectory ripple, mocap,
+odometry, calibration error, and one per frame), so the output does not depend on
+``jobs`` or on how frames are distributed over processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import multiprocessing
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from vo_eval import __version__
+from vo_eval.errors import ConfigError, InputError
+from vo_eval.io.tum import format_stamp, write_tum_trajectory
+from vo_eval.sim.config import SimConfig, replace_in, sim_config_to_dict, to_toml
+from vo_eval.sim.noise import degrade_image, max_depth_error_factor, noisy_depth, to_raw
+from vo_eval.sim.render import Renderer, camera_in_world, extrinsic_of, shade
+from vo_eval.sim.scene import Scene, build_scene
+from vo_eval.sim.streams import PlanarSeries, mocap, wheel_odometry
+from vo_eval.sim.trajectory import Motion, build_motion
+
+DEPTH_SCALE = 5000.0  # TUM RGB-D: raw units per metre
+_CHUNK = 40  # frames per task
+_PNG = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+# Random streams (the second SeedSequence word); frame k uses (seed, _FRAME, k).
+_RIPPLE, _MOCAP, _ODOM, _CALIB, _FRAME = 1, 2, 3, 4, 10
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One simulated trial: folder name, frames written, seconds spent rendering/writing."""
+
+    name: str
+    frames: int
+    render_s: float
+    write_s: float
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What :func:`simulate` wrote."""
+
+    out: Path
+    trials: tuple[TrialResult, ...]
+    elapsed_s: float
+
+    @property
+    def frames(self) -> int:
+        return sum(t.frames for t in self.trials)
+
+    @property
+    def render_ms_per_frame(self) -> float:
+        return 1e3 * sum(t.render_s for t in self.trials) / max(self.frames, 1)
+
+    @property
+    def write_ms_per_frame(self) -> float:
+        return 1e3 * sum(t.write_s for t in self.trials) / max(self.frames, 1)
+
+
+def trial_seed(seed: int, index: int) -> int:
+    """Seed of trial ``index`` of a benchmark (a 32-bit int, so it fits any TOML reader)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1, np.uint32)[0])
+
+
+def trial_configs(cfg: SimConfig) -> list[tuple[str, SimConfig]]:
+    """``(folder, config)`` per trial; a single trial is written to the output folder itself."""
+    sim = cfg.simulation
+    if sim.trials == 1:
+        return [("", cfg)]
+    return [
+        (
+            f"trial_{i:02d}",
+            replace_in(cfg, "simulation", trials=1, seed=trial_seed(sim.seed, i), name=f"{sim.name}/trial_{i:02d}"),
+        )
+        for i in range(sim.trials)
+    ]
+
+
+def _rng(seed: int, *stream: int) -> np.random.Generator:
+    return np.random.default_rng([seed, *stream])
+
+
+def frame_stamps_ns(cfg: SimConfig, motion: Motion) -> NDArray[np.int64]:
+    """Camera-clock stamps (int ns, on the µs grid) of the frames."""
+    start_us = round(cfg.simulation.start_time_s * 1e6)
+    return (start_us + np.round(motion.frame_t_s * 1e6).astype(np.int64)) * 1000
+
+
+# --- one trial's text files -------------------------------------------------------
+
+
+def _check_free_space(cfg: SimConfig, scene: Scene, motion: Motion) -> None:
+    poses = motion.frame_pose
+    cams = np.array([camera_in_world(cfg.camera, p)[1] for p in poses[:: max(1, len(poses) // 400)]])
+    bases = np.column_stack([poses[:, :2], np.full(len(poses), 0.05)])
+    for what, pts in (("robot", bases), ("camera", cams)):
+        ok = scene.contains(pts, margin_m=0.05)
+        if not np.all(ok):
+            p = pts[int(np.argmin(ok))]
+            raise ConfigError(
+                f"{cfg.simulation.name}: the {what} leaves the free space of the room at "
+                f"({p[0]:.2f}, {p[1]:.2f}) m; move room.boxes or resize the room/trajectory"
+            )
+
+
+def _write_series(path: Path, stamps_ns: NDArray[np.int64], series: PlanarSeries, header: str) -> None:
+    yaw = series.pose[:, 2]
+    pos = np.column_stack([series.pose[:, :2], series.z_m])
+    quat = np.column_stack([np.zeros((len(yaw), 2)), np.sin(yaw / 2), np.cos(yaw / 2)])
+    write_tum_trajectory(path, stamps_ns, pos, quat, header=header)
+
+
+def _calibration_error(cfg: SimConfig) -> dict[str, float]:
+    vo = cfg.vo
+    bounds = {"fx": vo.d_fx_px, "fy": vo.d_fy_px, "cx": vo.d_u0_px, "cy": vo.d_v0_px}
+    if not vo.random_calibration_error:
+        return bounds
+    rng = _rng(cfg.simulation.seed, _CALIB)
+    return {k: float(rng.uniform(-b, b)) if b > 0 else 0.0 for k, b in bounds.items()}
+
+
+def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
+    """The ``vo-eval.toml`` tables for a trial (schema of :mod:`vo_eval.config`)."""
+    cam, vo, dn = cfg.camera, cfg.vo, cfg.depth_noise
+    err = _calibration_error(cfg)
+    ext = extrinsic_of(cam)
+    factor = vo.depth_error_factor if vo.depth_error_factor > 0 else max_depth_error_factor(dn)
+    tables: dict[str, Any] = {
+        "camera": {
+            "fx": cam.fx + err["fx"], "fy": cam.fy + err["fy"],
+            "cx": cam.cx + err["cx"], "cy": cam.cy + err["cy"],
+            "distortion": [0.0] * 5,
+            "depth_scale": DEPTH_SCALE,
+            "extrinsic": {"pitch_rad": ext.pitch_rad, "roll_rad": ext.roll_rad, "offset_m": list(ext.offset_m)},
+        },
+        "sensor": {
+            "quantization_coeff": dn.quantization_coeff,
+            # No depth noise at all still needs a positive factor; 1e-6 Qz is "exact".
+            "depth_error_factor": max(factor, 1e-6),
+            "pixel_error_px": vo.pixel_error_px,
+            "d_u0_px": vo.d_u0_px, "d_v0_px": vo.d_v0_px, "d_fx_px": vo.d_fx_px, "d_fy_px": vo.d_fy_px,
+            "depth_min_m": dn.depth_min_m,
+            "depth_max_m": dn.depth_max_m,
+            "source": f"simulated: {cfg.simulation.name}",
+        },
+        "prior": {"kind": vo.prior_kind.value, "seed": cfg.simulation.seed % 2**31},
+        "evaluation": {"vertical": "z"},
+    }
+    if cfg.groundtruth.time_offset_s:
+        tables["evaluation"]["time_offset_s"] = -cfg.groundtruth.time_offset_s
+    return tables
+
+
+def _prepare_trial(cfg: SimConfig, folder: Path) -> tuple[Motion, NDArray[np.int64]]:
+    """Write the text files of one trial; returns its motion and frame stamps."""
+    seed = cfg.simulation.seed
+    motion = build_motion(cfg, _rng(seed, _RIPPLE))
+    _check_free_space(cfg, _scene(cfg.room), motion)
+    stamps = frame_stamps_ns(cfg, motion)
+    (folder / "rgb").mkdir(parents=True, exist_ok=True)
+    (folder / "depth").mkdir(exist_ok=True)
+    names = [format_stamp(int(s)) for s in stamps]
+    title = f"vo-eval {__version__} simulation {cfg.simulation.name!r}"
+    for kind, what in (("rgb", "color images"), ("depth", "depth maps (m × 5000, 16 bit, 0 = no reading)")):
+        lines = [f"# {what}", f"# {title}", "# timestamp filename"]
+        lines += [f"{n} {kind}/{n}.png" for n in names]
+        (folder / f"{kind}.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    truth = PlanarSeries(t_s=motion.frame_t_s, pose=motion.frame_pose, z_m=np.zeros(len(stamps)))
+    _write_series(folder / "truth.txt", stamps, truth, f"{title}\nexact base_link pose (world z-up) at the colour frame times")
+    gt = mocap(motion, cfg.groundtruth, _rng(seed, _MOCAP))
+    start_us = round(cfg.simulation.start_time_s * 1e6)
+    gt_ns = (start_us + np.round(gt.t_s * 1e6).astype(np.int64)) * 1000
+    _write_series(
+        folder / "groundtruth.txt", gt_ns, gt,
+        f"{title}\nmocap of base_link (world z-up), {cfg.groundtruth.rate_hz:g} Hz, mocap clock = "
+        f"camera clock + {cfg.groundtruth.time_offset_s:g} s",
+    )
+    odo = wheel_odometry(motion, cfg.odometry, cfg.trajectory.wheel_base_m, _rng(seed, _ODOM))
+    _write_series(folder / "odometry.txt", stamps, odo, f"{title}\nwheel odometry of base_link (odom frame)")
+    sim_dict = sim_config_to_dict(dataclasses.replace(cfg, vo_eval_version=__version__))
+    (folder / "simulation.toml").write_text(
+        to_toml(sim_dict, f"{title}\nreproduce: vo-eval simulate simulation.toml --out DIR"), encoding="utf-8"
+    )
+    (folder / "vo-eval.toml").write_text(
+        to_toml(vo_eval_toml(cfg), f"{title}\nrun config for this trial (written by the simulator)"),
+        encoding="utf-8",
+    )
+    return motion, stamps
+
+
+# --- frames (in worker processes) ---------------------------------------------------
+
+
+@functools.lru_cache(maxsize=4)
+def _scene(room: Any) -> Scene:
+    return build_scene(room)
+
+
+@functools.lru_cache(maxsize=4)
+def _renderer(cfg_room: Any, cfg_camera: Any) -> Renderer:
+    return Renderer(cfg_camera, _scene(cfg_room))
+
+
+def render_frame(
+    cfg: SimConfig, pose: NDArray[np.float64], index: int
+) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
+    """Colour (H, W, 3) uint8 and raw depth (H, W) uint16 of frame ``index`` at base ``pose``."""
+    renderer = _renderer(cfg.room, cfg.camera)
+    rng = _rng(cfg.simulation.seed, _FRAME, index)
+    hit = renderer.cast(pose)
+    bgr = degrade_image(shade(hit, renderer.scene.atlas), cfg.image_noise, rng)
+    depth = to_raw(noisy_depth(hit.depth_m, hit.cos_incidence, cfg.depth_noise, rng), DEPTH_SCALE)
+    return bgr, depth
+
+
+def _render_chunk(
+    cfg: SimConfig, folder: str, first: int, poses: NDArray[np.float64], names: list[str]
+) -> tuple[int, float, float]:
+    """Render and write frames ``first …``; returns (count, render s, write s)."""
+    cv2.setNumThreads(1)  # parallelism is over processes
+    render_s = write_s = 0.0
+    for j, (pose, name) in enumerate(zip(poses, names, strict=True)):
+        t0 = time.perf_counter()
+        bgr, depth = render_frame(cfg, pose, first + j)
+        t1 = time.perf_counter()
+        ok = cv2.imwrite(os.path.join(folder, "rgb", f"{name}.png"), bgr, _PNG)
+        ok &= cv2.imwrite(os.path.join(folder, "depth", f"{name}.png"), depth, _PNG)
+        if not ok:
+            raise InputError(f"{folder}: cannot write frame {name}")
+        write_s += time.perf_counter() - t1
+        render_s += t1 - t0
+    return len(names), render_s, write_s
+
+
+# --- orchestration -------------------------------------------------------------------
+
+
+def _check_out(out: Path, force: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {str(out)!r} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise InputError(f"--out {str(out)!r} exists and is not empty (use --force to replace it)")
+
+
+def _chunks(n: int) -> Iterator[tuple[int, int]]:
+    for first in range(0, n, _CHUNK):
+        yield first, min(first + _CHUNK, n)
+
+
+def simulate(
+    cfg: SimConfig,
+    out: Path,
+    jobs: int = 1,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> SimulationResult:
+    """Simulate every trial of ``cfg`` into ``out`` (written to a temporary folder, then renamed).
+
+    Args:
+        cfg: validated simulator config (``simulation.trials`` trials).
+        out: output folder; refused if it exists and is not empty, unless ``force``.
+        jobs: worker processes for rendering (frames of all trials are shared out).
+        progress: called with one-line status messages.
+    """
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, got {jobs!r}")
+    say = progress or (lambda _msg: None)
+    _check_out(out, force)
+    t_start = time.perf_counter()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp.chmod(0o755)  # mkdtemp makes it private; the published folder should not be
+    try:
+        trials = trial_configs(cfg)
+        tasks: list[tuple[str, SimConfig, str, int, NDArray[np.float64], list[str]]] = []
+        for name, tcfg in trials:
+            folder = tmp / name if name else tmp
+            motion, stamps = _prepare_trial(tcfg, folder)
+            poses = motion.frame_pose
+            names = [format_stamp(int(s)) for s in stamps]
+            for a, b in _chunks(len(names)):
+                tasks.append((name, tcfg, str(folder), a, poses[a:b], names[a:b]))
+        total = sum(len(t[5]) for t in tasks)
+        say(f"simulating {len(trials)} trial(s), {total} frames, {jobs} job(s)")
+        stats = {name: [0, 0.0, 0.0] for name, _ in trials}
+        done = 0
+        next_report = 0.1
+        for name, (count, r_s, w_s) in _run_tasks(tasks, jobs):
+            entry = stats[name]
+            entry[0] += count
+            entry[1] += r_s
+            entry[2] += w_s
+            done += count
+            if done / total >= next_report or done == total:
+                say(f"  {done}/{total} frames ({100 * done / total:.0f} %, {time.perf_counter() - t_start:.0f} s)")
+                next_report = math.floor(10 * done / total + 1) / 10
+        _publish(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    results = tuple(
+        TrialResult(name=name or out.name, frames=int(s[0]), render_s=float(s[1]), write_s=float(s[2]))
+        for name, s in stats.items()
+    )
+    return SimulationResult(out=out, trials=results, elapsed_s=time.perf_counter() - t_start)
+
+
+def _run_tasks(
+    tasks: list[tuple[str, SimConfig, str, int, NDArray[np.float64], list[str]]], jobs: int
+) -> Iterator[tuple[str, tuple[int, float, float]]]:
+    if jobs == 1 or len(tasks) == 1:
+        for name, tcfg, folder, first, poses, names in tasks:
+            yield name, _render_chunk(tcfg, folder, first, poses, names)
+        return
+    ctx = multiprocessing.get_context("spawn")  # no inherited threads or caches
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures: list[tuple[str, Future[tuple[int, float, float]]]] = [
+            (name, pool.submit(_render_chunk, tcfg, folder, first, poses, names))
+            for name, tcfg, folder, first, poses, names in tasks
+        ]
+        for name, fut in futures:
+            yield name, fut.result()
+
+
+def _publish(tmp: Path, out: Path) -> None:
+    """Move the finished temporary folder to ``out`` (replacing an old one)."""
+    if out.exists():
+        old = out.with_name(f".{out.name}.old-{os.getpid()}")
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old)
+    else:
+        tmp.rename(out)
