@@ -32,3 +32,9 @@ main.add_command(compare)
 from vo_eval.cli.check import check  # noqa: E402
 
 main.add_command(check)
+from vo_eval.cli.bounds_map import bounds_map  # noqa: E402
+
+main.add_command(bounds_map)
+from vo_eval.cli.simulate import simulate  # noqa: E402
+
+main.add_command(simulate)

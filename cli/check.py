@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-
 from vo_eval.cli._common import handle_errors
+
 from vo_eval.report.check import check_results, console_lines, write_baseline, write_reports
 
 EXIT_WORSE = 1

@@ -71,7 +71,8 @@ def run(
         sets.append(f"features.detector={detector}")
     outcome = run_trials(
         inputs, out, configs, sets, sensor=sensor, force=force, jobs=jobs,
-        progress=_progress, figures=not no_figures, argv=sys.argv,
+        progress=_progress if sys.stderr.isatty() else None,
+        figures=not no_figures, argv=sys.argv,
     )
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     click.echo(f"results: {outcome.out}")

@@ -46,5 +46,6 @@ def sample_copy(tmp_path: Path) -> Path:
     (dst / "rgb.txt").write_text("\n".join(rgb) + "\n")
     (dst / "depth.txt").write_text("\n".join(depth) + "\n")
     shutil.copy(SAMPLE / "groundtruth.txt", dst / "groundtruth.txt")
+    shutil.copy(SAMPLE / "accelerometer.txt", dst / "accelerometer.txt")
     shutil.copy(SAMPLE / "vo-eval.toml", dst / "vo-eval.toml")
     return dst

@@ -25,7 +25,7 @@ def _observe(p_prev: NDArray[np.float64], L: NDArray[np.float64],
     turn = Rotation.from_rotvec(theta[:, None] * UP)
     half = Rotation.from_rotvec(theta[:, None] / 2.0 * UP)
     origin = L[:, None] * half.apply(np.array([0.0, 0.0, 1.0]))
-    cur = turn.inv().apply(pts - origin)
+    cur: NDArray[np.float64] = turn.inv().apply(pts - origin)
     assert np.allclose(cur[:, 1], 0.0)
     return cur[:, [0, 2]]
 

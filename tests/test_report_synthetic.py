@@ -18,7 +18,11 @@ from vo_eval.report.tables import SUMMARY_COLUMNS, read_summary_csv, write_summa
 METHODS = ("unweighted", "error_weighted", "inverse_variance")
 TRIALS = ("trial_01", "trial_02")
 # Scale errors of L and θ12 per method: the error-weighted one is better in L (as in Fig. 8).
-_SCALE = {"unweighted": (0.03, 0.02), "error_weighted": (0.012, 0.018), "inverse_variance": (0.01, 0.02)}
+_SCALE = {
+    "unweighted": (0.03, 0.02),
+    "error_weighted": (0.012, 0.018),
+    "inverse_variance": (0.01, 0.02),
+}
 
 RUN_JSON = {
     "version": "0.1.0",
@@ -94,8 +98,12 @@ def make_trial(
         "n_features": n_features,
         "n_matches": n_matches,
         "fallback": np.where(fallback, "true", "false"),
-        "prior_L_m": np.concatenate([[np.nan], length_gt + rng.uniform(-0.008, 0.008, n_frames - 1)]),
-        "prior_theta_rad": np.concatenate([[np.nan], theta_gt + rng.uniform(-0.03, 0.03, n_frames - 1)]),
+        "prior_L_m": np.concatenate(
+            [[np.nan], length_gt + rng.uniform(-0.008, 0.008, n_frames - 1)]
+        ),
+        "prior_theta_rad": np.concatenate(
+            [[np.nan], theta_gt + rng.uniform(-0.03, 0.03, n_frames - 1)]
+        ),
     }
     series: dict[str, object] = {
         "stamp_ns": stamp_ns,

@@ -80,8 +80,8 @@ def solve_one_point(p_prev: ArrayLike, p_cur: ArrayLike) -> OnePointSolution:
 def predict_features(p_prev: ArrayLike, L_hat: ArrayLike, theta_hat: ArrayLike) -> FloatArray:
     """Previous-frame features predicted in the current frame under circular motion (E18).
 
-    ``p̂_k = R(θ̂) [x_{k-1} + L̂ sin(θ̂/2), z_{k-1} − L̂ cos(θ̂/2)]``, the inverse of
-    E12/E13 for exact data.
+    ``p̂_k = R(θ̂) [x_{k-1} + L̂ sin(θ̂/2), z_{k-1} − L̂ cos(θ̂/2)]``: E17 with the
+    circular-motion constraint θ1 = (θ̂ + π)/2, and the inverse of E12/E13 for exact data.
 
     Args:
         p_prev: (N, 2) ``[x, z]`` in frame k−1, m.

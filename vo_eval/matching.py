@@ -148,6 +148,7 @@ def max_prior_displacement(
         (N, 2) ``[ex_max, ez_max]`` ≥ 0, m.
     """
     prev = np.asarray(p_prev, dtype=np.float64).reshape(-1, 2)
+    # E19 box corners and the α = 0 edge midpoints.
     corners = [(d, a) for d in (-delta_max, delta_max) for a in (-alpha_max, 0.0, alpha_max)]
     disp = np.stack(
         [np.abs(prior_displacement_exact(prev, L_hat, theta_hat, d, a)) for d, a in corners]
@@ -186,7 +187,8 @@ def _greedy_one_to_one(
     A pair whose key is the smallest still available in both its row and its column
     is taken by the greedy pass (nothing before it can claim its row or column), and
     the greedy's first pick always is such a pair. Taking all of them at once and
-    repeating gives the greedy result in a few vectorised rounds, not one per pair.
+    repeating gives the greedy result in vectorised rounds: typically a handful, at
+    worst one per link of the longest chain of conflicting pairs.
     """
     chosen = np.zeros(rows.shape[0], dtype=bool)
     active = np.ones(rows.shape[0], dtype=bool)

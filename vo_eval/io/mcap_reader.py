@@ -16,6 +16,7 @@ import dataclasses
 import math
 import struct
 import zlib
+from array import array
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -517,7 +518,9 @@ class _PoseCollector:
         self.child = _frame(child) if child else None
         self.parent = _frame(opts.gt_parent_frame) if opts.gt_parent_frame else None
         self.is_tf = canonical_type(type_name) in (tp.TF_MESSAGE, tp.TRANSFORM_STAMPED)
-        self.samples: dict[tuple[str, str], list[tuple[int, tuple[float, ...]]]] = {}
+        # (parent, child) → stamps, flat (x, y, z, qx, qy, qz, qw) values; compact arrays so
+        # a long mocap topic costs 64 bytes a sample while the log is indexed
+        self.samples: dict[tuple[str, str], tuple[array[int], array[float]]] = {}
 
     def add(self, msg: Any, log_time: int) -> None:
         for stamp, parent, child, values in _pose_samples(msg, self.type_name, log_time, self.opts):
@@ -526,7 +529,9 @@ class _PoseCollector:
                 continue
             if self.is_tf and self.parent is not None and key[0] != self.parent:
                 continue
-            self.samples.setdefault(key, []).append((stamp, values))
+            stamps, flat = self.samples.setdefault(key, (array("q"), array("d")))
+            stamps.append(stamp)
+            flat.extend(values)
 
     def trajectory(self, where: str, notes: list[str]) -> Trajectory3D:
         if self.is_tf:
@@ -540,16 +545,26 @@ class _PoseCollector:
             if len(pairs) > 1:
                 flag = "--gt-parent-frame" if self.child else "--gt-child-frame"
                 raise InputError(f"{where}: transforms {listed!r} all qualify; choose with {flag}")
-        rows = next(iter(self.samples.values()), [])
-        return _trajectory(rows, where, notes)
+        if not self.samples:
+            raise InputError(f"{where}: no pose messages")
+        stamps, flat = next(iter(self.samples.values()))
+        return _trajectory(
+            np.frombuffer(stamps, np.int64),
+            np.frombuffer(flat, np.float64).reshape(-1, 7),
+            where,
+            notes,
+        )
 
 
 def _trajectory(
-    rows: list[tuple[int, tuple[float, ...]]], where: str, notes: list[str]
+    stamps: NDArray[np.int64], values: NDArray[np.float64], where: str, notes: list[str]
 ) -> Trajectory3D:
-    """Sorted, de-duplicated, finite, unit-quaternion samples as a :class:`Trajectory3D`."""
-    stamps = np.array([r[0] for r in rows], np.int64)
-    values = np.array([r[1] for r in rows], np.float64).reshape(-1, 7)
+    """Sorted, de-duplicated, finite, unit-quaternion samples as a :class:`Trajectory3D`.
+
+    Args:
+        stamps: (n,) int ns.
+        values: (n, 7) ``x, y, z, qx, qy, qz, qw``.
+    """
     norms = np.linalg.norm(values[:, 3:], axis=1)
     # Mocap drivers report a lost body as NaN or a zero quaternion; those samples carry no pose.
     good = np.all(np.isfinite(values), axis=1) & (norms > 0.5)
@@ -632,6 +647,15 @@ class McapSource:
         """Validate everything and index the stamps (see the class docstring)."""
         log = _Log(self.path)
         self.notes = list(log.notes)
+        try:
+            self._open(log)
+        except InputError as exc:
+            if log.indexed or not log.notes:
+                raise
+            # A missing topic or message in a cut file: say the cut is the likely cause.
+            raise InputError(f"{exc}; note: {log.notes[0]}") from None
+
+    def _open(self, log: _Log) -> None:
         src = str(self.path)
         sel = tp.select_topics(log.types(), self.options, src)
         self.selection = sel
@@ -652,7 +676,7 @@ class McapSource:
             for t in (gt, odom)
             if t
         }
-        stamps: dict[str, list[int]] = {self._rgb: [], self._depth: []}
+        stamps: dict[str, array[int]] = {self._rgb: array("q"), self._depth: array("q")}
         first: dict[str, bytes] = {}
         info_msg: Any = None
         for ch, message in log.messages(wanted):
@@ -695,8 +719,8 @@ class McapSource:
                 )
         self._gt = poses[gt].trajectory(where[gt], self.notes) if gt else None
         self._odom = poses[odom].trajectory(where[odom], self.notes) if odom else None
-        rgb_ns = np.array(stamps[self._rgb], np.int64)
-        depth_ns = np.array(stamps[self._depth], np.int64)
+        rgb_ns = np.frombuffer(stamps[self._rgb], np.int64).copy()
+        depth_ns = np.frombuffer(stamps[self._depth], np.int64).copy()
         max_dt_ns = round(self.cfg.association.max_dt_s * 1e9)
         self._pairs = associate_stamps(rgb_ns, depth_ns, max_dt_ns)
         if self._pairs.shape[0] == 0:

@@ -42,7 +42,7 @@ def _time_ns(text: str, unit_ns: int, where: str) -> int:
     sign, whole, frac, exp = m.group(1), m.group(2) or "0", m.group(3) or "", int(m.group(4) or 0)
     digits = int(whole + frac) * unit_ns
     scale = len(frac) - exp  # value = digits / 10**scale
-    value = digits // 10**scale if scale >= 0 else digits * 10**-scale
+    value: int = digits // 10**scale if scale >= 0 else digits * 10 ** (-scale)
     if scale > 0 and (digits % 10**scale) * 2 >= 10**scale:
         value += 1  # round half up to the ns
     return -value if sign == "-" else value

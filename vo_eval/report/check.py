@@ -278,7 +278,8 @@ def baseline_document(results: Path, metrics: Sequence[Metric] = METRICS) -> dic
     results = Path(results)
     rows = _results_rows(results)
     run = read_run_json(results)
-    source: dict[str, Any] = {"results": str(results)}
+    # No results path or time stamp: regenerating an unchanged baseline changes nothing.
+    source: dict[str, Any] = {}
     for key in ("tool", "command"):
         if key in run:
             source[key] = run[key]

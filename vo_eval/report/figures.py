@@ -53,6 +53,7 @@ STYLE: dict[str, Any] = {
     "grid.linewidth": 0.5,
     "lines.linewidth": 1.4,
     "savefig.dpi": DPI,
+    "svg.hashsalt": "vo-eval",  # fixed clip-path ids: an unchanged folder re-renders identically
 }
 
 MOCAP_COLOR = "black"
@@ -418,8 +419,10 @@ def plot_matches(ax: Axes, frames_df: pd.DataFrame) -> None:
     """
     t, t_label = _time_axis(frames_df)
     n = _col(frames_df, "n_matches")
-    ax.plot(t, n, color="#1f77b4", lw=0.9, drawstyle="steps-mid", label="matches per frame")
-    steps = n[1:][np.isfinite(n[1:])]  # frame 0 has no previous frame to match against
+    # Frame 0 has no previous frame to match against: its 0 is not a measurement.
+    ax.plot(t[1:], n[1:], color="#1f77b4", lw=0.9, drawstyle="steps-mid",
+            label="matches per frame")
+    steps = n[1:][np.isfinite(n[1:])]
     if steps.size:
         mean = float(steps.mean())
         ax.axhline(mean, color="#1f77b4", ls="--", lw=1.0, label=f"mean {mean:.1f}")

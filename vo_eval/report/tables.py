@@ -369,13 +369,10 @@ def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
         if undistort is not None:
             tail = "; feature coordinates undistorted" if undistort else "; no undistortion"
         out.append(f"Feature detector: {detector}{tail}.")
-    vertical = _distinct(df, "vertical")
-    cfg_vertical = _cfg(run, "evaluation", "vertical")
-    if vertical or cfg_vertical:
-        text = f"Ground-truth vertical: {vertical or cfg_vertical}"
-        if vertical and cfg_vertical and str(cfg_vertical) != vertical:
-            text += f" (configured: {cfg_vertical})"
-        out.append(text + ".")
+    # The per-row label says how the vertical was chosen; the config only what was asked.
+    vertical = _distinct(df, "vertical") or _cfg(run, "evaluation", "vertical")
+    if vertical:
+        out.append(f"Ground-truth vertical: {vertical}.")
     smoothing = _cfg(run, "evaluation", "smoothing")
     if smoothing is not None:
         window = _cfg(run, "evaluation", "smoothing_window_s")

@@ -12,6 +12,7 @@ reading outside ``[depth_min, depth_max]``, where the incidence angle exceeds
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -76,15 +77,35 @@ def to_raw(depth_m: NDArray[np.float32], scale: float) -> NDArray[np.uint16]:
     return np.clip(raw, 0, 65535).astype(np.uint16)
 
 
+_TABLE_SIZE = 65536
+
+
+@functools.lru_cache(maxsize=8)
+def rounded_gaussian_table(sigma: float) -> NDArray[np.int16]:
+    """Inverse CDF of ``round(σ n)``, n ~ N(0, 1), sampled at 2¹⁶ equal-probability steps.
+
+    Adding Gaussian noise to an integer image and rounding equals adding ``round(σ n)``,
+    so a uniform 16-bit index into this table draws the exact rounded noise (to 2⁻¹⁶),
+    several times faster than drawing floats.
+    """
+    kmax = int(math.ceil(8 * sigma)) + 1
+    ks = np.arange(-kmax, kmax + 1)
+    cdf = np.array([0.5 * (1 + math.erf((k + 0.5) / (sigma * math.sqrt(2)))) for k in ks])
+    edges = np.rint(cdf * _TABLE_SIZE).astype(np.int64)
+    counts = np.diff(np.concatenate([[0], edges]))
+    counts[-1] += _TABLE_SIZE - counts.sum()
+    return np.repeat(ks, counts).astype(np.int16)
+
+
 def degrade_image(
     bgr: NDArray[np.uint8], cfg: ImageNoiseConfig, rng: np.random.Generator
 ) -> NDArray[np.uint8]:
-    """Blur (Gaussian, σ px) then additive Gaussian noise (σ grey levels), saturated to uint8."""
+    """Blur (Gaussian, σ px) then additive Gaussian noise (σ grey levels), rounded and saturated."""
     img = bgr
     if cfg.blur_sigma_px > 0:
         img = np.asarray(cv2.GaussianBlur(img, (0, 0), cfg.blur_sigma_px), dtype=np.uint8)
     if cfg.noise_sigma > 0:
-        noise = rng.standard_normal(img.shape, dtype=F32)
-        noisy = img.astype(F32) + F32(cfg.noise_sigma) * noise
-        img = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        table = rounded_gaussian_table(cfg.noise_sigma)
+        noise = np.take(table, rng.integers(0, _TABLE_SIZE, size=img.shape, dtype=np.uint16))
+        img = np.asarray(cv2.add(img, noise, dtype=cv2.CV_8U), dtype=np.uint8)  # saturating
     return img

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.config import ExtrinsicConfig
+from vo_eval.errors import ConfigError
 from vo_eval.features import camera_to_base_rotation
 from vo_eval.sim.config import CameraSimConfig
 from vo_eval.sim.scene import Scene
@@ -62,13 +63,13 @@ class Hit:
 
     Attributes:
         depth_m: float32 depth along the optical axis.
-        face: int16 face id (see :mod:`vo_eval.sim.scene`).
+        face: uint8 face id (see :mod:`vo_eval.sim.scene`).
         cos_incidence: float32 |cos| of the angle between the ray and the face normal.
         map_x, map_y: float32 texture atlas coordinates for ``cv2.remap``.
     """
 
     depth_m: NDArray[np.float32]
-    face: NDArray[np.int16]
+    face: NDArray[np.uint8]
     cos_incidence: NDArray[np.float32]
     map_x: NDArray[np.float32]
     map_y: NDArray[np.float32]
@@ -78,14 +79,22 @@ class Renderer:
     """Casts the scene for a camera; build once per trial, call :meth:`cast` per frame."""
 
     def __init__(self, cam: CameraSimConfig, scene: Scene) -> None:
+        if len(scene.face_axis) > 256:
+            raise ConfigError(f"room.boxes: at most {(256 - 6) // 6} boxes, got {len(scene.box_lo)}")
         self.cam = cam
         self.scene = scene
-        u = np.arange(cam.width_px, dtype=np.float64)
-        v = np.arange(cam.height_px, dtype=np.float64)
-        self.rx = np.broadcast_to(((u - cam.cx) / cam.fx).astype(F32)[None, :], (cam.height_px, cam.width_px))
-        self.ry = np.broadcast_to(((v - cam.cy) / cam.fy).astype(F32)[:, None], (cam.height_px, cam.width_px))
-        self.inv_norm = (1.0 / np.sqrt(self.rx.astype(np.float64) ** 2 + self.ry**2 + 1.0)).astype(F32)
-        self.axis_lut = scene.face_axis.astype(np.int8)
+        # Ray components are separable: rx depends on the column, ry on the row.
+        self.rx = (np.arange(cam.width_px) - cam.cx) / cam.fx
+        self.ry = (np.arange(cam.height_px) - cam.cy) / cam.fy
+        norm2 = self.rx[None, :] ** 2 + self.ry[:, None] ** 2 + 1.0
+        self.inv_norm = (1.0 / np.sqrt(norm2)).astype(F32)
+        self.axis_lut = scene.face_axis.astype(np.uint8)
+
+    def _affine(self, row: NDArray[np.float64], k: float = 1.0) -> NDArray[np.float32]:
+        """``k · (row · (rx, ry, 1))`` over the image (H, W), in one float32 pass."""
+        cols = (k * (row[0] * self.rx + row[2])).astype(F32)
+        rows = (k * row[1] * self.ry).astype(F32)
+        return rows[:, None] + cols[None, :]
 
     def project(self, pose: NDArray[np.float64], points_w: NDArray[np.float64]) -> NDArray[np.float64]:
         """Pixel ``(u, v)`` and depth ``z`` (k, 3) of world points (k, 3) for base pose ``pose``."""
@@ -101,7 +110,7 @@ class Renderer:
         h, w = self.cam.height_px, self.cam.width_px
         if np.all(p[:, 2] <= 1e-6):
             return None
-        if np.any(p[:, 2] <= 1e-6):
+        if np.any(p[:, 2] <= 1e-6):  # straddles the camera plane: no finite bound
             return slice(0, h), slice(0, w)
         u0, u1 = int(np.floor(p[:, 0].min())), int(np.ceil(p[:, 0].max())) + 1
         v0, v1 = int(np.floor(p[:, 1].min())), int(np.ceil(p[:, 1].max())) + 1
@@ -113,39 +122,51 @@ class Renderer:
     def cast(self, pose: NDArray[np.float64]) -> Hit:
         """Cast every pixel for base pose ``(x, y, yaw)`` (world, m and rad)."""
         r_wc, o = camera_in_world(self.cam, pose)
-        r = r_wc.astype(F32)
-        # World ray directions, one (H, W) array per axis: D = R_wc · (rx, ry, 1).
-        d = [r[a, 0] * self.rx + r[a, 1] * self.ry + r[a, 2] for a in range(3)]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = [F32(1.0) / da for da in d]
         sc = self.scene
-        # The room, seen from inside: the exit plane of its slab on each axis.
-        t = face = None
-        for a in range(3):
-            pos = d[a] > 0
-            lo, hi = F32(sc.room_lo[a] - o[a]), F32(sc.room_hi[a] - o[a])
-            ta = np.where(pos, hi, lo) * inv[a]
-            fa = (2 * a + pos).astype(np.int16)
-            if t is None or face is None:
-                t, face = ta, fa
-            else:
-                closer = ta < t
-                t = np.where(closer, ta, t)
-                face = np.where(closer, fa, face)
-        assert t is not None and face is not None
+        # World ray directions D = R_wc · (rx, ry, 1), one (H, W) array per axis.
+        d = [self._affine(r_wc[a]) for a in range(3)]
+        pos = [da > 0 for da in d]
+        # The room seen from inside: per axis, the inverse depth of the exit plane is
+        # D_a / (bound − o_a) with the bound on D_a's side, i.e. the larger of the two
+        # (both affine in the pixel); the visible plane has the largest inverse depth.
+        w = [
+            np.maximum(self._affine(r_wc[a], 1.0 / (sc.room_hi[a] - o[a])),
+                       self._affine(r_wc[a], 1.0 / (sc.room_lo[a] - o[a])))
+            for a in range(3)
+        ]
+        on_y = w[1] > w[0]
+        w_max = np.maximum(w[0], w[1])
+        on_z = w[2] > w_max
+        np.maximum(w_max, w[2], out=w_max)
+        t = F32(1.0) / w_max
+        on_y &= ~on_z
+        on_x = ~(on_y | on_z)
+        side = (on_x & pos[0]) | (on_y & pos[1]) | (on_z & pos[2])
+        face = on_y.view(np.uint8) * np.uint8(2) + on_z.view(np.uint8) * np.uint8(4) + side.view(np.uint8)
+        boxes = False
         for b, (blo, bhi) in enumerate(zip(sc.box_lo, sc.box_hi, strict=True)):
             rect = self._rect(pose, blo, bhi)
             if rect is not None:
-                self._box(rect, b, blo - o, bhi - o, d, inv, t, face)
-        axis = self.axis_lut[face]
-        on_x, on_z = axis == 0, axis == 2
+                boxes |= self._box(rect, b, blo - o, bhi - o, d, pos, t, face)
+        if boxes:
+            axis = np.take(self.axis_lut, face)
+            on_x, on_z = axis == 0, axis == 2
         px, py, pz = (F32(o[a]) + t * d[a] for a in range(3))
-        d_normal = np.where(on_x, d[0], np.where(on_z, d[2], d[1]))
-        cos_inc = np.abs(d_normal) * self.inv_norm
+        u_coord = px
+        np.copyto(u_coord, py, where=on_x)
+        v_coord = np.negative(pz)
+        np.copyto(v_coord, py, where=on_z)
+        d_normal = d[1]
+        np.copyto(d_normal, d[0], where=on_x)
+        np.copyto(d_normal, d[2], where=on_z)
+        cos_inc = np.abs(d_normal)
+        cos_inc *= self.inv_norm
         inv_texel = F32(1.0 / sc.texel_m)
-        map_x = np.where(on_x, py, px) * inv_texel + sc.off_x[face]
-        map_y = np.where(on_z, py, -pz) * inv_texel + sc.off_y[face]
-        return Hit(depth_m=t, face=face, cos_incidence=cos_inc, map_x=map_x, map_y=map_y)
+        u_coord *= inv_texel
+        u_coord += np.take(sc.off_x, face)
+        v_coord *= inv_texel
+        v_coord += np.take(sc.off_y, face)
+        return Hit(depth_m=t, face=face, cos_incidence=cos_inc, map_x=u_coord, map_y=v_coord)
 
     def _box(
         self,
@@ -154,29 +175,36 @@ class Renderer:
         lo: NDArray[np.float64],
         hi: NDArray[np.float64],
         d: list[NDArray[np.float32]],
-        inv: list[NDArray[np.float32]],
+        pos: list[NDArray[np.bool_]],
         t: NDArray[np.float32],
-        face: NDArray[np.int16],
-    ) -> None:
-        """Slab test of one box (camera-relative corners) inside ``rect``; updates t, face."""
-        near = far = near_face = None
+        face: NDArray[np.uint8],
+    ) -> bool:
+        """Slab test of one box (camera-relative corners) inside ``rect``; updates t and face."""
+        near: list[NDArray[np.float32]] = []
+        far: list[NDArray[np.float32]] = []
         for a in range(3):
-            ia, pos = inv[a][rect], d[a][rect] > 0
-            t_lo, t_hi = F32(lo[a]) * ia, F32(hi[a]) * ia
-            ta_near, ta_far = np.where(pos, t_lo, t_hi), np.where(pos, t_hi, t_lo)
-            fa = (6 + 6 * b + 2 * a + (~pos)).astype(np.int16)  # entering through lo when D > 0
-            if near is None or far is None or near_face is None:
-                near, far, near_face = ta_near, ta_far, fa
-            else:
-                later = ta_near > near
-                near = np.where(later, ta_near, near)
-                near_face = np.where(later, fa, near_face)
-                far = np.minimum(far, ta_far)
-        assert near is not None and far is not None and near_face is not None
-        t_sub, f_sub = t[rect], face[rect]
-        hit = (near <= far) & (near > 0) & (near < t_sub)
-        t_sub[hit] = near[hit]
-        f_sub[hit] = near_face[hit]
+            inv = F32(1.0) / d[a][rect]
+            t_lo, t_hi = F32(lo[a]) * inv, F32(hi[a]) * inv
+            near.append(np.minimum(t_lo, t_hi))
+            far.append(np.maximum(t_lo, t_hi))
+        on_y = near[1] > near[0]
+        t_near = np.maximum(near[0], near[1])
+        on_z = near[2] > t_near
+        np.maximum(t_near, near[2], out=t_near)
+        on_y &= ~on_z
+        on_x = ~(on_y | on_z)
+        t_far = np.minimum(np.minimum(far[0], far[1]), far[2])
+        t_sub = t[rect]
+        hit = (t_near <= t_far) & (t_near > 0) & (t_near < t_sub)
+        if not hit.any():
+            return False
+        # A ray entering an axis' slab with D > 0 comes in through its low plane (side 0).
+        side = (on_x & ~pos[0][rect]) | (on_y & ~pos[1][rect]) | (on_z & ~pos[2][rect])
+        f = on_y.view(np.uint8) * np.uint8(2) + on_z.view(np.uint8) * np.uint8(4) + side.view(np.uint8)
+        f += np.uint8(6 + 6 * b)
+        np.copyto(t_sub, t_near, where=hit)
+        np.copyto(face[rect], f, where=hit)
+        return True
 
 
 def shade(hit: Hit, atlas: NDArray[np.uint8]) -> NDArray[np.uint8]:

@@ -47,6 +47,8 @@ class Scene:
         box_lo, box_hi: (nb, 3) corners of the boxes.
         face_axis: (nf,) int normal axis of each face.
         off_x, off_y: (nf,) float32 atlas offsets (texels).
+        block: (nf, 4) int ``x0, y0, width, height`` of each face's texture in the atlas
+            (including its replicated border).
         texel_m: surface size of one texel.
         atlas: (h, w, 3) uint8 BGR.
     """
@@ -58,6 +60,7 @@ class Scene:
     face_axis: NDArray[np.int64]
     off_x: NDArray[np.float32]
     off_y: NDArray[np.float32]
+    block: NDArray[np.int64]
     texel_m: float
     atlas: NDArray[np.uint8]
 
@@ -165,6 +168,7 @@ def build_scene(room: RoomConfig) -> Scene:
     return Scene(
         room_lo=room_lo, room_hi=room_hi, box_lo=box_lo, box_hi=box_hi,
         face_axis=np.asarray(axes, dtype=np.int64), off_x=off_x, off_y=off_y,
+        block=np.array([(ox, oy, t.shape[1], t.shape[0]) for (ox, oy), t in zip(origins, textures, strict=True)]),
         texel_m=room.texel_m, atlas=atlas,
     )
 

@@ -116,10 +116,12 @@ def frame_stamps_ns(cfg: SimConfig, motion: Motion) -> NDArray[np.int64]:
 # --- one trial's text files -------------------------------------------------------
 
 
-def _check_free_space(cfg: SimConfig, scene: Scene, motion: Motion) -> None:
-    poses = motion.frame_pose
+def _check_free_space(cfg: SimConfig, scene: Scene) -> None:
+    """The whole planned motion (even when truncated) keeps the robot and camera in free space."""
+    full = build_motion(replace_in(cfg, "simulation", max_frames=0), _rng(cfg.simulation.seed, _RIPPLE))
+    poses = full.frame_pose
     cams = np.array([camera_in_world(cfg.camera, p)[1] for p in poses[:: max(1, len(poses) // 400)]])
-    bases = np.column_stack([poses[:, :2], np.full(len(poses), 0.05)])
+    bases = np.column_stack([poses[:, :2], np.full(len(poses), 0.1)])
     for what, pts in (("robot", bases), ("camera", cams)):
         ok = scene.contains(pts, margin_m=0.05)
         if not np.all(ok):
@@ -181,8 +183,8 @@ def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
 def _prepare_trial(cfg: SimConfig, folder: Path) -> tuple[Motion, NDArray[np.int64]]:
     """Write the text files of one trial; returns its motion and frame stamps."""
     seed = cfg.simulation.seed
+    _check_free_space(cfg, _scene(cfg.room))
     motion = build_motion(cfg, _rng(seed, _RIPPLE))
-    _check_free_space(cfg, _scene(cfg.room), motion)
     stamps = frame_stamps_ns(cfg, motion)
     (folder / "rgb").mkdir(parents=True, exist_ok=True)
     (folder / "depth").mkdir(exist_ok=True)

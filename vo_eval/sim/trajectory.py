@@ -155,8 +155,12 @@ def _curvature_fn(cfg: TrajectoryConfig) -> tuple[float, Callable[[float], float
     return cfg.length_m, kappa
 
 
-def _planned_rates(cfg: SimConfig, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per-interval ``(v, ω)`` of the planned motion (without lead-in/out)."""
+def _planned_steps(cfg: SimConfig, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-interval arc length (m) and heading change (rad) of the planned motion.
+
+    Planned with the nominal interval ``dt``; the caller divides by the actual (µs-grid)
+    intervals, so the totals (length, 360°) come out exact.
+    """
     tr = cfg.trajectory
     if tr.kind is TrajectoryKind.STATIONARY:
         n = max(1, round(tr.duration_s / dt))
@@ -164,21 +168,20 @@ def _planned_rates(cfg: SimConfig, dt: float) -> tuple[NDArray[np.float64], NDAr
     if tr.kind is TrajectoryKind.ROTATE_IN_PLACE:
         rate = min(tr.rotation_rate_rad_s, tr.max_turn_rate_rad_s)
         w = np.asarray(_profile(abs(tr.rotation_rad), rate, tr.angular_accel_rad_s2, dt, lambda s: rate))
-        return np.zeros_like(w), math.copysign(1.0, tr.rotation_rad) * w
+        return np.zeros_like(w), math.copysign(dt, tr.rotation_rad) * w
     total, kappa = _curvature_fn(tr)
 
     def limit(s: float) -> float:
         k = abs(kappa(s))
         return tr.max_turn_rate_rad_s / k if k > 1e-12 else math.inf
 
-    v = np.asarray(_profile(total, tr.speed_m_s, tr.accel_m_s2, dt, limit))
-    s_mid = np.cumsum(v * dt) - 0.5 * v * dt
-    omega = v * np.array([kappa(s) for s in s_mid])
-    return v, omega
+    ds = dt * np.asarray(_profile(total, tr.speed_m_s, tr.accel_m_s2, dt, limit))
+    s_mid = np.cumsum(ds) - 0.5 * ds
+    return ds, ds * np.array([kappa(s) for s in s_mid])
 
 
-def _file_rates(tr: TrajectoryConfig, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[float, float, float]]:
-    """``(v, ω)`` per interval that follow a TUM file's planar path, and its start pose.
+def _file_steps(tr: TrajectoryConfig, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[float, float, float]]:
+    """Arc length and heading change per interval that follow a TUM file's path, and its start pose.
 
     The file is resampled at the frame rate (linear position, linear unwrapped yaw);
     each interval becomes the arc with the file's heading change whose chord is the
@@ -196,9 +199,7 @@ def _file_rates(tr: TrajectoryConfig, dt: float) -> tuple[NDArray[np.float64], N
     dpsi = np.diff(psi)
     mid = psi[:-1] + 0.5 * dpsi
     chord = np.diff(x) * np.cos(mid) + np.diff(y) * np.sin(mid)
-    dts = np.diff(ts)
-    v = chord / (dts * np.sinc(dpsi / (2 * np.pi)))
-    return v, dpsi / dts, (float(x[0]), float(y[0]), float(psi[0]))
+    return chord / np.sinc(dpsi / (2 * np.pi)), dpsi, (float(x[0]), float(y[0]), float(psi[0]))
 
 
 def _ripple(
@@ -233,19 +234,20 @@ def build_motion(cfg: SimConfig, rng: np.random.Generator) -> Motion:
     dt = 1.0 / sim.fps
     start = (tr.start_x_m, tr.start_y_m, tr.start_heading_rad)
     if tr.kind is TrajectoryKind.TUM_FILE:
-        v, omega, file_start = _file_rates(tr, dt)
+        ds, dth, file_start = _file_steps(tr, dt)
         start = file_start if not tr.center_in_room else (0.0, 0.0, file_start[2])
     else:
-        v, omega = _planned_rates(cfg, dt)
+        ds, dth = _planned_steps(cfg, dt)
     n_in, n_out = round(sim.lead_in_s * sim.fps), round(sim.lead_out_s * sim.fps)
-    v = np.concatenate([np.zeros(n_in), v, np.zeros(n_out)])
-    omega = np.concatenate([np.zeros(n_in), omega, np.zeros(n_out)])
-    n_frames = len(v) + 1
+    ds = np.concatenate([np.zeros(n_in), ds, np.zeros(n_out)])
+    dth = np.concatenate([np.zeros(n_in), dth, np.zeros(n_out)])
+    n_frames = len(ds) + 1
     if sim.max_frames:
         n_frames = min(n_frames, sim.max_frames)
-        v, omega = v[: n_frames - 1], omega[: n_frames - 1]
+        ds, dth = ds[: n_frames - 1], dth[: n_frames - 1]
     frame_t = frame_times_s(n_frames, sim.fps)
     dts = np.diff(frame_t)
+    v, omega = ds / dts, dth / dts
     if tr.arc_model is ArcModel.VARYING_WHEEL_SPEEDS and len(v):
         sub_v, sub_w, sub_dt = _ripple(tr, v, omega, dts, rng)
         seg_t = np.concatenate([[0.0], np.cumsum(sub_dt)])

@@ -1,0 +1,126 @@
+"""Peak memory of reading an MCAP log as frames: it must not grow with the log's length.
+
+Writes two synthetic ROS 2 logs (colour bgr8 + depth 16UC1 at 30 Hz, mocap PoseStamped
+at 120 Hz) of N and 4N frames, then reads each in a fresh process through
+``McapSource.frames()`` and reports the peak Python heap (tracemalloc) and the peak
+resident set size (getrusage). Usage::
+
+    python benchmarks/mcap_memory.py [--frames 2000] [--size 160x120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+from mcap_ros2.writer import Writer
+
+from vo_eval.config import Config
+from vo_eval.io.mcap_reader import McapSource
+from vo_eval.io.ros_msgs import SCHEMAS
+
+PERIOD_NS = 33_333_333
+MOCAP_PER_FRAME = 4
+
+
+def _header(t: int) -> dict[str, object]:
+    return {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "cam"}
+
+
+def write_log(path: Path, frames: int, w: int, h: int) -> None:
+    rng = np.random.default_rng(0)
+    bgr = rng.integers(0, 256, (h, w, 3), dtype=np.uint8).tobytes()
+    depth = rng.integers(500, 4000, (h, w)).astype("<u2").tobytes()
+    with open(path, "wb") as fh:
+        writer = Writer(fh)
+        image = writer.register_msgdef("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])
+        pose = writer.register_msgdef(
+            "geometry_msgs/msg/PoseStamped", SCHEMAS["geometry_msgs/msg/PoseStamped"]
+        )
+        t0 = 1_700_000_000 * 10**9
+        for i in range(frames):
+            t = t0 + i * PERIOD_NS
+            for k in range(MOCAP_PER_FRAME):
+                tm = t + k * PERIOD_NS // MOCAP_PER_FRAME
+                msg = {"header": _header(tm), "pose": {"position": {"x": i * 0.01, "y": 0.0, "z": 0.0},
+                       "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}  # fmt: skip
+                writer.write_message("/vrpn_mocap/robot/pose", pose, msg, tm, tm)
+            colour = {"header": _header(t), "height": h, "width": w, "encoding": "bgr8",
+                      "is_bigendian": 0, "step": 3 * w, "data": bgr}  # fmt: skip
+            writer.write_message("/camera/color/image_raw", image, colour, t, t)
+            td = t + 3_000_000
+            dmsg = {"header": _header(td), "height": h, "width": w, "encoding": "16UC1",
+                    "is_bigendian": 0, "step": 2 * w, "data": depth}  # fmt: skip
+            writer.write_message("/camera/aligned_depth_to_color/image_raw", image, dmsg, td, td)
+        writer.finish()
+
+
+def measure(path: Path) -> dict[str, float]:
+    """Read every frame of ``path``; peak heap and RSS over the import baseline, MiB."""
+    base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    tracemalloc.start()
+    start = time.perf_counter()
+    n = 0
+    checksum = 0
+    with McapSource(path, Config()) as src:
+        for frame in src.frames():
+            n += 1
+            checksum += int(frame.bgr[0, 0, 0])
+        gt = src.ground_truth()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return {
+        "frames": n,
+        "gt_poses": len(gt) if gt is not None else 0,
+        "seconds": time.perf_counter() - start,
+        "heap_peak_mib": peak / 2**20,
+        "rss_peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_baseline_mib": base_rss,
+        "file_mib": path.stat().st_size / 2**20,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=2000)
+    parser.add_argument("--size", default="160x120", help="image WxH")
+    parser.add_argument("--measure", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.measure is not None:
+        print(json.dumps(measure(args.measure)))
+        return
+    w, h = (int(v) for v in args.size.split("x"))
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (args.frames, 4 * args.frames):
+            path = Path(tmp) / f"log_{n}.mcap"
+            write_log(path, n, w, h)
+            out = subprocess.run(
+                [sys.executable, __file__, "--measure", str(path)],
+                check=True, capture_output=True, text=True,
+            )  # fmt: skip
+            results[n] = json.loads(out.stdout)
+            r = results[n]
+            print(
+                f"{n:6d} frames ({r['file_mib']:.0f} MiB file, {r['gt_poses']} mocap poses): "
+                f"heap peak {r['heap_peak_mib']:.1f} MiB, RSS peak {r['rss_peak_mib']:.0f} MiB "
+                f"(baseline {r['rss_baseline_mib']:.0f}), {r['seconds']:.1f} s"
+            )
+    small, large = results[args.frames], results[4 * args.frames]
+    print(
+        f"ratio {4 * args.frames} / {args.frames} frames: heap peak "
+        f"{large['heap_peak_mib'] / small['heap_peak_mib']:.2f}x, RSS peak "
+        f"{large['rss_peak_mib'] / small['rss_peak_mib']:.2f}x (file 4.00x)"
+    )
+
+
+if __name__ == "__main__":
+    main()

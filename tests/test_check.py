@@ -1,0 +1,238 @@
+"""`vo-eval check`: the CI gate's verdicts, exit codes, JUnit XML and Markdown summary."""
+
+from __future__ import annotations
+
+import json
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner, Result
+from test_report_synthetic import METHODS, TRIALS, make_results
+from vo_eval.cli import main
+
+from vo_eval.errors import ReportError
+from vo_eval.report.check import Status, check_results, read_tolerances, write_baseline
+from vo_eval.report.metrics import METRICS
+from vo_eval.report.tables import read_summary_csv, summary_rows, write_summary_csv
+
+N_CASES = len(TRIALS) * len(METHODS) * len(METRICS)
+
+
+def _run(*args: str) -> Result:
+    return CliRunner().invoke(main, ["check", *args])
+
+
+def _edit(root: Path, trial: str, method: str, **values: object) -> None:
+    rows = summary_rows(read_summary_csv(root / "summary.csv"))
+    for row in rows:
+        if row["trial"] == trial and row["method"] == method:
+            row.update(values)
+    write_summary_csv(root / "summary.csv", rows)
+
+
+def _drop(root: Path, trial: str, method: str) -> None:
+    rows = summary_rows(read_summary_csv(root / "summary.csv"))
+    rows = [r for r in rows if (r["trial"], r["method"]) != (trial, method)]
+    write_summary_csv(root / "summary.csv", rows)
+
+
+@pytest.fixture
+def setup(tmp_path: Path) -> tuple[Path, Path]:
+    root = make_results(tmp_path / "res")
+    baseline = tmp_path / "baseline.json"
+    result = _run(str(root), "--baseline", str(baseline), "--update-baseline")
+    assert result.exit_code == 0, result.output
+    return root, baseline
+
+
+def _value(root: Path, trial: str, method: str, column: str) -> float:
+    df = read_summary_csv(root / "summary.csv")
+    row = df[(df["trial"] == trial) & (df["method"] == method)].iloc[0]
+    return float(row[column])
+
+
+def test_equal_results_pass(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    root, baseline = setup
+    before = baseline.read_bytes()
+    junit = tmp_path / "junit.xml"
+    result = _run(str(root), "--baseline", str(baseline), "--junit", str(junit))
+    assert result.exit_code == 0, result.output
+    assert "check passed" in result.output
+    assert baseline.read_bytes() == before  # only --update-baseline writes it
+    suite = ET.parse(junit).getroot().find("testsuite")
+    assert suite is not None and suite.get("failures") == "0"
+
+
+def test_worse_fails_and_names_the_metric(setup: tuple[Path, Path]) -> None:
+    root, baseline = setup
+    ate = _value(root, "trial_01", "error_weighted", "ate_rmse_m")
+    _edit(root, "trial_01", "error_weighted", ate_rmse_m=ate * 1.5)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 1
+    assert "WORSE: trial_01 / error_weighted / ate_rmse_m worse" in result.output
+    assert "1 worse or missing" in result.output
+
+
+def test_percent_errors_are_judged_by_magnitude(setup: tuple[Path, Path]) -> None:
+    root, baseline = setup
+    pct = _value(root, "trial_01", "unweighted", "distance_error_pct")
+    _edit(root, "trial_01", "unweighted", distance_error_pct=-pct)  # same |error|: not worse
+    assert _run(str(root), "--baseline", str(baseline)).exit_code == 0
+    _edit(root, "trial_01", "unweighted", distance_error_pct=-1.2 * pct)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 1 and "|distance_error_pct| worse" in result.output
+
+
+def test_tolerances_absolute_and_relative(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    root, baseline = setup
+    ate = _value(root, "trial_02", "unweighted", "ate_rmse_m")
+    _edit(root, "trial_02", "unweighted", ate_rmse_m=ate * 1.08)
+    tol = tmp_path / "tol.toml"
+    tol.write_text("[metrics.ate_rmse_m]\nrel = 0.10\n")
+    assert _run(str(root), "-b", str(baseline), "-t", str(tol)).exit_code == 0
+    tol.write_text("[metrics.ate_rmse_m]\nrel = 0.05\n")
+    assert _run(str(root), "-b", str(baseline), "-t", str(tol)).exit_code == 1
+    tol.write_text(f"[default]\nabs = {ate * 0.09!r}\n")
+    assert _run(str(root), "-b", str(baseline), "-t", str(tol)).exit_code == 0
+
+
+def test_improvement_passes_and_is_reported(setup: tuple[Path, Path]) -> None:
+    root, baseline = setup
+    _edit(root, "trial_01", "unweighted", ate_rmse_m=0.0)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 0
+    assert "BETTER: trial_01 / unweighted / ate_rmse_m better" in result.output
+
+
+def test_nan_rules(setup: tuple[Path, Path]) -> None:
+    root, baseline = setup
+    # trial_02's heading percentages are n/a in both: skipped, not failed.
+    res = check_results(root, baseline)
+    skipped = [c for c in res.cases if c.status is Status.SKIPPED]
+    assert {(c.trial, c.metric.name) for c in skipped} == {("trial_02", "heading_error_pct")}
+    # A value that disappears fails; one that appears passes as new.
+    _edit(root, "trial_01", "unweighted", rpe_rot_deg_s=math.nan)
+    _edit(root, "trial_02", "unweighted", heading_error_pct=1.0)
+    res = check_results(root, baseline)
+    by = {(c.trial, c.method, c.metric.name): c.status for c in res.cases}
+    assert by[("trial_01", "unweighted", "rpe_rot_deg_s")] is Status.MISSING
+    assert by[("trial_02", "unweighted", "heading_error_pct")] is Status.NEW
+    assert not res.ok
+
+
+def test_missing_trial_fails(setup: tuple[Path, Path]) -> None:
+    root, baseline = setup
+    _drop(root, "trial_02", "inverse_variance")
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 1
+    assert "MISSING: trial_02 / inverse_variance" in result.output
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        ("{not json", "not valid JSON"),
+        ('{"format": "other"}', "not a vo-eval baseline"),
+        ('{"format": "vo-eval-baseline", "version": 9}', "version 9"),
+        (
+            '{"format": "vo-eval-baseline", "version": 1, "metrics": ["speed"], "rows": []}',
+            "unknown metric 'speed'",
+        ),
+        (
+            '{"format": "vo-eval-baseline", "version": 1, "metrics": ["ate_rmse_m"], '
+            '"rows": [{"trial": "t", "method": "m", "ate_rmse_m": "big"}]}',
+            "must be a number or null",
+        ),
+    ],
+)
+def test_corrupt_baseline_exits_2_with_one_line(
+    setup: tuple[Path, Path], content: str, needle: str
+) -> None:
+    root, baseline = setup
+    baseline.write_text(content)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 2
+    assert result.output.count("\n") == 1
+    assert result.output.startswith("vo-eval: error: ") and needle in result.output
+    assert str(baseline) in result.output
+
+
+def test_missing_baseline_and_bad_results_exit_2(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    root, _ = setup
+    result = _run(str(root), "--baseline", str(tmp_path / "none.json"))
+    assert result.exit_code == 2 and "baseline not found" in result.output
+    (root / "summary.csv").write_text("trial,method\nx,y\n")
+    result = _run(str(root), "--baseline", str(tmp_path / "none.json"), "--update-baseline")
+    assert result.exit_code == 2 and "missing column(s)" in result.output
+
+
+@pytest.mark.parametrize(
+    ("toml", "needle"),
+    [
+        ("[metrics.speed]\nabs = 1\n", "unknown metric 'speed'"),
+        ("[default]\nabs = -1\n", "must be >= 0"),
+        ("[default]\nabsolute = 1\n", "unknown key 'absolute'"),
+        ("[default\n", "invalid TOML"),
+    ],
+)
+def test_bad_tolerances(tmp_path: Path, toml: str, needle: str) -> None:
+    path = tmp_path / "tol.toml"
+    path.write_text(toml)
+    with pytest.raises(ReportError, match=needle):
+        read_tolerances(path)
+
+
+def test_junit_xml_structure(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    root, baseline = setup
+    ate = _value(root, "trial_01", "unweighted", "ate_rmse_m")
+    _edit(root, "trial_01", "unweighted", ate_rmse_m=2 * ate)
+    junit = tmp_path / "out" / "junit.xml"
+    assert _run(str(root), "-b", str(baseline), "--junit", str(junit)).exit_code == 1
+    tree = ET.parse(junit)
+    top = tree.getroot()
+    assert top.tag == "testsuites"
+    suites = top.findall("testsuite")
+    assert len(suites) == 1
+    suite = suites[0]
+    cases = suite.findall("testcase")
+    assert len(cases) == N_CASES == int(suite.get("tests", "0"))
+    assert {(c.get("classname"), c.get("name")) for c in cases} == {
+        (f"{t}.{m}", metric.name) for t in TRIALS for m in METHODS for metric in METRICS
+    }
+    failed = [c for c in cases if c.find("failure") is not None]
+    assert [(c.get("classname"), c.get("name")) for c in failed] == [
+        ("trial_01.unweighted", "ate_rmse_m")
+    ]
+    assert suite.get("failures") == "1"
+    skipped = [c for c in cases if c.find("skipped") is not None]
+    assert int(suite.get("skipped", "0")) == len(skipped)
+    failure = failed[0].find("failure")
+    assert failure is not None and "ate_rmse_m worse" in failure.get("message", "")
+
+
+def test_markdown_summary_and_github_step_summary(
+    setup: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    root, baseline = setup
+    step = tmp_path / "step.md"
+    step.write_text("previous step\n")
+    monkeypatch.setenv("GITHUB_STEP_SUMMARY", str(step))
+    ate = _value(root, "trial_02", "error_weighted", "ate_rmse_m")
+    _edit(root, "trial_02", "error_weighted", ate_rmse_m=3 * ate)
+    summary = tmp_path / "summary.md"
+    assert _run(str(root), "-b", str(baseline), "--summary", str(summary)).exit_code == 1
+    text = summary.read_text()
+    assert text.startswith("## ❌ vo-eval check: FAILED")
+    assert "| trial_02 | error_weighted | ate_rmse_m (m) |" in text
+    assert step.read_text() == "previous step\n" + text  # appended, not replaced
+
+
+def test_baseline_file_is_reproducible(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    root, baseline = setup
+    again = write_baseline(root, tmp_path / "again.json")
+    doc = json.loads(again.read_text())
+    assert doc["format"] == "vo-eval-baseline" and len(doc["rows"]) == 6
+    assert doc["rows"][3]["heading_error_pct"] is None
+    assert json.loads(baseline.read_text())["rows"] == doc["rows"]

@@ -1,0 +1,142 @@
+"""`vo-eval run` as a user runs it: the shipped sample, the real recordings, bad input."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from conftest import SAMPLE, shared_dataset
+from vo_eval.cli import main
+from vo_eval.report.tables import REQUIRED_COLUMNS
+
+
+def _invoke(*args: str | Path) -> tuple[int, str, str]:
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    if result.exception and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return result.exit_code, result.stdout, result.stderr
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "summary.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _frames(out: Path, trial: str) -> list[dict[str, str]]:
+    with open(out / "trials" / trial / "frames.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_shipped_sample_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    code, stdout, stderr = _invoke("run", SAMPLE, "--out", out, "--no-figures")
+    assert code == 0, stderr
+    rows = _rows(out)
+    assert [r["method"] for r in rows] == ["unweighted", "error_weighted", "inverse_variance"]
+    assert list(rows[0])[: len(REQUIRED_COLUMNS)] == list(REQUIRED_COLUMNS)
+    for r in rows:
+        assert r["prior"] == "constant_velocity"
+        assert r["planar_warning"] == "true"  # handheld: the table says so
+        assert float(r["gt_distance_m"]) > 0.3
+        assert r["distance_error_pct"] != "" and r["ate_rmse_m"] != ""
+    trial = out / "trials" / "tum_fr1_xyz_60"
+    for name in ("frames.csv", "series.csv", "traj_unweighted.txt", "traj_error_weighted.txt",
+                 "traj_inverse_variance.txt", "groundtruth_planar.txt"):
+        assert (trial / name).stat().st_size > 0
+    for name in ("summary.md", "summary.json", "run.json"):
+        assert (out / name).stat().st_size > 0
+    assert "tum_fr1_xyz_60" in stdout and "error_weighted" in stdout
+    assert "levelled from the accelerometer" in (out / "run.json").read_text()
+
+
+@pytest.mark.parametrize("name", ["tum_fr1_xyz", "tum_fr1_rpy"])
+def test_real_recordings_complete_match_and_are_flagged(tmp_path: Path, name: str) -> None:
+    data = shared_dataset(name)
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / name
+    code, _, stderr = _invoke("run", data, "--config", root / "configs" / "tum_fr1.toml",
+                              "--out", out, "--no-figures")
+    assert code == 0, stderr
+    frames = _frames(out, name)[1:]
+    with_match = sum(int(f["n_matches"]) >= 1 for f in frames)
+    assert with_match >= 0.9 * len(frames)
+    assert all(r["planar_warning"] == "true" for r in _rows(out))
+
+
+def test_same_input_gives_byte_identical_results(sample_copy: Path, tmp_path: Path) -> None:
+    digests = []
+    for k in range(2):
+        out = tmp_path / f"r{k}"
+        assert _invoke("run", sample_copy, "--out", out, "--no-figures")[0] == 0
+        digests.append(hashlib.sha256((out / "summary.csv").read_bytes()).hexdigest())
+    assert digests[0] == digests[1]
+
+
+def test_existing_results_are_not_overwritten_without_force(sample_copy: Path, tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep me")
+    code, _, stderr = _invoke("run", sample_copy, "--out", out, "--no-figures")
+    assert code == 2 and "pass --force" in stderr
+    assert (out / "mine.txt").read_text() == "keep me"
+    assert _invoke("run", sample_copy, "--out", out, "--no-figures", "--force")[0] == 0
+    assert (out / "summary.csv").exists() and not (out / "mine.txt").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".res.")]
+
+
+def _break_missing_image(d: Path) -> str:
+    (d / "rgb" / "1305031102.211214.png").unlink()
+    return "1305031102.211214.png"
+
+
+def _break_corrupt_png(d: Path) -> str:
+    p = d / "depth" / "1305031102.226738.png"
+    p.write_bytes(p.read_bytes()[:100])
+    return "1305031102.226738.png: corrupt"
+
+
+def _break_empty_groundtruth(d: Path) -> str:
+    (d / "groundtruth.txt").write_text("")
+    return "groundtruth.txt: no poses"
+
+
+def _break_no_overlap(d: Path) -> str:
+    (d / "groundtruth.txt").write_text("100.0 0 0 0 0 0 0 1\n100.01 0 0 0 0 0 0 1\n")
+    return "overlaps only 0"
+
+
+def _break_missing_depth_list(d: Path) -> str:
+    (d / "depth.txt").unlink()
+    return "depth.txt: file not found"
+
+
+@pytest.mark.parametrize(
+    "breaker",
+    [_break_missing_image, _break_corrupt_png, _break_empty_groundtruth, _break_no_overlap,
+     _break_missing_depth_list],
+)
+def test_bad_input_is_one_line_and_nonzero(sample_copy: Path, tmp_path: Path, breaker) -> None:  # type: ignore[no-untyped-def]
+    fragment = breaker(sample_copy)
+    out = tmp_path / "res"
+    code, _, stderr = _invoke("run", sample_copy, "--out", out, "--no-figures")
+    assert code == 2
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("vo-eval: error:"), stderr
+    assert fragment in lines[0]
+    assert "Traceback" not in stderr
+    assert not out.exists()  # nothing half-written presented as a result
+
+
+def test_missing_folder(tmp_path: Path) -> None:
+    code, _, stderr = _invoke("run", tmp_path / "nope", "--out", tmp_path / "o")
+    assert code == 2 and "nope: no such file or folder" in stderr
+
+
+def test_bad_config_value_names_the_key(sample_copy: Path, tmp_path: Path) -> None:
+    code, _, stderr = _invoke("run", sample_copy, "--out", tmp_path / "o", "--set", "matching.k_b=-2")
+    assert code == 2 and "matching.k_b must be > 0" in stderr
+

@@ -1,0 +1,95 @@
+"""vo_eval/io/topics.py: presets, detection by type, explicit choices and ambiguity."""
+
+from __future__ import annotations
+
+import pytest
+
+from vo_eval.errors import InputError
+from vo_eval.io.topics import TopicOptions, select_topics
+
+IMG = "sensor_msgs/msg/Image"
+CIMG = "sensor_msgs/msg/CompressedImage"
+INFO = "sensor_msgs/msg/CameraInfo"
+POSE = "geometry_msgs/msg/PoseStamped"
+ODOM = "nav_msgs/msg/Odometry"
+TF = "tf2_msgs/msg/TFMessage"
+
+REALSENSE_4 = {
+    "/camera/camera/color/image_raw": IMG,
+    "/camera/camera/color/image_raw/compressed": CIMG,
+    "/camera/camera/color/camera_info": INFO,
+    "/camera/camera/depth/image_rect_raw": IMG,
+    "/camera/camera/aligned_depth_to_color/image_raw": IMG,
+    "/camera/camera/aligned_depth_to_color/image_raw/compressedDepth": CIMG,
+    "/camera/camera/infra1/image_rect_raw": IMG,
+}
+
+
+def pick(types: dict[str, str], **options: object) -> dict[str, str | None]:
+    return dict(select_topics(types, TopicOptions(**options), "log.mcap").topics)  # type: ignore[arg-type]
+
+
+def test_realsense_presets() -> None:
+    got = pick(REALSENSE_4)
+    assert got["rgb"] == "/camera/camera/color/image_raw"
+    assert got["depth"] == "/camera/camera/aligned_depth_to_color/image_raw"
+    assert got["camera_info"] == "/camera/camera/color/camera_info"
+    v3 = {k.replace("/camera/camera/", "/camera/"): v for k, v in REALSENSE_4.items()}
+    sel = select_topics(v3, TopicOptions(), "log.mcap")
+    assert sel.get("rgb") == "/camera/color/image_raw"
+    assert sel.how["rgb"] == "preset RealSense ROS wrapper 3.x"
+    compressed_only = {k: v for k, v in REALSENSE_4.items() if k.endswith(("compressed", "compressedDepth"))}
+    got = pick(compressed_only)
+    assert got["rgb"] == "/camera/camera/color/image_raw/compressed"
+    assert got["depth"] == "/camera/camera/aligned_depth_to_color/image_raw/compressedDepth"
+
+
+def test_openni_preset_and_two_presets_are_ambiguous() -> None:
+    kinect = {"/camera/rgb/image_color": IMG, "/camera/depth/image": IMG, "/camera/rgb/camera_info": INFO}
+    sel = select_topics(kinect, TopicOptions(), "log.mcap")
+    assert (sel.get("rgb"), sel.get("depth"), sel.get("camera_info")) == (
+        "/camera/rgb/image_color", "/camera/depth/image", "/camera/rgb/camera_info",
+    )  # fmt: skip
+    both = select_topics({**kinect, **REALSENSE_4}, TopicOptions(), "log.mcap")
+    assert both.get("rgb") is None
+    with pytest.raises(InputError, match=r"several candidate rgb topics .*--rgb-topic"):
+        both.require("rgb", "log.mcap")
+    explicit = pick({**kinect, **REALSENSE_4}, rgb_topic="/camera/rgb/image_color",
+                    depth_topic="/camera/depth/image")  # fmt: skip
+    assert explicit["rgb"] == "/camera/rgb/image_color"
+
+
+def test_detection_by_type_and_its_ambiguity() -> None:
+    types = {"/front/image": IMG, "/front/image/compressed": CIMG, "/front/depth": IMG}
+    got = pick(types)
+    assert (got["rgb"], got["depth"], got["camera_info"]) == ("/front/image", "/front/depth", None)
+    two = select_topics({**types, "/rear/image": IMG}, TopicOptions(), "log.mcap")
+    assert two.candidates["rgb"] == ("/front/image", "/rear/image")
+    with pytest.raises(InputError, match=r"\['/front/image', '/rear/image'\]"):
+        two.require("rgb", "log.mcap")
+    with pytest.raises(InputError, match="no depth topic found"):
+        select_topics({"/front/image": IMG}, TopicOptions(), "log.mcap").require("depth", "log.mcap")
+
+
+def test_mocap_presets() -> None:
+    base = {"/camera/rgb/image_color": IMG, "/camera/depth/image": IMG, "/goal_pose": POSE}
+    assert pick({**base, "/vrpn_mocap/robot/pose": POSE, "/robot/pose": POSE})["gt"] == (
+        "/vrpn_mocap/robot/pose"
+    )
+    sel = select_topics({**base, "/robot/pose": POSE}, TopicOptions(), "x")
+    assert (sel.get("gt"), sel.how["gt"]) == ("/robot/pose", "preset mocap_optitrack")
+    two = select_topics({**base, "/vrpn_mocap/a/pose": POSE, "/vrpn_mocap/b/pose": POSE},
+                        TopicOptions(), "x")  # fmt: skip
+    assert two.candidates["gt"] == ("/vrpn_mocap/a/pose", "/vrpn_mocap/b/pose")
+    assert pick({**base, "/tf": TF, "/odom": ODOM}, gt_child_frame="robot")["gt"] == "/tf"
+    assert pick({**base, "/odom": ODOM}, gt_is_odometry=True)["gt"] == "/odom"
+    assert pick({**base, "/odom": ODOM, "/odometry/filtered": ODOM})["odom"] == "/odom"
+
+
+def test_explicit_topic_checks() -> None:
+    with pytest.raises(InputError, match=r"gt topic '/mocap' is not in the log"):
+        pick(REALSENSE_4, gt_topic="/mocap")
+    with pytest.raises(InputError, match=r"has type 'sensor_msgs/msg/CameraInfo'"):
+        pick(REALSENSE_4, rgb_topic="/camera/camera/color/camera_info")
+    # ROS 1 style type names are accepted
+    assert pick({"/c/image": "sensor_msgs/Image", "/c/depth": "sensor_msgs/Image"})["rgb"] == "/c/image"

@@ -1,0 +1,140 @@
+"""The per-frame loop on synthetic features: known planar motion in, the same motion out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vo_eval.config import CameraConfig, Config, PriorKind, PriorConfig, SensorConfig, Weighting
+from vo_eval.features import Features
+from vo_eval.kinematics import predict_features
+from vo_eval.odometry import (
+    ConstantVelocityPrior,
+    FrameRecord,
+    StepPrior,
+    ZeroPrior,
+    make_prior,
+    odometry_step,
+    run_odometry,
+)
+from vo_eval.sensor import location_errors_m
+
+CFG = Config()
+
+
+def _features(xyz: np.ndarray) -> Features:
+    err = location_errors_m(xyz, CameraConfig(), SensorConfig())
+    return Features(uv_px=np.zeros((len(xyz), 2)), xyz_m=xyz, err_m=err, n_detected=len(xyz))
+
+
+def _scene(rng: np.random.Generator, n: int = 150) -> np.ndarray:
+    return np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1, 0.5, n), rng.uniform(1.0, 4.5, n)])
+
+
+def _move(xyz: np.ndarray, length: float, theta: float) -> np.ndarray:
+    """The scene seen after the robot moves by (L, θ12) on a circular arc (E18)."""
+    xz = predict_features(xyz[:, [0, 2]], length, theta)
+    return np.column_stack([xz[:, 0], xyz[:, 1], xz[:, 1]])
+
+
+@pytest.mark.parametrize(("length", "theta"), [(0.012, 0.02), (0.0, 0.03), (0.01, -0.015), (0.015, 0.0)])
+def test_exact_features_recover_the_motion_for_every_method(length: float, theta: float) -> None:
+    rng = np.random.default_rng(7)
+    pts = _scene(rng)
+    rec = FrameRecord(stamp_ns=1, n_features=len(pts))
+    # The prior is off by less than the box (δ_max = 8 mm, α_max = 0.03 rad).
+    odometry_step(_features(pts), _features(_move(pts, length, theta)), (length + 0.004, theta - 0.01), CFG, rec)
+    assert rec.n_matches == len(pts) and not rec.fallback
+    for m in CFG.methods:
+        assert rec.L_m[m] == pytest.approx(length, abs=1e-9)
+        assert rec.theta12_rad[m] == pytest.approx(theta, abs=1e-9)
+        assert rec.dL_m[m] > 0 and rec.dtheta12_rad[m] > 0
+
+
+def test_left_turn_is_positive_heading() -> None:
+    """A robot turning left (CCW from above, camera y down): a feature straight ahead
+    moves to the right in the image, i.e. +x in the camera frame."""
+    rng = np.random.default_rng(1)
+    pts = _scene(rng)
+    after = _move(pts, 0.01, 0.05)
+    ahead = np.argmin(np.abs(pts[:, 0]))
+    assert after[ahead, 0] > pts[ahead, 0]
+    rec = FrameRecord(stamp_ns=1, n_features=len(pts))
+    odometry_step(_features(pts), _features(after), (0.0, 0.04), CFG, rec)
+    assert rec.theta12_rad[Weighting.UNWEIGHTED] == pytest.approx(0.05, abs=1e-9)
+
+
+def test_no_match_falls_back_to_the_prior_and_is_counted() -> None:
+    rng = np.random.default_rng(2)
+    prev = _features(_scene(rng))
+    far = _features(_scene(rng) + [0.0, 0.0, 20.0])
+    stamps = [0, 33_000_000, 66_000_000]
+    res = run_odometry(zip(stamps, [prev, far, far], strict=True), CFG, ZeroPrior())
+    rec = res.records[1]
+    assert rec.fallback and rec.n_matches == 0
+    assert rec.L_m[Weighting.ERROR_WEIGHTED] == 0.0
+    # A fallback frame's bound is the prior box.
+    assert rec.dL_m[Weighting.UNWEIGHTED] == CFG.matching.delta_max_m
+    assert not res.records[2].fallback  # identical frames match
+
+
+def test_constant_velocity_prior_tracks_a_steady_arc() -> None:
+    rng = np.random.default_rng(3)
+    pts = _scene(rng, 200)
+    frames = []
+    for k in range(30):
+        frames.append((k * 33_333_333, _features(pts)))
+        pts = _move(pts, 0.01, 0.02)
+    res = run_odometry(frames, CFG, ConstantVelocityPrior())
+    length, theta = res.steps(Weighting.ERROR_WEIGHTED)
+    # The first step starts from a zero prior: 1 cm and 0.02 rad are inside the box.
+    np.testing.assert_allclose(length, 0.01, atol=1e-9)
+    np.testing.assert_allclose(theta, 0.02, atol=1e-9)
+    assert all(not r.fallback for r in res.records[1:])
+
+
+def test_ground_truth_prior_is_perturbed_inside_the_box_and_seeded() -> None:
+    cfg = Config(prior=PriorConfig(kind=PriorKind.GROUND_TRUTH, seed=5))
+
+    def step(t0: int, t1: int) -> tuple[float, float]:
+        return 0.01, 0.02
+
+    draws = []
+    for _ in range(2):
+        prior = make_prior(cfg, step)
+        draws.append([prior.predict(0, 1) for _ in range(500)])
+    assert draws[0] == draws[1]
+    arr = np.array(draws[0])
+    assert np.all(np.abs(arr[:, 0] - 0.01) <= cfg.matching.delta_max_m)
+    assert np.all(np.abs(arr[:, 1] - 0.02) <= cfg.matching.alpha_max_rad)
+    assert np.std(arr[:, 0]) > 0.5 * cfg.matching.delta_max_m / np.sqrt(3)  # really perturbed
+    assert "ground_truth" in prior.label and "seed 5" in prior.label
+
+
+def test_step_prior_gap_uses_constant_velocity() -> None:
+    prior = StepPrior("wheel_odometry", lambda t0, t1: None)
+    prior.observe(0, 1_000_000_000, 0.3, 0.1)
+    assert prior.predict(1_000_000_000, 1_500_000_000) == pytest.approx((0.15, 0.05))
+    assert prior.gaps == 1
+
+
+def test_noisy_features_bounds_cover_the_frame_motion() -> None:
+    """Feature noise drawn uniformly inside the E2/E5/E6 bounds: the frame's combined
+    motion error stays inside its mean per-match bound on nearly every frame."""
+    rng = np.random.default_rng(11)
+    inside_l = inside_t = 0
+    trials = 200
+    for _ in range(trials):
+        pts = _scene(rng, 80)
+        after = _move(pts, 0.012, 0.02)
+        f0, f1 = _features(pts), _features(after)
+        noisy0 = Features(f0.uv_px, pts + rng.uniform(-1, 1, pts.shape) * f0.err_m, f0.err_m, 80)
+        noisy1 = Features(f1.uv_px, after + rng.uniform(-1, 1, pts.shape) * f1.err_m, f1.err_m, 80)
+        rec = FrameRecord(stamp_ns=1, n_features=80)
+        odometry_step(noisy0, noisy1, (0.012, 0.02), CFG, rec)
+        m = Weighting.ERROR_WEIGHTED
+        inside_l += abs(rec.L_m[m] - 0.012) <= rec.dL_m[m]
+        inside_t += abs(rec.theta12_rad[m] - 0.02) <= rec.dtheta12_rad[m]
+    # Averaging ~80 matches shrinks the error far below the per-match bound.
+    assert inside_l / trials >= 0.97
+    assert inside_t / trials >= 0.97

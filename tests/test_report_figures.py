@@ -1,0 +1,203 @@
+"""Figures: each plot function's Axes and lines, the files `write_figures`, `bounds-map` write."""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from matplotlib.figure import Figure
+from test_report_synthetic import METHODS, TRIALS, make_results
+from vo_eval.cli import main
+
+from vo_eval.config import Config
+from vo_eval.errors import ReportError
+from vo_eval.report.bounds_map import (
+    BoundsMapParams,
+    bounds_map_figure,
+    compute_bounds_map,
+)
+from vo_eval.report.figures import (
+    cumulative_figure,
+    figure_style,
+    matches_figure,
+    percent_errors_figure,
+    plot_cumulative,
+    plot_cumulative_errors,
+    plot_matches,
+    plot_percent_errors,
+    plot_trajectory,
+    save_figure,
+    write_figures,
+)
+from vo_eval.report.tables import read_summary_csv
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_results(tmp_path_factory.mktemp("figs") / "res")
+
+
+def _series(results: Path, trial: str = "trial_01") -> pd.DataFrame:
+    return pd.read_csv(results / "trials" / trial / "series.csv")
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=60)
+    return buf.getvalue()
+
+
+def test_plot_cumulative_lines(results: Path) -> None:
+    fig = Figure()
+    ax_d, ax_h = fig.subplots(1, 2)
+    plot_cumulative(ax_d, ax_h, _series(results), METHODS)
+    for ax in (ax_d, ax_h):
+        assert len(ax.get_lines()) == 1 + len(METHODS)  # mocap + one per method
+        assert ax.get_legend() is not None
+        assert ax.get_xlabel() == "time (s)" and "(m)" in ax_d.get_ylabel()
+    assert _png(fig).startswith(PNG_MAGIC)
+
+
+def test_plot_cumulative_errors_fit_lines_use_summary_slopes(results: Path) -> None:
+    fig = Figure()
+    ax_d, ax_h = fig.subplots(1, 2)
+    slopes = {"unweighted": (2.0, math.nan)}
+    plot_cumulative_errors(ax_d, ax_h, _series(results), ["unweighted"], slopes)
+    dashed = [ln for ln in ax_d.get_lines() if ln.get_linestyle() == "--"]
+    assert len(dashed) == 1
+    x, y = dashed[0].get_data()
+    assert float(y[1]) == pytest.approx(0.02 * float(x[1]))  # slope from the table
+    # A NaN slope (below the evaluation floor) draws no fit line and says so.
+    assert not [ln for ln in ax_h.get_lines() if ln.get_linestyle() == "--"]
+    labels = [t.get_text() for t in ax_h.get_legend().get_texts()]
+    assert any("n/a" in text for text in labels)
+
+
+def test_cumulative_figure_is_2x2(results: Path) -> None:
+    fig = cumulative_figure(_series(results), METHODS)
+    assert len(fig.axes) == 4
+    bottom_left = fig.axes[2]
+    # per method: data, dashed fit, legend proxy; plus the zero line
+    assert len(bottom_left.get_lines()) == 3 * len(METHODS) + 1
+    assert _png(fig).startswith(PNG_MAGIC)
+
+
+def test_plot_percent_errors(results: Path) -> None:
+    summary = read_summary_csv(results / "summary.csv")
+    fig = Figure()
+    ax = fig.subplots()
+    plot_percent_errors(ax, summary, "distance")
+    assert len(ax.patches) == len(METHODS) * (len(TRIALS) + 1)  # bars incl. the mean group
+    assert len(ax.collections) >= 2 * len(METHODS)  # ± bound ticks per method
+    assert [t.get_text() for t in ax.get_xticklabels()] == [*TRIALS, "mean"]
+    with pytest.raises(ReportError, match="unknown metric"):
+        plot_percent_errors(ax, summary, "speed")
+    fig = percent_errors_figure(summary)
+    assert len(fig.axes) == 2 and len(fig.legends) == 1
+    assert _png(fig).startswith(PNG_MAGIC)
+
+
+def test_plot_trajectory_equal_aspect(results: Path) -> None:
+    fig = Figure()
+    ax = fig.subplots()
+    plot_trajectory(ax, _series(results))
+    assert len(ax.get_lines()) == 1 + len(METHODS) + 2  # mocap, methods, start, end
+    assert ax.get_aspect() == 1.0
+    assert "(m)" in ax.get_xlabel() and "(m)" in ax.get_ylabel()
+
+
+def test_plot_matches_marks_fallback(results: Path) -> None:
+    frames = pd.read_csv(results / "trials" / "trial_02" / "frames.csv")
+    fig = Figure()
+    ax = fig.subplots()
+    plot_matches(ax, frames)
+    n_fallback = int((frames["fallback"].astype(str) == "True").sum()) or int(
+        frames["fallback"].astype(bool).sum()
+    )
+    markers = [ln for ln in ax.get_lines() if ln.get_marker() == "v"]
+    assert len(markers) == 1 and len(markers[0].get_xdata()) == n_fallback == 3
+    assert _png(matches_figure(frames)).startswith(PNG_MAGIC)
+
+
+def test_report_cli_writes_every_figure(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    result = CliRunner().invoke(main, ["report", str(root), "-q"])
+    assert result.exit_code == 0, result.output
+    written = sorted((root / "figures").iterdir())
+    expected = sorted(
+        [f"{t}_{kind}.png" for t in TRIALS for kind in ("cumulative", "trajectory", "matches")]
+        + ["percent_errors.png"]
+    )
+    assert [p.name for p in written] == expected
+    for path in written:
+        assert path.stat().st_size > 10_000 and path.read_bytes().startswith(PNG_MAGIC)
+
+
+@pytest.mark.parametrize(("fmt", "magic"), [("svg", b"<?xml"), ("pdf", b"%PDF")])
+def test_vector_formats_are_reproducible(tmp_path: Path, results: Path, fmt: str,
+                                         magic: bytes) -> None:
+    summary = read_summary_csv(results / "summary.csv")
+    paths = [tmp_path / f"a.{fmt}", tmp_path / f"b.{fmt}"]
+    with figure_style():
+        for path in paths:
+            save_figure(percent_errors_figure(summary), path, fmt)
+    data = [p.read_bytes() for p in paths]
+    assert data[0].startswith(magic) and data[0] == data[1]  # no dates, fixed ids
+
+
+def test_write_figures_missing_series_names_file(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    (root / "trials" / "trial_01" / "series.csv").unlink()
+    with pytest.raises(ReportError, match=r"trial_01.*series\.csv: file not found"):
+        write_figures(root)
+    with pytest.raises(ReportError, match="unknown figure format"):
+        write_figures(root, "jpg")
+
+
+def test_write_figures_skips_failed_trials(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res", trials=("only",))
+    with (root / "summary.csv").open("a") as fh:
+        fh.write("broken,failed" + "," * 29 + "error: no frames\n")
+    names = {p.name for p in write_figures(root)}
+    assert names == {"only_cumulative.png", "only_trajectory.png", "only_matches.png",
+                     "percent_errors.png"}
+
+
+def test_bounds_map_values_and_figure() -> None:
+    cfg = Config()
+    params = BoundsMapParams(n_x=21, n_z=23)
+    bmap = compute_bounds_map(cfg.camera, cfg.sensor, params)
+    for name in ("dL_m", "eL_m", "dtheta_rad", "etheta_rad"):
+        values = getattr(bmap, name)
+        assert values.shape == (23, 21) and np.isfinite(values).all() and (values > 0).all()
+    # The grid spans the view: pixel columns 0 and W at every depth.
+    z = bmap.z_m[:, 0]
+    assert np.allclose(bmap.x_m[:, 0], -z * cfg.camera.cx / cfg.camera.fx)
+    # Fig. 9(a): dL grows steeply with depth (dz ∝ z²); 9(c): dθ hardly does on the axis.
+    centre = params.n_x // 2
+    assert bmap.dL_m[-1, centre] > 10 * bmap.dL_m[0, centre]
+    assert bmap.dtheta_rad[-1, centre] < 2 * bmap.dtheta_rad[0, centre]
+    fig = bounds_map_figure(bmap)
+    assert len(fig.axes) == 8  # four panels, four colour bars
+    assert all(ax.get_xlabel() == "lateral position x (m)" for ax in fig.axes[::2][:2])
+    assert _png(fig).startswith(PNG_MAGIC)
+
+
+def test_bounds_map_cli(tmp_path: Path) -> None:
+    out = tmp_path / "fig9.png"
+    result = CliRunner().invoke(
+        main, ["bounds-map", "--out", str(out), "--L", "0.02", "--k-b", "2"]
+    )
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes().startswith(PNG_MAGIC)
+    bad = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "fig9.jpg")])
+    assert bad.exit_code == 2 and "figure format 'jpg' unknown" in bad.output
+    bad = CliRunner().invoke(main, ["bounds-map", "--out", str(out), "--z-min", "0"])
+    assert bad.exit_code == 2 and "z_min = 0.0 is out of range" in bad.output

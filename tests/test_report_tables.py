@@ -1,0 +1,182 @@
+"""summary.csv format, its reader, the derived tables, `vo-eval report` reproducing them."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from test_report_synthetic import make_results
+from vo_eval.cli import main
+
+from vo_eval.errors import ReportError
+from vo_eval.report.tables import (
+    REQUIRED_COLUMNS,
+    SUMMARY_COLUMNS,
+    aggregate,
+    format_cell,
+    read_summary_csv,
+    render_console,
+    summary_csv_text,
+    summary_rows,
+    write_derived_tables,
+    write_summary_csv,
+)
+
+DERIVED = ("summary.md", "summary.json", "summary.tex")
+
+
+def test_columns_follow_architecture_order() -> None:
+    assert SUMMARY_COLUMNS[:3] == ("trial", "method", "prior")
+    assert SUMMARY_COLUMNS[18] == "planar_warning"
+    assert SUMMARY_COLUMNS[19] == "distance_final_ratio_pct"
+    assert SUMMARY_COLUMNS[-1] == "notes"
+    assert len(SUMMARY_COLUMNS) == len(set(SUMMARY_COLUMNS)) == 31
+
+
+@pytest.mark.parametrize(
+    ("value", "text"),
+    [
+        (None, ""),
+        (math.nan, ""),
+        (True, "true"),
+        (False, "false"),
+        (12, "12"),
+        (0.1, "0.1"),
+        (1e-5, "1e-05"),
+        (-1.234567891234567, "-1.234567891234567"),
+        ("a,b", "a,b"),
+    ],
+)
+def test_format_cell(value: object, text: str) -> None:
+    assert format_cell(value) == text
+
+
+def test_csv_round_trip_is_byte_identical(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    original = (root / "summary.csv").read_bytes()
+    df = read_summary_csv(root / "summary.csv")
+    assert summary_csv_text(summary_rows(df)).encode() == original
+    write_summary_csv(tmp_path / "again.csv", summary_rows(df))
+    assert (tmp_path / "again.csv").read_bytes() == original
+    assert not list(tmp_path.glob(".*.tmp")), "temp files left behind"
+
+
+def test_reader_types_and_missing(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    df = read_summary_csv(root / "summary.csv")
+    assert str(df["frames"].dtype) == "Int64"
+    assert str(df["within_heading_bound"].dtype) == "boolean"
+    trial2 = df[df["trial"] == "trial_02"]
+    assert trial2["heading_error_pct"].isna().all()
+    assert trial2["within_heading_bound"].isna().all()
+    assert (trial2["notes"].str.contains("comma")).all()
+
+
+def test_unknown_keys_follow_the_known_columns(tmp_path: Path) -> None:
+    write_summary_csv(tmp_path / "s.csv", [{"trial": "t", "method": "m", "zz_extra": 1}])
+    header = (tmp_path / "s.csv").read_text().splitlines()[0].split(",")
+    assert header[: len(SUMMARY_COLUMNS)] == list(SUMMARY_COLUMNS)
+    assert header[-1] == "zz_extra"
+
+
+@pytest.mark.parametrize(
+    ("mutate", "needle"),
+    [
+        (lambda text: "", "empty"),
+        (lambda text: text.replace("ate_rmse_m,", "", 1), "'ate_rmse_m'"),
+        (lambda text: text.replace(",true,", ",maybe,", 1), "expected true or false"),
+        (lambda text: text.replace(",300,", ",3x0,", 1), "expected an integer"),
+        (lambda text: text + "only,three,fields\n", "fields"),
+    ],
+)
+def test_reader_rejects_corrupt_files(tmp_path: Path, mutate: object, needle: str) -> None:
+    root = make_results(tmp_path / "res")
+    path = root / "summary.csv"
+    path.write_text(mutate(path.read_text()))  # type: ignore[operator]
+    with pytest.raises(ReportError, match=needle) as info:
+        read_summary_csv(path)
+    assert str(path) in str(info.value)
+
+
+def test_reader_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ReportError, match="not found"):
+        read_summary_csv(tmp_path / "nope.csv")
+
+
+def test_required_columns_are_enough(tmp_path: Path) -> None:
+    (tmp_path / "s.csv").write_text(",".join(REQUIRED_COLUMNS) + "\n")
+    assert list(read_summary_csv(tmp_path / "s.csv").columns) == list(REQUIRED_COLUMNS)
+
+
+def test_derived_tables(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    written = write_derived_tables(root)
+    assert [p.name for p in written] == list(DERIVED)
+    md = (root / "summary.md").read_text()
+    assert "| trial_01 | unweighted |" in md
+    assert "Motion prior: ground_truth." in md
+    assert "savgol, window 0.15 s" in md
+    assert "trial trial_02 is not planar" in md
+    # A note every method of a trial shares is listed once.
+    assert md.count("synthetic floor") == 1
+    doc = json.loads((root / "summary.json").read_text())
+    assert doc["run"]["config"]["prior"]["kind"] == "ground_truth"
+    assert len(doc["rows"]) == 6
+    assert doc["rows"][3]["heading_error_pct"] is None
+    assert list(doc["rows"][0]) == list(SUMMARY_COLUMNS)
+    tex = (root / "summary.tex").read_text()
+    assert "\\toprule" in tex and "\\bottomrule" in tex and "trial\\_01" in tex
+    assert tex.count("\\\\\n") == 7  # header + 6 rows
+
+
+def test_failed_trial_row_is_tolerated(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    rows = summary_rows(read_summary_csv(root / "summary.csv"))
+    rows.append({"trial": "broken", "method": "failed", "notes": "error: no ground truth"})
+    write_summary_csv(root / "summary.csv", rows)
+    write_derived_tables(root)
+    assert "broken: error: no ground truth" in (root / "summary.md").read_text()
+    assert "failed" not in set(aggregate(read_summary_csv(root / "summary.csv"))["method"])
+
+
+def test_aggregate_improvement(tmp_path: Path) -> None:
+    df = read_summary_csv(make_results(tmp_path / "res") / "summary.csv")
+    agg = aggregate(df).set_index("method")
+    assert list(agg.index) == ["unweighted", "error_weighted", "inverse_variance"]
+    u = df[df["method"] == "unweighted"]["distance_error_pct"].abs().mean()
+    w = df[df["method"] == "error_weighted"]["distance_error_pct"].abs().mean()
+    assert agg.loc["error_weighted", "distance_improvement_pct"] == pytest.approx(
+        100 * (1 - w / u)
+    )
+    assert agg.loc["unweighted", "heading_evaluated"] == 1
+
+
+def test_render_console(tmp_path: Path) -> None:
+    df = read_summary_csv(make_results(tmp_path / "res") / "summary.csv")
+    text = render_console(df)
+    lines = text.splitlines()
+    assert len(lines) == 2 + 6
+    assert lines[0].split()[:3] == ["trial", "method", "dist%"]
+    assert "✗" in text and "WARN" in text
+    assert len({len(line) for line in lines[:2]}) == 1  # header and rule line up
+
+
+def test_report_reproduces_tables_byte_for_byte(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    write_derived_tables(root)  # what `run` does
+    before = {name: (root / name).read_bytes() for name in (*DERIVED, "summary.csv")}
+    for name in DERIVED:
+        (root / name).write_text("stale")
+    result = CliRunner().invoke(main, ["report", str(root), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    after = {name: (root / name).read_bytes() for name in before}
+    assert after == before
+
+
+def test_report_on_a_non_results_folder_is_one_line(tmp_path: Path) -> None:
+    result = CliRunner().invoke(main, ["report", str(tmp_path)])
+    assert result.exit_code == 2
+    assert result.output.count("\n") == 1 and "no summary.csv" in result.output

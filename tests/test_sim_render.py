@@ -1,0 +1,148 @@
+"""Rendering (vo_eval/sim/render.py, scene.py) and the sensor noise (noise.py)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vo_eval.sim.config import SimConfig, sim_config_from_table
+from vo_eval.sim.noise import edge_mask, noisy_depth, rounded_gaussian_table
+from vo_eval.sim.render import Renderer, camera_in_world
+from vo_eval.sim.scene import build_scene
+
+
+def small(**tables: Any) -> SimConfig:
+    base: dict[str, Any] = {
+        "camera": {"width_px": 160, "height_px": 120, "fx": 150.0, "fy": 148.0, "cx": 80.3, "cy": 59.6},
+        "room": {"boxes": [], "texel_m": 0.02, "tile_px": 64},
+    }
+    for name, table in tables.items():
+        base[name] = {**base.get(name, {}), **table}
+    return sim_config_from_table(base, "test")
+
+
+def renderer(cfg: SimConfig) -> Renderer:
+    return Renderer(cfg.camera, build_scene(cfg.room))
+
+
+def test_point_on_wall_projects_to_its_pixel_and_depth() -> None:
+    cfg = small(camera={"pitch_rad": 0.0, "height_m": 0.5, "forward_m": 0.1, "left_m": 0.05})
+    cam, room = cfg.camera, cfg.room
+    pose = np.array([2.0, 3.0, 0.0])  # facing +x: the wall x = size_x is ahead
+    r = renderer(cfg)
+    # Camera centre and axes worked out by hand for yaw 0, no pitch: optical z = +x,
+    # optical x (right) = −y, optical y (down) = −z.
+    c = np.array([2.0 + cam.forward_m, 3.0 + cam.left_m, cam.height_m])
+    assert np.allclose(camera_in_world(cam, pose)[1], c)
+    u, v = 101, 37
+    depth = room.size_x_m - c[0]
+    point = np.array([room.size_x_m, c[1] - depth * (u - cam.cx) / cam.fx, c[2] - depth * (v - cam.cy) / cam.fy])
+    hit = r.cast(pose)
+    assert hit.depth_m[v, u] == pytest.approx(depth, rel=1e-6)
+    assert hit.face[v, u] == 1  # wall x = size_x
+    assert np.allclose(r.project(pose, point[None, :])[0], [u, v, depth])
+
+
+def test_floor_depth_for_camera_height_and_pitch() -> None:
+    h, pitch = 0.42, 0.12
+    cfg = small(camera={"pitch_rad": pitch, "height_m": h})
+    cam = cfg.camera
+    r = renderer(cfg)
+    hit = r.cast(np.array([4.0, 3.2, 0.7]))
+    for v in (90, 119):
+        for u in (0, 80, 159):
+            ry = (v - cam.cy) / cam.fy
+            # Down component of the ray (rx, ry, 1) pitched down by φ: cos φ·ry + sin φ.
+            expected = h / (math.cos(pitch) * ry + math.sin(pitch))
+            assert hit.depth_m[v, u] == pytest.approx(expected, rel=1e-5)
+            assert hit.face[v, u] == 4  # floor
+            ray = np.array([(u - cam.cx) / cam.fx, ry, 1.0])
+            cos_inc = (math.cos(pitch) * ry + math.sin(pitch)) / np.linalg.norm(ray)
+            assert hit.cos_incidence[v, u] == pytest.approx(cos_inc, rel=1e-5)
+
+
+def test_box_occludes_the_wall() -> None:
+    cfg = small(
+        camera={"pitch_rad": 0.0, "height_m": 0.5, "forward_m": 0.0},
+        room={"boxes": [{"center_xy_m": [5.0, 3.0], "size_m": [0.4, 0.6, 1.0]}]},
+    )
+    r = renderer(cfg)
+    hit = r.cast(np.array([2.0, 3.0, 0.0]))
+    cy, cx = round(cfg.camera.cy), round(cfg.camera.cx)
+    assert hit.depth_m[cy, cx] == pytest.approx(5.0 - 0.2 - 2.0, rel=1e-6)
+    assert hit.face[cy, cx] == 6  # box 0, face x = low (seen from −x)
+    assert hit.face[2, 2] == 1 or hit.face[2, 2] in (2, 3, 5)  # the corner sees the room
+
+
+def test_every_pixel_samples_its_own_face_texture() -> None:
+    cfg = small(room={"boxes": [{"center_xy_m": [6.0, 2.5], "size_m": [0.5, 0.5, 0.6]}]})
+    r = renderer(cfg)
+    hit = r.cast(np.array([3.0, 3.0, -0.4]))
+    assert len(np.unique(hit.face)) >= 4
+    for f in np.unique(hit.face):
+        x0, y0, w, h = r.scene.block[f]
+        sel = hit.face == f
+        # bilinear taps stay inside the face's block (its border is replicated)
+        assert hit.map_x[sel].min() >= x0 and hit.map_x[sel].max() <= x0 + w - 1
+        assert hit.map_y[sel].min() >= y0 and hit.map_y[sel].max() <= y0 + h - 1
+
+
+def test_depth_quantisation_step_grows_as_z_squared() -> None:
+    cfg = small(depth_noise={"fluctuation_raw_steps": 0.0, "grazing_max_deg": 90.0, "edge_dropout_px": 0,
+                             "depth_max_m": 6.0})
+    c = cfg.depth_noise.quantization_coeff
+    z = np.linspace(0.8, 5.0, 200_000, dtype=np.float32)[None, :]
+    out = noisy_depth(z, np.ones_like(z), cfg.depth_noise, np.random.default_rng(0))[0].astype(np.float64)
+    levels = np.unique(out[out > 0])
+    steps = np.diff(levels)
+    mid = 0.5 * (levels[1:] + levels[:-1])
+    assert np.allclose(steps, c * mid**2, rtol=0.02)  # E1: Qz = c z²
+    assert np.max(np.abs(out - z[0]) / (c * z[0].astype(np.float64) ** 2)) <= 0.51  # half a step (of the neighbouring level)
+
+
+def test_depth_fluctuation_spread_matches_its_parameter() -> None:
+    cfg = small(depth_noise={"grazing_max_deg": 90.0, "edge_dropout_px": 0})
+    c, f = cfg.depth_noise.quantization_coeff, cfg.depth_noise.fluctuation_raw_steps
+    rng = np.random.default_rng(1)
+    z_true = rng.uniform(1.0, 4.0, size=(400, 400)).astype(np.float32)
+    out = noisy_depth(z_true, np.ones_like(z_true), cfg.depth_noise, rng).astype(np.float64)
+    n_true = 1.0 / (c * z_true.astype(np.float64))
+    n_meas = 1.0 / (c * out)
+    assert np.allclose(n_meas, np.rint(n_meas), atol=1e-3)  # integer disparity steps
+    offset = n_meas - n_true
+    assert np.abs(offset).max() <= f + 0.5 + 1e-3
+    # uniform(±f) then rounding: variance (2f)²/12 + 1/12
+    assert offset.std() == pytest.approx(math.sqrt((2 * f) ** 2 / 12 + 1 / 12), rel=0.02)
+    assert abs(offset.mean()) < 0.01
+    # a pixel at fixed depth takes at most four consecutive raw values (the paper's Fig. 2)
+    z_fixed = np.full((1, 50_000), 2.345, dtype=np.float32)
+    vals = np.unique(noisy_depth(z_fixed, np.ones_like(z_fixed), cfg.depth_noise, rng))
+    assert 3 <= len(vals) <= 4
+    qz = c * 2.345**2
+    assert np.all(np.abs(vals - 2.345) <= (f + 0.5) * qz * 1.01)
+
+
+def test_depth_dropouts_range_grazing_and_edges() -> None:
+    cfg = small(depth_noise={"quantize": False, "fluctuation_raw_steps": 0.0, "grazing_max_deg": 75.0})
+    z = np.full((20, 20), 2.0, dtype=np.float32)
+    z[:, 10:] = 3.0  # a depth edge between columns 9 and 10
+    z[0, 0], z[0, 1] = 0.3, 7.0  # out of range
+    cos_inc = np.ones_like(z)
+    cos_inc[5, 3] = math.cos(math.radians(80.0))
+    out = noisy_depth(z, cos_inc, cfg.depth_noise, np.random.default_rng(0))
+    assert out[0, 0] == 0 and out[0, 1] == 0 and out[5, 3] == 0
+    assert np.all(out[1:, 9:11] == 0)
+    assert np.all(out[10, :9] == 2.0) or out[10, 3] == 2.0
+    assert out[10, 5] == 2.0 and out[10, 15] == 3.0
+    wide = edge_mask(z, 0.05, 2)
+    assert wide[10, 8] and wide[10, 11] and not wide[10, 7]
+
+
+def test_image_noise_table_is_the_rounded_gaussian() -> None:
+    for sigma in (0.7, 1.5, 4.0):
+        table = rounded_gaussian_table(sigma).astype(np.float64)
+        assert table.mean() == pytest.approx(0.0, abs=1e-3)
+        assert table.std() == pytest.approx(math.sqrt(sigma**2 + 1 / 12), rel=0.01)
