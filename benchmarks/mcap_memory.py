@@ -50,8 +50,12 @@ def write_log(path: Path, frames: int, w: int, h: int) -> None:
             t = t0 + i * PERIOD_NS
             for k in range(MOCAP_PER_FRAME):
                 tm = t + k * PERIOD_NS // MOCAP_PER_FRAME
-                msg = {"header": _header(tm), "pose": {"position": {"x": i * 0.01, "y": 0.0, "z": 0.0},
-                       "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}  # fmt: skip
+                position = {"x": i * 0.01, "y": 0.0, "z": 0.0}
+                orientation = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+                msg = {
+                    "header": _header(tm),
+                    "pose": {"position": position, "orientation": orientation},
+                }
                 writer.write_message("/vrpn_mocap/robot/pose", pose, msg, tm, tm)
             colour = {"header": _header(t), "height": h, "width": w, "encoding": "bgr8",
                       "is_bigendian": 0, "step": 3 * w, "data": bgr}  # fmt: skip
@@ -69,19 +73,23 @@ def measure(path: Path) -> dict[str, float]:
     tracemalloc.start()
     start = time.perf_counter()
     n = 0
-    checksum = 0
     with McapSource(path, Config()) as src:
+        # open() keeps an index: every stamp and the ground truth (O(n), 8-64 B a message)
+        retained, index_peak = tracemalloc.get_traced_memory()
+        tracemalloc.reset_peak()
         for frame in src.frames():
             n += 1
-            checksum += int(frame.bgr[0, 0, 0])
+            assert frame.bgr.shape[2] == 3
+        _, frames_peak = tracemalloc.get_traced_memory()
         gt = src.ground_truth()
-    _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return {
         "frames": n,
         "gt_poses": len(gt) if gt is not None else 0,
         "seconds": time.perf_counter() - start,
-        "heap_peak_mib": peak / 2**20,
+        "index_peak_mib": index_peak / 2**20,
+        "index_mib": retained / 2**20,
+        "heap_peak_mib": (frames_peak - retained) / 2**20,
         "rss_peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "rss_baseline_mib": base_rss,
         "file_mib": path.stat().st_size / 2**20,
@@ -111,13 +119,16 @@ def main() -> None:
             r = results[n]
             print(
                 f"{n:6d} frames ({r['file_mib']:.0f} MiB file, {r['gt_poses']} mocap poses): "
-                f"heap peak {r['heap_peak_mib']:.1f} MiB, RSS peak {r['rss_peak_mib']:.0f} MiB "
+                f"open() heap peak {r['index_peak_mib']:.2f} MiB (keeps {r['index_mib']:.2f}), "
+                f"frames() heap peak above that {r['heap_peak_mib']:.2f} MiB, "
+                f"RSS peak {r['rss_peak_mib']:.0f} MiB "
                 f"(baseline {r['rss_baseline_mib']:.0f}), {r['seconds']:.1f} s"
             )
     small, large = results[args.frames], results[4 * args.frames]
     print(
-        f"ratio {4 * args.frames} / {args.frames} frames: heap peak "
-        f"{large['heap_peak_mib'] / small['heap_peak_mib']:.2f}x, RSS peak "
+        f"ratio {4 * args.frames} / {args.frames} frames: frames() heap peak "
+        f"{large['heap_peak_mib'] / small['heap_peak_mib']:.2f}x, open() heap peak "
+        f"{large['index_peak_mib'] / small['index_peak_mib']:.2f}x, RSS peak "
         f"{large['rss_peak_mib'] / small['rss_peak_mib']:.2f}x (file 4.00x)"
     )
 

@@ -36,10 +36,12 @@ def main() -> None:
     parser.add_argument("folder", nargs="?", type=Path, default=ROOT / "datasets" / "tum_fr1_xyz_60")
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--config", type=Path, action="append", default=[])
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        help="config override, e.g. features.detector=orb")
     parser.add_argument("--repeat", type=int, default=3, help="passes over the frames; the best is kept")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    cfg = load_config(args.config, dataset_dir=args.folder)
+    cfg = load_config(args.config, args.overrides, dataset_dir=args.folder)
 
     with TumSource(args.folder, cfg) as src:
         t0 = time.perf_counter()

@@ -38,3 +38,6 @@ main.add_command(bounds_map)
 from vo_eval.cli.simulate import simulate  # noqa: E402
 
 main.add_command(simulate)
+from vo_eval.cli.calibrate import calibrate_noise  # noqa: E402
+
+main.add_command(calibrate_noise)

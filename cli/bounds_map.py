@@ -14,7 +14,9 @@ from vo_eval.report.figures import FORMATS
 _DEFAULT = BoundsMapParams()
 
 
-@click.command("bounds-map")
+@click.command(
+    "bounds-map", short_help="Fig. 9: the predicted per-match errors over the field of view."
+)
 @click.option("--out", "-o", required=True, type=click.Path(path_type=Path),
               help="Figure file (.png, .svg or .pdf).")
 @click.option("--format", "fmt", type=click.Choice(FORMATS),

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import FrameType
+from typing import Any
 
 import click
-
-from vo_eval.app.run import run as run_trials
 from vo_eval.cli._common import EXIT_ERROR, handle_errors
+
+from vo_eval.app.executors import TrialFailure
+from vo_eval.app.run import run as run_trials
 from vo_eval.report.tables import read_summary_csv, render_console
 
 
@@ -28,21 +34,70 @@ def _progress(name: str, total: int) -> Callable[[int], None]:
     return update
 
 
-@click.command("run")
+class _TrialBar:
+    """A progress bar over trials for parallel runs (per-frame bars need one process)."""
+
+    def __init__(self) -> None:
+        self.bar: Any = None
+
+    def __call__(self, name: str, failure: TrialFailure | None, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label=f"{'trials':>20}", file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(1)
+        if done >= total:
+            self.bar.__exit__(None, None, None)
+
+
+def _raise_exit(signum: int, frame: FrameType | None) -> None:
+    raise SystemExit(128 + signum)
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    """SIGTERM unwinds like Ctrl-C, so the partial results folder is removed and the
+    workers are stopped (the default action would kill us on the spot)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_exit)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+EPILOG = """\b
+Examples:
+  vo-eval run datasets/tum_fr1_xyz_60 --out results/
+  vo-eval run datasets.toml --jobs 2 --out results/            (a manifest of trials)
+  vo-eval run datasets.toml --set matching.k_b=1.0,1.4,2.0 --out sweep/
+  vo-eval run datasets.toml --dask-scheduler tcp://host:8786 --out results/
+"""
+
+
+@click.command("run", epilog=EPILOG)
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", "-o", required=True, type=click.Path(path_type=Path), help="Results folder to write.")
+@click.option("--out", "-o", required=True, type=click.Path(path_type=Path),
+              help="Results folder to write.")
 @click.option("--config", "-c", "configs", multiple=True, type=click.Path(path_type=Path),
               help="TOML config; repeat to layer several (later wins).")
 @click.option("--sensor", type=click.Path(path_type=Path),
               help="Sensor file from `vo-eval calibrate-noise` (its [sensor] table).")
 @click.option("--set", "overrides", multiple=True, metavar="SECTION.KEY=VALUE",
-              help="Override one config value, e.g. --set matching.k_b=1.4")
-@click.option("--prior", type=click.Choice(["constant_velocity", "ground_truth", "zero", "wheel_odometry"]),
+              help="Override one config value, e.g. --set matching.k_b=1.4; comma-separated "
+                   "values sweep it (--set matching.k_b=1.0,1.4: one labelled run each, the "
+                   "cartesian product over several swept keys).")
+@click.option("--prior",
+              type=click.Choice(["constant_velocity", "ground_truth", "zero", "wheel_odometry"]),
               help="Motion prior (shorthand for --set prior.kind=...).")
 @click.option("--detector", type=click.Choice(["gftt", "fast", "orb", "sift"]),
               help="Feature detector (shorthand for --set features.detector=...).")
 @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(1, 256),
               help="Trials run in parallel worker processes.")
+@click.option("--dask-scheduler", metavar="ADDRESS",
+              help="Run the trials on a dask.distributed cluster (e.g. tcp://host:8786); "
+                   "needs the dask extra and the trial files at the same paths on the workers.")
 @click.option("--force", is_flag=True, help="Replace an existing non-empty results folder.")
 @click.option("--no-figures", is_flag=True, help="Write tables only.")
 @handle_errors
@@ -55,14 +110,18 @@ def run(
     prior: str | None,
     detector: str | None,
     jobs: int,
+    dask_scheduler: str | None,
     force: bool,
     no_figures: bool,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
 
-    INPUTS are TUM RGB-D folders, MCAP files, or folders holding several trials
-    (e.g. the output of `vo-eval simulate`). Writes OUT/summary.{csv,json,md,tex},
-    OUT/run.json, OUT/trials/<trial>/ and OUT/figures/.
+    INPUTS are TUM RGB-D folders, MCAP files, folders holding several trials
+    (e.g. the output of `vo-eval simulate`), or TOML manifests listing trials
+    ([[trial]] tables with path, name, config, set, prior, topics). Writes
+    OUT/summary.{csv,json,md,tex}, OUT/run.json, OUT/trials/<trial>/ (in a sweep
+    OUT/trials/<trial>@<label>/) and OUT/figures/. A trial that fails is a "failed"
+    row in the summary; the others complete and the exit code is 2.
     """
     sets = list(overrides)
     if prior:

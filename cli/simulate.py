@@ -13,14 +13,31 @@ from vo_eval.sim.simulate import simulate as run_simulation
 
 @click.command("simulate")
 @click.argument("config", type=click.Path(path_type=Path))
-@click.option("--out", "-o", required=True, type=click.Path(path_type=Path),
-              help="Output folder: one TUM RGB-D trial, or trial_00/ … for a benchmark.")
-@click.option("--jobs", "-j", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Worker processes (frames of all trials are shared out).")
-@click.option("--trials", type=click.IntRange(min=1),
-              help="Number of trials [default: simulation.trials of the config].")
-@click.option("--frames", type=click.IntRange(min=1),
-              help="Keep only the first N frames of each trial (quick runs).")
+@click.option(
+    "--out",
+    "-o",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Output folder: one TUM RGB-D trial, or trial_00/ … for a benchmark.",
+)
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Worker processes (frames of all trials are shared out).",
+)
+@click.option(
+    "--trials",
+    type=click.IntRange(min=1),
+    help="Number of trials [default: simulation.trials of the config].",
+)
+@click.option(
+    "--frames",
+    type=click.IntRange(min=1),
+    help="Keep only the first N frames of each trial (quick runs).",
+)
 @click.option("--force", is_flag=True, help="Replace an existing, non-empty --out.")
 @handle_errors
 def simulate(
@@ -36,7 +53,9 @@ def simulate(
         cfg = replace_in(cfg, "simulation", trials=trials)
     if frames is not None:
         cfg = replace_in(cfg, "simulation", max_frames=frames)
-    result = run_simulation(cfg, out, jobs=jobs, force=force, progress=lambda m: click.echo(m, err=True))
+    result = run_simulation(
+        cfg, out, jobs=jobs, force=force, progress=lambda m: click.echo(m, err=True)
+    )
     click.echo(
         f"wrote {len(result.trials)} trial(s), {result.frames} frames to {result.out} in "
         f"{result.elapsed_s:.1f} s (render {result.render_ms_per_frame:.1f} ms/frame, "

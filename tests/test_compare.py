@@ -54,7 +54,7 @@ def test_compare_cli_table_and_outputs(runs: tuple[Path, Path], tmp_path: Path) 
     assert result.exit_code == 0, result.output
     lines = result.output.splitlines()
     assert lines[0].split()[:3] == ["trial", "method", "metric"]
-    line = next(ln for ln in lines if ln.startswith("trial_01  unweighted  ate_rmse_m"))
+    line = next(ln for ln in lines if ln.split()[:3] == ["trial_01", "unweighted", "ate_rmse_m"])
     assert line.split()[-1] == "B"
     assert "better: A: 1, B: 1" in result.output
     with out_csv.open() as fh:

@@ -14,8 +14,8 @@ from click.testing import CliRunner
 from mcap.writer import Writer as RawWriter
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.writer import Writer
-
 from vo_eval.cli import main
+
 from vo_eval.config import Config
 from vo_eval.errors import InputError
 from vo_eval.io.mcap_reader import McapSource, inspect_mcap
@@ -48,13 +48,22 @@ def write_log(path: Path, messages: Sequence[Msg], chunk_size: int = 1 << 20) ->
     return path
 
 
-def image_msg(stamp: int, arr: np.ndarray, encoding: str, pad: int = 0, big: bool = False) -> dict[str, Any]:
+def image_msg(
+    stamp: int, arr: np.ndarray, encoding: str, pad: int = 0, big: bool = False
+) -> dict[str, Any]:
     h, w = arr.shape[:2]
     dtype = arr.dtype.newbyteorder(">" if big else "<")
     rows = np.ascontiguousarray(arr.astype(dtype)).reshape(h, -1).view(np.uint8)
     data = np.concatenate([rows, np.full((h, pad), 0xAB, np.uint8)], axis=1).tobytes()
-    return {"header": header(stamp), "height": h, "width": w, "encoding": encoding,
-            "is_bigendian": int(big), "step": rows.shape[1] + pad, "data": data}  # fmt: skip
+    return {
+        "header": header(stamp),
+        "height": h,
+        "width": w,
+        "encoding": encoding,
+        "is_bigendian": int(big),
+        "step": rows.shape[1] + pad,
+        "data": data,
+    }
 
 
 def compressed_msg(stamp: int, fmt: str, data: bytes) -> dict[str, Any]:
@@ -74,17 +83,29 @@ def scene(i: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def camera_info_msg(stamp: int, fx: float = 500.0) -> dict[str, Any]:
-    return {"header": header(stamp), "height": H, "width": W, "distortion_model": "plumb_bob",
-            "d": [0.1, -0.2, 0.001, 0.002, 0.05], "k": [fx, 0, 8.0, 0, 501.0, 6.0, 0, 0, 1],
-            "r": [1.0, 0, 0, 0, 1, 0, 0, 0, 1], "p": [fx, 0, 8.0, 0, 0, 501.0, 6.0, 0, 0, 0, 1, 0],
-            "binning_x": 0, "binning_y": 0,
-            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}  # fmt: skip
+    return {
+        "header": header(stamp),
+        "height": H,
+        "width": W,
+        "distortion_model": "plumb_bob",
+        "d": [0.1, -0.2, 0.001, 0.002, 0.05],
+        "k": [fx, 0, 8.0, 0, 501.0, 6.0, 0, 0, 1],
+        "r": [1.0, 0, 0, 0, 1, 0, 0, 0, 1],
+        "p": [fx, 0, 8.0, 0, 0, 501.0, 6.0, 0, 0, 0, 1, 0],
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
 
 
 def pose(stamp: int, x: float, frame: str = "world") -> dict[str, Any]:
-    return {"header": header(stamp, frame),
-            "pose": {"position": {"x": x, "y": 2.0, "z": 3.0},
-                     "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}  # fmt: skip
+    return {
+        "header": header(stamp, frame),
+        "pose": {
+            "position": {"x": x, "y": 2.0, "z": 3.0},
+            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+        },
+    }
 
 
 def rgbd_log(
@@ -130,9 +151,18 @@ def test_colour_encodings_round_trip(tmp_path: Path, encoding: str) -> None:
         if encoding in ("png", "jpeg"):
             ext = ".png" if encoding == "png" else ".jpg"
             data = bytes(cv2.imencode(ext, bgr, [cv2.IMWRITE_JPEG_QUALITY, 100])[1].tobytes())
-            return RGB + "/compressed", "sensor_msgs/msg/CompressedImage", t, compressed_msg(t, encoding, data)
-        arr = {"bgr8": bgr, "rgb8": bgr[:, :, ::-1], "mono8": bgr[:, :, 0],
-               "rgba8": np.dstack([bgr[:, :, ::-1], np.full((H, W), 7, np.uint8)])}[encoding]  # fmt: skip
+            return (
+                RGB + "/compressed",
+                "sensor_msgs/msg/CompressedImage",
+                t,
+                compressed_msg(t, encoding, data),
+            )
+        arr = {
+            "bgr8": bgr,
+            "rgb8": bgr[:, :, ::-1],
+            "mono8": bgr[:, :, 0],
+            "rgba8": np.dstack([bgr[:, :, ::-1], np.full((H, W), 7, np.uint8)]),
+        }[encoding]
         return RGB, "sensor_msgs/msg/Image", t, image_msg(t, arr, encoding, pad=3)
 
     frames = read_all(rgbd_log(tmp_path / "log.mcap", colour=colour))
@@ -170,11 +200,20 @@ def test_depth_encodings_round_trip(tmp_path: Path, kind: str) -> None:
             return DEPTH, "sensor_msgs/msg/Image", t, image_msg(t, metres, "32FC1", pad=4)
         if kind.startswith("cd-"):
             enc = kind[3:]
-            data = (struct.pack("<iff", 0, 0, 0) + png(mm)) if enc == "16UC1" else _inverse_depth(metres)
+            data = (
+                (struct.pack("<iff", 0, 0, 0) + png(mm))
+                if enc == "16UC1"
+                else _inverse_depth(metres)
+            )
             msg = compressed_msg(t, f"{enc}; compressedDepth png", data)
             return DEPTH + "/compressedDepth", "sensor_msgs/msg/CompressedImage", t, msg
         if kind == "png16":
-            return DEPTH + "/compressed", "sensor_msgs/msg/CompressedImage", t, compressed_msg(t, "png", png(mm))
+            return (
+                DEPTH + "/compressed",
+                "sensor_msgs/msg/CompressedImage",
+                t,
+                compressed_msg(t, "png", png(mm)),
+            )
         enc = "mono16" if kind == "mono16" else "16UC1"
         return DEPTH, "sensor_msgs/msg/Image", t, image_msg(t, mm, enc, pad=2, big="big" in kind)
 
@@ -196,15 +235,23 @@ def test_compressed_depth_without_header_and_with_rvl(tmp_path: Path) -> None:
     _, mm = scene(0)
     plain = rgbd_log(
         tmp_path / "a.mcap",
-        depth=lambda t, mm: (DEPTH + "/compressedDepth", "sensor_msgs/msg/CompressedImage", t,
-                             compressed_msg(t, "16UC1; compressedDepth", png(mm))),
-    )  # fmt: skip
+        depth=lambda t, mm: (
+            DEPTH + "/compressedDepth",
+            "sensor_msgs/msg/CompressedImage",
+            t,
+            compressed_msg(t, "16UC1; compressedDepth", png(mm)),
+        ),
+    )
     np.testing.assert_array_equal(read_all(plain)[0].depth_m, mm / np.float32(1000))
     rvl = rgbd_log(
         tmp_path / "b.mcap",
-        depth=lambda t, mm: (DEPTH + "/compressedDepth", "sensor_msgs/msg/CompressedImage", t,
-                             compressed_msg(t, "16UC1; compressedDepth rvl", b"\0" * 40)),
-    )  # fmt: skip
+        depth=lambda t, mm: (
+            DEPTH + "/compressedDepth",
+            "sensor_msgs/msg/CompressedImage",
+            t,
+            compressed_msg(t, "16UC1; compressedDepth rvl", b"\0" * 40),
+        ),
+    )
     with pytest.raises(InputError, match="compressedDepth rvl"):
         McapSource(rvl, Config()).open()
 
@@ -242,7 +289,9 @@ def dataclass_replace_dt(max_dt_s: float) -> Any:
 
 
 def test_camera_info_overrides_intrinsics(tmp_path: Path) -> None:
-    log = rgbd_log(tmp_path / "log.mcap", extra=[(INFO, "sensor_msgs/msg/CameraInfo", T0, camera_info_msg(T0))])
+    log = rgbd_log(
+        tmp_path / "log.mcap", extra=[(INFO, "sensor_msgs/msg/CameraInfo", T0, camera_info_msg(T0))]
+    )
     with McapSource(log, Config()) as src:
         cam = src.camera()
         assert src.selection.get("camera_info") == INFO
@@ -267,17 +316,31 @@ def test_camera_info_with_zeros_is_one_line_error(tmp_path: Path) -> None:
 
 
 def tf_msg(stamp: int, *pairs: tuple[str, str, float]) -> dict[str, Any]:
-    return {"transforms": [
-        {"header": header(stamp, parent), "child_frame_id": child,
-         "transform": {"translation": {"x": x, "y": 0.0, "z": 0.0},
-                       "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
-        for parent, child, x in pairs
-    ]}  # fmt: skip
+    return {
+        "transforms": [
+            {
+                "header": header(stamp, parent),
+                "child_frame_id": child,
+                "transform": {
+                    "translation": {"x": x, "y": 0.0, "z": 0.0},
+                    "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+            }
+            for parent, child, x in pairs
+        ]
+    }
 
 
 def test_pose_stamped_ground_truth_via_vrpn_preset(tmp_path: Path) -> None:
-    gt = [("/vrpn_mocap/robot/pose", "geometry_msgs/msg/PoseStamped", T0 + k * 10**7, pose(T0 + k * 10**7, k * 0.1))
-          for k in range(10)]  # fmt: skip
+    gt = [
+        (
+            "/vrpn_mocap/robot/pose",
+            "geometry_msgs/msg/PoseStamped",
+            T0 + k * 10**7,
+            pose(T0 + k * 10**7, k * 0.1),
+        )
+        for k in range(10)
+    ]
     other = [("/goal_pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 9.0))]
     with McapSource(rgbd_log(tmp_path / "log.mcap", extra=gt + other), Config()) as src:
         traj = src.ground_truth()
@@ -289,17 +352,30 @@ def test_pose_stamped_ground_truth_via_vrpn_preset(tmp_path: Path) -> None:
 
 def test_ground_truth_without_time_overlap_is_returned_as_is(tmp_path: Path) -> None:
     far = T0 + 10**12  # 1000 s after the frames: the evaluation, not the reader, rejects it
-    gt = [("/mocap/pose", "geometry_msgs/msg/PoseStamped", far + k, pose(far + k * 10**7, 1.0)) for k in range(3)]
+    gt = [
+        ("/mocap/pose", "geometry_msgs/msg/PoseStamped", far + k, pose(far + k * 10**7, 1.0))
+        for k in range(3)
+    ]
     with McapSource(rgbd_log(tmp_path / "log.mcap", extra=gt), Config()) as src:
         traj = src.ground_truth()
     assert traj is not None and int(traj.stamp_ns[0]) == far
 
 
 def test_tf_child_and_parent_selection(tmp_path: Path) -> None:
-    tf = [("/tf", "tf2_msgs/msg/TFMessage", T0 + k * 10**7,
-           tf_msg(T0 + k * 10**7, ("world", "robot", k * 1.0), ("odom", "robot", -1.0),
-                  ("world", "other", 5.0)))
-          for k in range(5)]  # fmt: skip
+    tf = [
+        (
+            "/tf",
+            "tf2_msgs/msg/TFMessage",
+            T0 + k * 10**7,
+            tf_msg(
+                T0 + k * 10**7,
+                ("world", "robot", k * 1.0),
+                ("odom", "robot", -1.0),
+                ("world", "other", 5.0),
+            ),
+        )
+        for k in range(5)
+    ]
     log = rgbd_log(tmp_path / "log.mcap", extra=tf)
     opts = TopicOptions(gt_child_frame="robot", gt_parent_frame="world")
     with McapSource(log, Config(), opts) as src:
@@ -318,10 +394,16 @@ def test_tf_child_and_parent_selection(tmp_path: Path) -> None:
 def test_transform_stamped_and_odometry(tmp_path: Path) -> None:
     def odom(stamp: int, x: float) -> dict[str, Any]:
         p = pose(stamp, x)
-        twist = {"linear": {"x": 0.0, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
-        return {"header": p["header"], "child_frame_id": "base_link",
-                "pose": {"pose": p["pose"], "covariance": [0.0] * 36},
-                "twist": {"twist": twist, "covariance": [0.0] * 36}}  # fmt: skip
+        twist = {
+            "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+            "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
+        }
+        return {
+            "header": p["header"],
+            "child_frame_id": "base_link",
+            "pose": {"pose": p["pose"], "covariance": [0.0] * 36},
+            "twist": {"twist": twist, "covariance": [0.0] * 36},
+        }
 
     ts = tf_msg(T0, ("world", "robot", 4.0))["transforms"][0]
     extra = [("/mocap/tf", "geometry_msgs/msg/TransformStamped", T0, ts)] + [
@@ -356,8 +438,23 @@ def test_truncated_mcap_is_read_by_scanning_or_fails_cleanly(tmp_path: Path) -> 
     log = rgbd_log(tmp_path / "full.mcap", n=12, chunk_size=2048)
     full = read_all(log)
     data = log.read_bytes()
-    cuts = sorted({0, 3, 8, 9, 40, 200, len(data) // 3, len(data) // 2, 2 * len(data) // 3,
-                   len(data) - 200, len(data) - 30, len(data) - 9, len(data) - 1})  # fmt: skip
+    cuts = sorted(
+        {
+            0,
+            3,
+            8,
+            9,
+            40,
+            200,
+            len(data) // 3,
+            len(data) // 2,
+            2 * len(data) // 3,
+            len(data) - 200,
+            len(data) - 30,
+            len(data) - 9,
+            len(data) - 1,
+        }
+    )
     read_some = 0
     for cut in cuts:
         part = tmp_path / f"cut_{cut}.mcap"
@@ -382,7 +479,10 @@ def test_missing_topic_and_no_depth(tmp_path: Path) -> None:
     log = rgbd_log(tmp_path / "log.mcap")
     with pytest.raises(InputError, match="'/nope'"):
         McapSource(log, Config(), TopicOptions(rgb_topic="/nope")).open()
-    only_colour = write_log(tmp_path / "c.mcap", [(RGB, "sensor_msgs/msg/Image", T0, image_msg(T0, scene(0)[0], "bgr8"))])
+    only_colour = write_log(
+        tmp_path / "c.mcap",
+        [(RGB, "sensor_msgs/msg/Image", T0, image_msg(T0, scene(0)[0], "bgr8"))],
+    )
     with pytest.raises(InputError, match="no depth topic"):
         McapSource(only_colour, Config()).open()
 
@@ -407,7 +507,9 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
         McapSource(tmp_path / "missing.mcap", Config()).open()
 
 
-def _write_raw_channel(path: Path, schema_encoding: str, schema_name: str, schema_text: bytes) -> None:
+def _write_raw_channel(
+    path: Path, schema_encoding: str, schema_name: str, schema_text: bytes
+) -> None:
     """A colour+depth log whose schemas are recorded with ``schema_encoding`` (e.g. IDL)."""
     with open(path, "wb") as fh:
         w = RawWriter(fh)
@@ -429,7 +531,7 @@ def test_idl_schema_of_a_standard_type_is_decoded(tmp_path: Path) -> None:
     np.testing.assert_array_equal(frame.bgr, scene(0)[0])
     odd = tmp_path / "odd.mcap"
     _write_raw_channel(odd, "ros2idl", "my_msgs/msg/Image", b"module my_msgs { };")
-    with pytest.raises(InputError, match="has type .my_msgs/msg/Image"):
+    with pytest.raises(InputError, match=r"has type .my_msgs/msg/Image"):
         McapSource(odd, Config(), TopicOptions(rgb_topic=RGB, depth_topic=DEPTH)).open()
 
 
@@ -442,15 +544,25 @@ def test_schema_texts_match_ros2_layout() -> None:
     Time = typestore.types["builtin_interfaces/msg/Time"]
     Header = typestore.types["std_msgs/msg/Header"]
     Image = typestore.types["sensor_msgs/msg/Image"]
-    msg = Image(header=Header(stamp=Time(sec=5, nanosec=7), frame_id="f"), height=1, width=2,
-                encoding="mono8", is_bigendian=0, step=2, data=np.array([1, 2], np.uint8))  # fmt: skip
+    msg = Image(
+        header=Header(stamp=Time(sec=5, nanosec=7), frame_id="f"),
+        height=1,
+        width=2,
+        encoding="mono8",
+        is_bigendian=0,
+        step=2,
+        data=np.array([1, 2], np.uint8),
+    )
     raw = bytes(typestore.serialize_cdr(msg, "sensor_msgs/msg/Image"))
     decoded = generate_dynamic("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])[
         "sensor_msgs/msg/Image"
     ](raw)
     assert (decoded.header.stamp.sec, decoded.width, decoded.encoding, bytes(decoded.data)) == (
-        5, 2, "mono8", b"\x01\x02",
-    )  # fmt: skip
+        5,
+        2,
+        "mono8",
+        b"\x01\x02",
+    )
     for name, text in SCHEMAS.items():
         ours = [line.split()[1] for line in text.split("=" * 80)[0].splitlines() if line.strip()]
         theirs = [f[0] for f in typestore.fielddefs[name][1]]
@@ -461,8 +573,10 @@ def test_schema_texts_match_ros2_layout() -> None:
 
 
 def test_inspect_lists_topics_and_choice(tmp_path: Path) -> None:
-    gt = [("/vrpn_mocap/a/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0)),
-          ("/vrpn_mocap/b/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0))]  # fmt: skip
+    gt = [
+        ("/vrpn_mocap/a/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0)),
+        ("/vrpn_mocap/b/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0)),
+    ]
     log = rgbd_log(tmp_path / "log.mcap", n=5, extra=gt)
     result = inspect_mcap(log)
     counts = {s.topic: s.count for s in result.topics}
@@ -485,8 +599,11 @@ def test_inspect_bad_input_exit_2_one_line(tmp_path: Path) -> None:
     log = rgbd_log(tmp_path / "log.mcap")
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(log.read_bytes()[:5])
-    for args in (["inspect", str(cut)], ["inspect", str(tmp_path / "none.mcap")],
-                 ["inspect", str(log), "--rgb-topic", "/nope"]):  # fmt: skip
+    for args in (
+        ["inspect", str(cut)],
+        ["inspect", str(tmp_path / "none.mcap")],
+        ["inspect", str(log), "--rgb-topic", "/nope"],
+    ):
         out = CliRunner().invoke(main, args)
         assert out.exit_code == 2, out.output
         lines = out.output.strip().splitlines()

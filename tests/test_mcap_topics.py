@@ -38,24 +38,35 @@ def test_realsense_presets() -> None:
     sel = select_topics(v3, TopicOptions(), "log.mcap")
     assert sel.get("rgb") == "/camera/color/image_raw"
     assert sel.how["rgb"] == "preset RealSense ROS wrapper 3.x"
-    compressed_only = {k: v for k, v in REALSENSE_4.items() if k.endswith(("compressed", "compressedDepth"))}
+    compressed_only = {
+        k: v for k, v in REALSENSE_4.items() if k.endswith(("compressed", "compressedDepth"))
+    }
     got = pick(compressed_only)
     assert got["rgb"] == "/camera/camera/color/image_raw/compressed"
     assert got["depth"] == "/camera/camera/aligned_depth_to_color/image_raw/compressedDepth"
 
 
 def test_openni_preset_and_two_presets_are_ambiguous() -> None:
-    kinect = {"/camera/rgb/image_color": IMG, "/camera/depth/image": IMG, "/camera/rgb/camera_info": INFO}
+    kinect = {
+        "/camera/rgb/image_color": IMG,
+        "/camera/depth/image": IMG,
+        "/camera/rgb/camera_info": INFO,
+    }
     sel = select_topics(kinect, TopicOptions(), "log.mcap")
     assert (sel.get("rgb"), sel.get("depth"), sel.get("camera_info")) == (
-        "/camera/rgb/image_color", "/camera/depth/image", "/camera/rgb/camera_info",
-    )  # fmt: skip
+        "/camera/rgb/image_color",
+        "/camera/depth/image",
+        "/camera/rgb/camera_info",
+    )
     both = select_topics({**kinect, **REALSENSE_4}, TopicOptions(), "log.mcap")
     assert both.get("rgb") is None
     with pytest.raises(InputError, match=r"several candidate rgb topics .*--rgb-topic"):
         both.require("rgb", "log.mcap")
-    explicit = pick({**kinect, **REALSENSE_4}, rgb_topic="/camera/rgb/image_color",
-                    depth_topic="/camera/depth/image")  # fmt: skip
+    explicit = pick(
+        {**kinect, **REALSENSE_4},
+        rgb_topic="/camera/rgb/image_color",
+        depth_topic="/camera/depth/image",
+    )
     assert explicit["rgb"] == "/camera/rgb/image_color"
 
 
@@ -68,7 +79,9 @@ def test_detection_by_type_and_its_ambiguity() -> None:
     with pytest.raises(InputError, match=r"\['/front/image', '/rear/image'\]"):
         two.require("rgb", "log.mcap")
     with pytest.raises(InputError, match="no depth topic found"):
-        select_topics({"/front/image": IMG}, TopicOptions(), "log.mcap").require("depth", "log.mcap")
+        select_topics({"/front/image": IMG}, TopicOptions(), "log.mcap").require(
+            "depth", "log.mcap"
+        )
 
 
 def test_mocap_presets() -> None:
@@ -78,8 +91,9 @@ def test_mocap_presets() -> None:
     )
     sel = select_topics({**base, "/robot/pose": POSE}, TopicOptions(), "x")
     assert (sel.get("gt"), sel.how["gt"]) == ("/robot/pose", "preset mocap_optitrack")
-    two = select_topics({**base, "/vrpn_mocap/a/pose": POSE, "/vrpn_mocap/b/pose": POSE},
-                        TopicOptions(), "x")  # fmt: skip
+    two = select_topics(
+        {**base, "/vrpn_mocap/a/pose": POSE, "/vrpn_mocap/b/pose": POSE}, TopicOptions(), "x"
+    )
     assert two.candidates["gt"] == ("/vrpn_mocap/a/pose", "/vrpn_mocap/b/pose")
     assert pick({**base, "/tf": TF, "/odom": ODOM}, gt_child_frame="robot")["gt"] == "/tf"
     assert pick({**base, "/odom": ODOM}, gt_is_odometry=True)["gt"] == "/odom"
@@ -92,4 +106,7 @@ def test_explicit_topic_checks() -> None:
     with pytest.raises(InputError, match=r"has type 'sensor_msgs/msg/CameraInfo'"):
         pick(REALSENSE_4, rgb_topic="/camera/camera/color/camera_info")
     # ROS 1 style type names are accepted
-    assert pick({"/c/image": "sensor_msgs/Image", "/c/depth": "sensor_msgs/Image"})["rgb"] == "/c/image"
+    assert (
+        pick({"/c/image": "sensor_msgs/Image", "/c/depth": "sensor_msgs/Image"})["rgb"]
+        == "/c/image"
+    )

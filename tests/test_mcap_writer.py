@@ -9,8 +9,8 @@ import pytest
 from click.testing import CliRunner
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-
 from vo_eval.cli import main
+
 from vo_eval.config import load_config
 from vo_eval.errors import InputError, ReportError
 from vo_eval.io.convert import tum_to_mcap
@@ -42,9 +42,14 @@ def test_trajectories_for_foxglove(tmp_path: Path) -> None:
     assert poses[2].header.frame_id == "map"  # type: ignore[attr-defined]
     p = poses[2].pose  # type: ignore[attr-defined]
     np.testing.assert_allclose([p.position.x, p.position.y, p.position.z], xyz[2])
-    np.testing.assert_allclose([p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w], q[2])
+    np.testing.assert_allclose(
+        [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w], q[2]
+    )
     tf = [d.transforms[0] for topic, _, d in msgs if topic == "/tf"]  # type: ignore[attr-defined]
-    assert {(x.header.frame_id, x.child_frame_id) for x in tf} == {("map", "ground_truth"), ("map", "unweighted")}
+    assert {(x.header.frame_id, x.child_frame_id) for x in tf} == {
+        ("map", "ground_truth"),
+        ("map", "unweighted"),
+    }
     (path_msg,) = [d for topic, _, d in msgs if topic == "/vo_eval/unweighted/path"]
     assert len(path_msg.poses) == 3  # type: ignore[attr-defined]
     assert path_msg.poses[1].pose.position.x == pytest.approx(xyz[2, 0] * 2)  # type: ignore[attr-defined]
@@ -63,17 +68,21 @@ def test_trajectories_for_foxglove(tmp_path: Path) -> None:
     ("depth_format", "colour_format"),
     [("32FC1", "png"), ("16UC1", "png"), ("compressedDepth", "jpeg")],
 )
-def test_tum_to_mcap_round_trip(sample_copy: Path, tmp_path: Path, depth_format: str,
-                                colour_format: str) -> None:  # fmt: skip
+def test_tum_to_mcap_round_trip(
+    sample_copy: Path, tmp_path: Path, depth_format: str, colour_format: str
+) -> None:
     cfg = load_config(dataset_dir=sample_copy)
-    result = tum_to_mcap(sample_copy, tmp_path / "out.mcap", cfg, depth_format,
-                         colour_format=colour_format)  # fmt: skip
+    result = tum_to_mcap(
+        sample_copy, tmp_path / "out.mcap", cfg, depth_format, colour_format=colour_format
+    )
     with TumSource(sample_copy, cfg) as tum, McapSource(result.path, cfg) as log:
         assert len(log) == len(tum) == result.frames
         cam = log.camera()
         assert cam is not None and (cam.fx, cam.cy, cam.distortion) == (
-            cfg.camera.fx, cfg.camera.cy, cfg.camera.distortion,
-        )  # fmt: skip
+            cfg.camera.fx,
+            cfg.camera.cy,
+            cfg.camera.distortion,
+        )
         gt_log, gt_tum = log.ground_truth(), tum.ground_truth()
         assert gt_log is not None and gt_tum is not None
         np.testing.assert_array_equal(gt_log.stamp_ns, gt_tum.stamp_ns)
@@ -108,10 +117,22 @@ def test_convert_cli(sample_copy: Path, tmp_path: Path) -> None:
     assert "12 frames" in run.output or "frames" in run.output
     again = CliRunner().invoke(main, ["convert", "tum", str(sample_copy), str(dst)])
     assert again.exit_code == 2 and again.output.count("\n") == 1 and "--force" in again.output
-    forced = CliRunner().invoke(main, ["convert", "tum", str(sample_copy), str(dst), "--force",
-                                       "--depth-format", "compressedDepth"])  # fmt: skip
+    forced = CliRunner().invoke(
+        main,
+        [
+            "convert",
+            "tum",
+            str(sample_copy),
+            str(dst),
+            "--force",
+            "--depth-format",
+            "compressedDepth",
+        ],
+    )
     assert forced.exit_code == 0, forced.output
-    missing = CliRunner().invoke(main, ["convert", "tum", str(tmp_path / "nope"), str(tmp_path / "y.mcap")])
+    missing = CliRunner().invoke(
+        main, ["convert", "tum", str(tmp_path / "nope"), str(tmp_path / "y.mcap")]
+    )
     assert missing.exit_code == 2 and missing.output.startswith("vo-eval: error: ")
     assert "Traceback" not in missing.output and missing.output.count("\n") == 1
     inspect = CliRunner().invoke(main, ["inspect", str(dst)])

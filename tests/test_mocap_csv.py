@@ -10,19 +10,31 @@ import pytest
 from vo_eval.errors import InputError
 from vo_eval.io.mocap_csv import read_mocap_csv, read_motive_csv, read_pose_csv
 
-MOTIVE = """\
-Format Version,1.23,Take Name,Take 2024-01-01,Capture Frame Rate,120.000000,Export Frame Rate,120.000000,Capture Start Time,2024-01-01 10.00.00.000 AM,Total Frames in Take,4,Total Exported Frames,4,Rotation Type,Quaternion,Length Units,Millimeters,Coordinate Space,Global
-
-,Type,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body
-,Name,robot,robot,robot,robot,robot,robot,robot,robot,cart,cart,cart,cart,cart,cart,cart,cart
-,ID,1,1,1,1,1,1,1,1,2,2,2,2,2,2,2,2
-,,Rotation,Rotation,Rotation,Rotation,Position,Position,Position,Mean Marker Error,Rotation,Rotation,Rotation,Rotation,Position,Position,Position,Mean Marker Error
-Frame,Time (Seconds),X,Y,Z,W,X,Y,Z,,X,Y,Z,W,X,Y,Z,
-0,0.000000,0,0,0,1,100.0,200.0,300.0,0.1,0,0,0.7071068,0.7071068,1,2,3,0.1
-1,0.008333,0,0,0.0087265,0.9999619,110.0,200.0,300.0,0.1,0,0,0.7071068,0.7071068,1,2,3,0.1
-2,0.016667,,,,,,,,,0,0,0.7071068,0.7071068,1,2,3,0.1
-3,0.025000,0,0,0.0174524,0.9998477,130.0,200.0,300.0,0.1,0,0,0.7071068,0.7071068,1,2,3,0.1
-"""
+META = (
+    "Format Version,1.23,Take Name,Take 2024-01-01,Capture Frame Rate,120.000000,"
+    "Export Frame Rate,120.000000,Capture Start Time,2024-01-01 10.00.00.000 AM,"
+    "Total Frames in Take,4,Total Exported Frames,4,Rotation Type,Quaternion,"
+    "Length Units,Millimeters,Coordinate Space,Global"
+)
+BODY = ["Rotation"] * 4 + ["Position"] * 3 + ["Mean Marker Error"]
+MOTIVE = (
+    "\n".join(
+        [
+            META,
+            "",
+            ",Type," + ",".join(["Rigid Body"] * 16),
+            ",Name," + ",".join(["robot"] * 8 + ["cart"] * 8),
+            ",ID," + ",".join(["1"] * 8 + ["2"] * 8),
+            ",," + ",".join(BODY * 2),
+            "Frame,Time (Seconds),X,Y,Z,W,X,Y,Z,,X,Y,Z,W,X,Y,Z,",
+            "0,0.000000,0,0,0,1,100.0,200.0,300.0,0.1,0,0,0.7071068,0.7071068,1,2,3,0.1",
+            "1,0.008333,0,0,0.0087265,0.9999619,110.0,200.0,300.0,0.1,0,0,0.7071068,0.7071068,1,2,3,0.1",
+            "2,0.016667,,,,,,,,,0,0,0.7071068,0.7071068,1,2,3,0.1",
+            "3,0.025000,0,0,0.0174524,0.9998477,130.0,200.0,300.0,0.1,0,0,0.7071068,0.7071068,1,2,3,0.1",
+        ]
+    )
+    + "\n"
+)
 
 
 def test_generic_csv_with_column_map(tmp_path: Path) -> None:
@@ -43,12 +55,21 @@ def test_generic_csv_with_column_map(tmp_path: Path) -> None:
     np.testing.assert_allclose(traj.position_m[:, 0], [0.1, 0.2])
 
 
+HEAD = "time,x,y,z,qx,qy,qz,qw\n"
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [
         ("time,x,y,z,qx,qy,qz\n", r"mocap\.csv:1: columns \['qw'\]"),
-        ("time,x,y,z,qx,qy,qz,qw\n1,0,0,0,0,0,0,1\n2,0,0,zero,0,0,0,1\n", r"mocap\.csv:3: non-numeric"),
-        ("time,x,y,z,qx,qy,qz,qw\n2,0,0,0,0,0,0,1\n1,0,0,0,0,0,0,1\n", r"mocap\.csv:3: time .* does not increase"),
+        (
+            "time,x,y,z,qx,qy,qz,qw\n1,0,0,0,0,0,0,1\n2,0,0,zero,0,0,0,1\n",
+            r"mocap\.csv:3: non-numeric",
+        ),
+        (
+            "time,x,y,z,qx,qy,qz,qw\n2,0,0,0,0,0,0,1\n1,0,0,0,0,0,0,1\n",
+            r"mocap\.csv:3: time .* does not increase",
+        ),
         ("time,x,y,z,qx,qy,qz,qw\n1,0,0,0,0,0,0,3\n", r"mocap\.csv:2: quaternion norm 3"),
         ("time,x,y,z,qx,qy,qz,qw\n", "no poses"),
         ("time,x,y,z,qx,qy,qz,qw\nabc,0,0,0,0,0,0,1\n", r"mocap\.csv:2: bad time 'abc'"),

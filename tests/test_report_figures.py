@@ -96,7 +96,7 @@ def test_plot_percent_errors(results: Path) -> None:
     plot_percent_errors(ax, summary, "distance")
     assert len(ax.patches) == len(METHODS) * (len(TRIALS) + 1)  # bars incl. the mean group
     assert len(ax.collections) >= 2 * len(METHODS)  # ± bound ticks per method
-    assert [t.get_text() for t in ax.get_xticklabels()] == [*TRIALS, "mean"]
+    assert [t.get_text() for t in ax.get_xticklabels()] == [*TRIALS, "mean of 2"]
     with pytest.raises(ReportError, match="unknown metric"):
         plot_percent_errors(ax, summary, "speed")
     fig = percent_errors_figure(summary)

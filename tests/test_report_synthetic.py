@@ -85,7 +85,7 @@ def make_trial(
     big_theta_gt, gx, gz = _integrate(length_gt, theta_gt)
 
     n_features = rng.integers(150, 260, size=n_frames)
-    n_matches = np.clip(rng.normal(15, 5, size=n_frames).round(), 0, None).astype(int)
+    n_matches = np.clip(rng.normal(15, 5, size=n_frames).round(), 1, None).astype(int)
     n_matches[0] = 0
     fallback = np.zeros(n_frames, dtype=bool)
     drop = rng.choice(np.arange(1, n_frames), size=2 + index, replace=False)

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from vo_eval.cli import main
+
 from vo_eval.config import load_config
 from vo_eval.io.tum import read_image_list, read_tum_trajectory
 from vo_eval.sim.config import load_sim_config
@@ -57,7 +57,8 @@ def write_config(tmp_path: Path, trials: int = 1) -> Path:
 def folder_hash(path: Path) -> dict[str, str]:
     return {
         str(p.relative_to(path)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(path.rglob("*")) if p.is_file()
+        for p in sorted(path.rglob("*"))
+        if p.is_file()
     }
 
 
@@ -71,8 +72,17 @@ def test_trial_folder_is_a_tum_dataset_with_its_run_config(tmp_path: Path) -> No
     code, stdout, stderr = run_cli(str(write_config(tmp_path)), "--out", str(out), "--frames", "12")
     assert code == 0, stderr
     assert "12 frames" in stdout and "frames (100 %" in stderr
-    expected = {"rgb.txt", "depth.txt", "groundtruth.txt", "odometry.txt", "truth.txt",
-                "simulation.toml", "vo-eval.toml", "rgb", "depth"}
+    expected = {
+        "rgb.txt",
+        "depth.txt",
+        "groundtruth.txt",
+        "odometry.txt",
+        "truth.txt",
+        "simulation.toml",
+        "vo-eval.toml",
+        "rgb",
+        "depth",
+    }
     assert {p.name for p in out.iterdir()} == expected
     stamps, files = read_image_list(out / "rgb.txt")
     assert len(stamps) == 12 and stamps[0] == 1_700_000_000 * 10**9
@@ -100,16 +110,22 @@ def test_trial_folder_is_a_tum_dataset_with_its_run_config(tmp_path: Path) -> No
 
 def test_same_config_gives_identical_bytes_and_trials_reproduce(tmp_path: Path) -> None:
     cfg = load_sim_config(write_config(tmp_path, trials=2))
-    cfg = cfg.__class__(**{**cfg.__dict__, "simulation": cfg.simulation.__class__(
-        **{**cfg.simulation.__dict__, "max_frames": 8})})
+    cfg = cfg.__class__(
+        **{
+            **cfg.__dict__,
+            "simulation": cfg.simulation.__class__(**{**cfg.simulation.__dict__, "max_frames": 8}),
+        }
+    )
     a = simulate(cfg, tmp_path / "a", jobs=1)
-    b = simulate(cfg, tmp_path / "b", jobs=2)  # other process layout, same bytes
+    simulate(cfg, tmp_path / "b", jobs=2)  # other process layout, same bytes
     assert [t.name for t in a.trials] == ["trial_00", "trial_01"]
     ha, hb = folder_hash(tmp_path / "a"), folder_hash(tmp_path / "b")
     assert ha == hb and len(ha) == 2 * (7 + 2 * 8)
     # The trials differ (seeds), and one trial's simulation.toml reproduces it bit for bit.
     assert ha["trial_00/rgb/1700000000.000000.png"] != ha["trial_01/rgb/1700000000.000000.png"]
-    code, _, stderr = run_cli(str(tmp_path / "a" / "trial_01" / "simulation.toml"), "--out", str(tmp_path / "c"))
+    code, _, stderr = run_cli(
+        str(tmp_path / "a" / "trial_01" / "simulation.toml"), "--out", str(tmp_path / "c")
+    )
     assert code == 0, stderr
     assert folder_hash(tmp_path / "c") == folder_hash(tmp_path / "a" / "trial_01")
 
@@ -151,11 +167,15 @@ def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, text: str, needle: st
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("name", ["paper_oval", "rotate_in_place", "slalom", "straight", "stationary"])
+@pytest.mark.parametrize(
+    "name", ["paper_oval", "rotate_in_place", "slalom", "straight", "stationary"]
+)
 def test_shipped_benchmarks_load_and_start(tmp_path: Path, name: str) -> None:
     path = ROOT / "configs" / "benchmarks" / f"{name}.toml"
     cfg = load_sim_config(path)
     assert cfg.simulation.name == name
-    code, _, stderr = run_cli(str(path), "--out", str(tmp_path / name), "--frames", "1", "--trials", "2")
+    code, _, stderr = run_cli(
+        str(path), "--out", str(tmp_path / name), "--frames", "1", "--trials", "2"
+    )
     assert code == 0, stderr
     assert (tmp_path / name / "trial_01" / "vo-eval.toml").is_file()

@@ -16,7 +16,14 @@ from vo_eval.sim.scene import build_scene
 
 def small(**tables: Any) -> SimConfig:
     base: dict[str, Any] = {
-        "camera": {"width_px": 160, "height_px": 120, "fx": 150.0, "fy": 148.0, "cx": 80.3, "cy": 59.6},
+        "camera": {
+            "width_px": 160,
+            "height_px": 120,
+            "fx": 150.0,
+            "fy": 148.0,
+            "cx": 80.3,
+            "cy": 59.6,
+        },
         "room": {"boxes": [], "texel_m": 0.02, "tile_px": 64},
     }
     for name, table in tables.items():
@@ -39,7 +46,9 @@ def test_point_on_wall_projects_to_its_pixel_and_depth() -> None:
     assert np.allclose(camera_in_world(cam, pose)[1], c)
     u, v = 101, 37
     depth = room.size_x_m - c[0]
-    point = np.array([room.size_x_m, c[1] - depth * (u - cam.cx) / cam.fx, c[2] - depth * (v - cam.cy) / cam.fy])
+    point = np.array(
+        [room.size_x_m, c[1] - depth * (u - cam.cx) / cam.fx, c[2] - depth * (v - cam.cy) / cam.fy]
+    )
     hit = r.cast(pose)
     assert hit.depth_m[v, u] == pytest.approx(depth, rel=1e-6)
     assert hit.face[v, u] == 1  # wall x = size_x
@@ -91,16 +100,26 @@ def test_every_pixel_samples_its_own_face_texture() -> None:
 
 
 def test_depth_quantisation_step_grows_as_z_squared() -> None:
-    cfg = small(depth_noise={"fluctuation_raw_steps": 0.0, "grazing_max_deg": 90.0, "edge_dropout_px": 0,
-                             "depth_max_m": 6.0})
+    cfg = small(
+        depth_noise={
+            "fluctuation_raw_steps": 0.0,
+            "grazing_max_deg": 90.0,
+            "edge_dropout_px": 0,
+            "depth_max_m": 6.0,
+        }
+    )
     c = cfg.depth_noise.quantization_coeff
     z = np.linspace(0.8, 5.0, 200_000, dtype=np.float32)[None, :]
-    out = noisy_depth(z, np.ones_like(z), cfg.depth_noise, np.random.default_rng(0))[0].astype(np.float64)
+    out = noisy_depth(z, np.ones_like(z), cfg.depth_noise, np.random.default_rng(0))[0].astype(
+        np.float64
+    )
     levels = np.unique(out[out > 0])
     steps = np.diff(levels)
     mid = 0.5 * (levels[1:] + levels[:-1])
     assert np.allclose(steps, c * mid**2, rtol=0.02)  # E1: Qz = c z²
-    assert np.max(np.abs(out - z[0]) / (c * z[0].astype(np.float64) ** 2)) <= 0.51  # half a step (of the neighbouring level)
+    assert (
+        np.max(np.abs(out - z[0]) / (c * z[0].astype(np.float64) ** 2)) <= 0.51
+    )  # half a step (of the neighbouring level)
 
 
 def test_depth_fluctuation_spread_matches_its_parameter() -> None:
@@ -126,7 +145,9 @@ def test_depth_fluctuation_spread_matches_its_parameter() -> None:
 
 
 def test_depth_dropouts_range_grazing_and_edges() -> None:
-    cfg = small(depth_noise={"quantize": False, "fluctuation_raw_steps": 0.0, "grazing_max_deg": 75.0})
+    cfg = small(
+        depth_noise={"quantize": False, "fluctuation_raw_steps": 0.0, "grazing_max_deg": 75.0}
+    )
     z = np.full((20, 20), 2.0, dtype=np.float32)
     z[:, 10:] = 3.0  # a depth edge between columns 9 and 10
     z[0, 0], z[0, 1] = 0.3, 7.0  # out of range

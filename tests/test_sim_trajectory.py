@@ -75,7 +75,10 @@ def level_coords(pose: np.ndarray, p_world: np.ndarray) -> np.ndarray:
 
 def e18(p_prev: np.ndarray, length: float, theta: float) -> np.ndarray:
     """The paper's motion model E18: a static point seen after an arc (L, θ12)."""
-    q = np.stack([p_prev[:, 0] + length * math.sin(theta / 2), p_prev[:, 1] - length * math.cos(theta / 2)], axis=1)
+    q = np.stack(
+        [p_prev[:, 0] + length * math.sin(theta / 2), p_prev[:, 1] - length * math.cos(theta / 2)],
+        axis=1,
+    )
     rot = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
     return q @ rot.T
 
@@ -94,13 +97,17 @@ def test_circular_motion_is_explained_exactly_by_the_1pt_model() -> None:
     # E15 integrates (L, θ12) back into the poses: X ← X − L sin(Θ + θ/2) in x-right terms.
     heading = poses[0, 2] + np.concatenate([[0.0], np.cumsum(theta)])
     mid = heading[:-1] + theta / 2
-    xy = poses[0, :2] + np.concatenate([[[0.0, 0.0]], np.cumsum(length[:, None] * np.stack([np.cos(mid), np.sin(mid)], 1), 0)])
+    xy = poses[0, :2] + np.concatenate(
+        [[[0.0, 0.0]], np.cumsum(length[:, None] * np.stack([np.cos(mid), np.sin(mid)], 1), 0)]
+    )
     assert np.abs(xy - poses[:, :2]).max() < 1e-9
 
 
 def test_varying_wheel_speeds_break_the_model_but_keep_the_heading_change() -> None:
     _, circ = motion(kind="slalom", length_m=3.0)
-    _, vary = motion(kind="slalom", length_m=3.0, arc_model="varying_wheel_speeds", wheel_speed_ripple_m_s=0.05)
+    _, vary = motion(
+        kind="slalom", length_m=3.0, arc_model="varying_wheel_speeds", wheel_speed_ripple_m_s=0.05
+    )
     _, th_c = frame_steps(circ.frame_pose)
     _, th_v = frame_steps(vary.frame_pose)
     assert np.allclose(th_c, th_v, atol=1e-12)  # zero-mean ripple: same θ12 per frame
@@ -116,8 +123,10 @@ def test_tum_file_path_is_followed(tmp_path: Path) -> None:
     t = np.arange(0, 20, 0.01)
     yaw = 0.3 * t
     x, y = np.sin(yaw) / 0.3 * 0.25, (1 - np.cos(yaw)) / 0.3 * 0.25  # circle of radius 0.83 m
-    lines = [f"{1e9 + ti:.6f} {xi:.6f} {yi:.6f} 0 0 0 {math.sin(a / 2):.9f} {math.cos(a / 2):.9f}"
-             for ti, xi, yi, a in zip(t, x, y, yaw, strict=True)]
+    lines = [
+        f"{1e9 + ti:.6f} {xi:.6f} {yi:.6f} 0 0 0 {math.sin(a / 2):.9f} {math.cos(a / 2):.9f}"
+        for ti, xi, yi, a in zip(t, x, y, yaw, strict=True)
+    ]
     path = tmp_path / "path.txt"
     path.write_text("\n".join(lines) + "\n")
     cfg, m = motion(kind="tum_file", file=str(path), center_in_room=False)
@@ -132,8 +141,14 @@ def test_tum_file_path_is_followed(tmp_path: Path) -> None:
 
 def test_mocap_stream_rate_noise_and_clock() -> None:
     cfg = sim_config_from_table(
-        {"trajectory": {"kind": "straight", "length_m": 2.0},
-         "groundtruth": {"time_offset_s": 0.25, "position_noise_m": 0.0028, "heading_noise_rad": 0.002}},
+        {
+            "trajectory": {"kind": "straight", "length_m": 2.0},
+            "groundtruth": {
+                "time_offset_s": 0.25,
+                "position_noise_m": 0.0028,
+                "heading_noise_rad": 0.002,
+            },
+        },
         "test",
     )
     m = build_motion(cfg, np.random.default_rng(0))
@@ -152,12 +167,14 @@ def test_wheel_odometry_is_exact_without_slip_and_noisy_with_it() -> None:
     b = cfg.trajectory.wheel_base_m
     d_r, d_l = wheel_distances(m, b)
     assert np.sum(0.5 * (d_r + d_l)) == pytest.approx(3.0, rel=1e-9)
-    exact = wheel_odometry(m, dataclass_replace(cfg.odometry, slip_noise_frac=0.0), b, np.random.default_rng(0))
+    exact = wheel_odometry(
+        m, dataclass_replace(cfg.odometry, slip_noise_frac=0.0), b, np.random.default_rng(0)
+    )
     L_true, th_true = frame_steps(m.frame_pose)
     L_odo, th_odo = frame_steps(exact.pose)
     assert np.allclose(L_odo, L_true, atol=1e-12) and np.allclose(th_odo, th_true, atol=1e-12)
     noisy = wheel_odometry(m, cfg.odometry, b, np.random.default_rng(0))
-    L_n, th_n = frame_steps(noisy.pose)
+    L_n, _ = frame_steps(noisy.pose)
     moving = L_true > 1e-3
     rel = (L_n[moving] - L_true[moving]) / L_true[moving]
     assert rel.std() == pytest.approx(0.02 / math.sqrt(2), rel=0.15)

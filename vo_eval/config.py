@@ -114,9 +114,14 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class FeatureConfig:
-    """Feature detection on the colour image."""
+    """Feature detection on the colour image.
 
-    detector: Detector = Detector.GFTT
+    FAST is the default, chosen by ``benchmarks/detectors.py`` on the real TUM fr1
+    recordings: it ties ORB on ATE/RPE and beats GFTT and SIFT, at the lowest VO-stage
+    time, and its single-scale corners fit the paper's 1 px localisation error.
+    """
+
+    detector: Detector = Detector.FAST
     max_features: int = 400
     quality_level: float = 0.01  # GFTT
     min_distance_px: float = 7.0  # GFTT

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 from numpy.typing import ArrayLike, NDArray
 
 from vo_eval.config import MatchingConfig
@@ -208,6 +209,31 @@ def _greedy_one_to_one(
     return chosen
 
 
+def _candidates(
+    pred: FloatArray, eps: FloatArray, cur: FloatArray
+) -> tuple[IndexArray, IndexArray]:
+    """Pairs (previous, current) with the current feature inside the previous one's box.
+
+    A k-d tree in the max-norm returns the pairs within the largest half-extent; the
+    per-feature box then filters them exactly. Sorted by previous, then current index.
+    """
+    good_p = np.flatnonzero(np.all(np.isfinite(pred), axis=1) & np.all(np.isfinite(eps), axis=1))
+    good_c = np.flatnonzero(np.all(np.isfinite(cur), axis=1))
+    empty = np.zeros(0, dtype=np.intp)
+    if good_p.size == 0 or good_c.size == 0:
+        return empty, empty
+    reach = float(np.max(eps[good_p]))
+    pairs = cKDTree(pred[good_p]).sparse_distance_matrix(
+        cKDTree(cur[good_c]), reach, p=np.inf, output_type="ndarray"
+    )
+    rows = good_p[pairs["i"]]
+    cols = good_c[pairs["j"]]
+    inside = np.all(np.abs(cur[cols] - pred[rows]) <= eps[rows], axis=1)
+    rows, cols = rows[inside], cols[inside]
+    order = np.lexsort((cols, rows))
+    return rows[order].astype(np.intp), cols[order].astype(np.intp)
+
+
 def match_features(
     prev_xyz: ArrayLike,
     prev_err: ArrayLike,
@@ -226,7 +252,8 @@ def match_features(
     index, then the lower current index: each previous feature gets its nearest
     candidate not already taken by a closer pair, and each current feature serves
     at most one previous feature. Features with NaN coordinates or errors match
-    nothing. Memory is O(N·M) (fine for a few thousand features per frame).
+    nothing. Candidates come from a k-d tree query, so memory and time grow with the
+    number of pairs inside the regions, not with N·M.
 
     Args:
         prev_xyz: (N, 3) features of frame k−1, m.
@@ -246,11 +273,8 @@ def match_features(
     disp = max_prior_displacement(prev_xz, L_hat, theta_hat, cfg.delta_max_m, cfg.alpha_max_rad)
     eps = matching_region(prev_err, disp, cfg.k_b)  # E22
 
-    diff = cur[None, :, :] - pred[:, None, :]  # (N, M, 3)
-    # NaN compares False, so a NaN feature or region is never inside.
-    inside = (np.abs(diff) <= eps[:, None, :]).all(axis=2)
-    rows, cols = np.nonzero(inside)
-    dist = np.linalg.norm(diff[rows, cols], axis=1)
+    rows, cols = _candidates(pred, eps, cur)
+    dist = np.linalg.norm(cur[cols] - pred[rows], axis=1)
     order = np.lexsort((cols, rows, dist))  # distance, then prev index, then cur index
     key = np.empty(order.shape[0], dtype=np.int64)
     key[order] = np.arange(order.shape[0], dtype=np.int64)

@@ -8,13 +8,19 @@ that looks complete and never touches an earlier result. An existing non-empty
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import functools
+import itertools
 import json
 import os
 import platform
+import re
 import shutil
+import signal
 import sys
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,25 +29,35 @@ import cv2
 import numpy as np
 
 from vo_eval import __version__
+from vo_eval.app.executors import DaskExecutor, SerialExecutor, TrialFailure, make_executor
+from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import Config, config_to_dict, load_config
-from vo_eval.errors import InputError, VoEvalError
+from vo_eval.errors import ConfigError, InputError
 from vo_eval.io.results import write_trial
 from vo_eval.io.source import discover_trials, open_source
 from vo_eval.report._files import atomic_write_text
-from vo_eval.report.tables import write_derived_tables, write_summary_csv
+from vo_eval.report.tables import FAILED, write_derived_tables, write_summary_csv
 from vo_eval.runner import TrialResult, evaluate_trial
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
+TrialCallback = Callable[[str, TrialFailure | None, int, int], None]
+
+# Characters of a sweep label kept in a folder name; the rest become '_'.
+_UNSAFE_LABEL = re.compile(r"[^A-Za-z0-9_.+=,-]")
 
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """One trial to run: where it is, what it is called, and its resolved config."""
+    """One trial to run: where it is, what it is called, and its resolved config.
+
+    ``name`` is also the folder under ``trials/``: ``<trial>@<run_label>`` in a sweep.
+    """
 
     name: str
     path: Path
     cfg: Config
     topics: Any = None
+    run_label: str = ""
 
 
 @dataclass
@@ -51,7 +67,107 @@ class RunOutcome:
     out: Path
     rows: list[dict[str, Any]] = field(default_factory=list)
     failures: list[tuple[str, str]] = field(default_factory=list)
+    tracebacks: list[tuple[str, str]] = field(default_factory=list)  # (trial, traceback) of bugs
     trials: list[str] = field(default_factory=list)
+    executor: str = ""
+
+
+def split_sweep(text: str) -> tuple[str, list[str]]:
+    """``key=v1,v2`` → ``(key, ["v1", "v2"])``; commas inside ``[]``, ``{}`` or quotes
+    belong to one TOML value (``--set camera.extrinsic.offset_m=[0,0.1,0]`` is no sweep)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"--set {text!r}: expected section.key=value")
+    parts: list[str] = []
+    cur: list[str] = []
+    depth = 0
+    quote = ""
+    for ch in raw:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append("".join(cur).strip())
+            cur = []
+            continue
+        cur.append(ch)
+    parts.append("".join(cur).strip())
+    if len(parts) > 1:
+        if any(not p for p in parts):
+            raise ConfigError(f"--set {text!r}: empty value in a sweep")
+        if len(set(parts)) != len(parts):
+            raise ConfigError(f"--set {text!r}: a sweep value repeats")
+    return key.strip(), parts
+
+
+def sweep_combinations(overrides: Sequence[str]) -> list[tuple[str, tuple[str, ...]]]:
+    """Expand ``--set key=v1,v2`` sweeps into ``(run_label, overrides)`` combinations.
+
+    The cartesian product over the swept keys in the order given (the first key varies
+    slowest); the label lists the swept keys only, ``k1=v1,k2=v2``. Without a sweep the
+    result is ``[("", overrides)]``.
+    """
+    axes: list[list[tuple[str, str]]] = []  # per --set: its (label, override) choices
+    swept: set[str] = set()
+    keys: list[str] = []
+    for text in overrides:
+        key, values = split_sweep(text)
+        keys.append(key)
+        if len(values) > 1:
+            swept.add(key)
+            axes.append([(f"{key}={v}", f"{key}={v}") for v in values])
+        else:
+            axes.append([("", text)])
+    again = sorted(k for k in swept if keys.count(k) > 1)
+    if again:
+        raise ConfigError(f"--set {again[0]}: a swept key is given more than once")
+    combos = []
+    for choice in itertools.product(*axes):
+        label = ",".join(lab for lab, _ in choice if lab)
+        combos.append((label, tuple(o for _, o in choice)))
+    return combos
+
+
+@dataclass(frozen=True)
+class _BaseTrial:
+    name: str
+    path: Path
+    configs: tuple[Path, ...]
+    overrides: tuple[str, ...]
+    topics: Any
+
+
+def _base_trials(inputs: Sequence[Path], topics: Any) -> list[_BaseTrial]:
+    """Manifests expanded, folders discovered; names unique (``_2``, ``_3`` … on clashes)."""
+    found: list[tuple[str | None, Path, tuple[Path, ...], tuple[str, ...], Any]] = []
+    for inp in inputs:
+        inp = Path(inp)
+        if is_manifest(inp):
+            for t in load_manifest(inp):
+                found.append((t.name, t.path, t.configs, t.overrides, t.topics or topics))
+        else:
+            found.extend((None, p, (), (), topics) for p in discover_trials(inp))
+    explicit = [name for name, *_ in found if name is not None]
+    if len(set(explicit)) != len(explicit):
+        dup = next(n for n in explicit if explicit.count(n) > 1)
+        raise ConfigError(f"trial name {dup!r} is given by two manifests")
+    taken = set(explicit)
+    out: list[_BaseTrial] = []
+    for name, path, configs, overrides, tops in found:
+        if name is None:
+            base = path.stem if path.is_file() else path.name
+            name, k = base, 1
+            while name in taken:
+                k += 1
+                name = f"{base}_{k}"
+            taken.add(name)
+        out.append(_BaseTrial(name, path, configs, overrides, tops))
+    return out
 
 
 def plan_trials(
@@ -61,24 +177,34 @@ def plan_trials(
     sensor: Path | None = None,
     topics: Any = None,
 ) -> list[TrialSpec]:
-    """Discover the trials and resolve each one's config (a trial folder's own
-    ``vo-eval.toml`` sits below ``--config``, ``--sensor`` and ``--set``)."""
+    """Discover the trials, expand the sweeps and resolve each one's config.
+
+    Precedence, lowest first: a trial folder's ``vo-eval.toml``, the manifest's
+    ``config`` files, ``--config``, ``--sensor``, the manifest's ``set`` and ``prior``,
+    then ``--set`` (the command line beats the manifest). Sweep combinations come in
+    the outer loop, trials in the inner one.
+    """
+    bases = _base_trials(inputs, topics)
+    if not bases:
+        raise InputError("no trials given")
     specs: list[TrialSpec] = []
-    seen: dict[str, int] = {}
-    for inp in inputs:
-        for path in discover_trials(Path(inp)):
-            base = path.stem if path.is_file() else path.name
-            seen[base] = seen.get(base, 0) + 1
-            name = base if seen[base] == 1 else f"{base}_{seen[base]}"
+    for label, combo in sweep_combinations(overrides):
+        folder = _UNSAFE_LABEL.sub("_", label)
+        for b in bases:
             cfg = load_config(
-                config_paths,
-                overrides,
-                dataset_dir=path if path.is_dir() else None,
+                [*b.configs, *config_paths],
+                [*b.overrides, *combo],
+                dataset_dir=b.path if b.path.is_dir() else None,
                 sensor=sensor,
             )
-            specs.append(TrialSpec(name=name, path=path, cfg=cfg, topics=topics))
-    if not specs:
-        raise InputError("no trials given")
+            name = f"{b.name}@{folder}" if label else b.name
+            specs.append(
+                TrialSpec(name=name, path=b.path, cfg=cfg, topics=b.topics, run_label=label)
+            )
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise ConfigError(f"two sweep combinations give the same trial folder {dup!r}")
     return specs
 
 
@@ -89,11 +215,22 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
         return evaluate_trial(spec.name, source, spec.cfg, bar)
 
 
-def _trial_in_worker(spec: TrialSpec) -> TrialResult | str:
+def _pid_alive(pid: int) -> bool:
     try:
-        return run_trial(spec)
-    except VoEvalError as exc:
-        return " ".join(str(exc).split())
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale(out: Path) -> None:
+    """Delete the partial folders of earlier runs onto ``out`` that were killed outright."""
+    for p in out.parent.glob(f".{out.name}.partial-*"):
+        pid = p.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def prepare_out(out: Path, force: bool) -> Path:
@@ -102,37 +239,70 @@ def prepare_out(out: Path, force: bool) -> Path:
         if not out.is_dir():
             raise InputError(f"{out}: exists and is not a folder")
         if any(out.iterdir()) and not force:
-            raise InputError(f"{out}: results folder exists and is not empty; pass --force to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
+            raise InputError(
+                f"{out}: results folder exists and is not empty; pass --force to replace it"
+            )
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _remove_stale(out)
+        tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the results folder: {exc}") from None
     return tmp
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGTERM/SIGINT back while the old folder is swapped for the new one, so a
+    kill between the two renames cannot leave neither in place."""
+    main = threading.current_thread() is threading.main_thread()
+    if not main or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    held = {signal.SIGTERM, signal.SIGINT}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def commit_out(tmp: Path, out: Path) -> None:
     """Move the finished folder into place, replacing an old one only now."""
     old = out.parent / f".{out.name}.old-{os.getpid()}"
-    if out.exists():
-        os.replace(out, old)
-    os.replace(tmp, out)
+    with _signals_deferred():
+        if out.exists():
+            os.replace(out, old)
+        os.replace(tmp, out)
     if old.exists():
         shutil.rmtree(old, ignore_errors=True)
 
 
-def run_info(specs: Sequence[TrialSpec], results: Sequence[TrialResult], argv: Sequence[str]) -> dict[str, Any]:
-    """``run.json``: provenance a reviewer needs to reproduce every number."""
-    by_name = {r.name: r for r in results}
+def run_info(
+    specs: Sequence[TrialSpec],
+    info: Mapping[str, tuple[dict[str, Any], list[str]]],
+    argv: Sequence[str],
+    sweep: Mapping[str, list[str]],
+) -> dict[str, Any]:
+    """``run.json``: provenance a reviewer needs to reproduce every number.
+
+    ``info`` maps a trial that ran to its result's ``(info, notes)``. Nothing here
+    depends on the executor, so ``summary.json`` does not either.
+    """
     trials = []
     for s in specs:
-        entry: dict[str, Any] = {"name": s.name, "path": str(s.path), "config": config_to_dict(s.cfg)}
-        if s.name in by_name:
-            r = by_name[s.name]
-            entry.update({"info": r.info, "notes": r.notes})
+        entry: dict[str, Any] = {
+            "name": s.name, "path": str(s.path), "config": config_to_dict(s.cfg)
+        }
+        if s.run_label:
+            entry["run_label"] = s.run_label
+        if s.name in info:
+            entry.update({"info": info[s.name][0], "notes": info[s.name][1]})
         trials.append(entry)
-    first = specs[0].cfg
-    return {
+    doc: dict[str, Any] = {
         "tool": f"vo-eval {__version__}",
         "command": list(argv),
         "versions": {
@@ -140,9 +310,17 @@ def run_info(specs: Sequence[TrialSpec], results: Sequence[TrialResult], argv: S
             "numpy": np.__version__,
             "opencv": cv2.__version__,
         },
-        "config": config_to_dict(first),
+        "config": config_to_dict(specs[0].cfg),
         "trials": trials,
     }
+    if sweep:
+        doc["sweep"] = {k: list(v) for k, v in sweep.items()}
+    return doc
+
+
+class TrialBugError(RuntimeError):
+    """Every trial failed and one of them with an unexpected exception (a bug): raised with
+    the worker's traceback in the message, so it is shown like any other bug."""
 
 
 def run(
@@ -157,38 +335,70 @@ def run(
     progress: ProgressFactory | None = None,
     figures: bool = True,
     argv: Sequence[str] = (),
+    dask_scheduler: str | None = None,
+    on_trial: TrialCallback | None = None,
 ) -> RunOutcome:
-    """Run every trial and write the results folder ``out`` (docs/ARCHITECTURE.md)."""
+    """Run every trial (and every sweep combination) and write the results folder
+    ``out`` (docs/ARCHITECTURE.md).
+
+    Args:
+        jobs: worker processes; 1 runs in this process (with ``progress`` bars).
+        dask_scheduler: address of a dask.distributed scheduler; overrides ``jobs``.
+        on_trial: called in this process as each trial finishes, with its name, its
+            failure (None on success), the number finished so far and the total.
+
+    A trial that fails is a ``failed`` row in the summary and an entry of
+    ``RunOutcome.failures``; the run fails only when every trial does.
+    """
     specs = plan_trials(inputs, config_paths, overrides, sensor, topics)
+    sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
+    executor = make_executor(jobs if len(specs) > 1 else 1, dask_scheduler)
+    fn: Callable[[TrialSpec], TrialResult] = run_trial
+    specs_sent = specs
+    if isinstance(executor, SerialExecutor):
+        fn = functools.partial(run_trial, progress=progress)
+    elif isinstance(executor, DaskExecutor):
+        # Workers may have another working directory: send absolute paths.
+        specs_sent = [dataclasses.replace(s, path=s.path.absolute()) for s in specs]
     tmp = prepare_out(Path(out), force)
     outcome = RunOutcome(out=Path(out), trials=[s.name for s in specs])
     try:
-        results: list[TrialResult] = []
-        if jobs > 1 and len(specs) > 1:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                got = list(pool.map(_trial_in_worker, specs))
-        else:
-            got = []
-            for spec in specs:
-                try:
-                    got.append(run_trial(spec, progress))
-                except VoEvalError as exc:
-                    got.append(" ".join(str(exc).split()))
-        for spec, res in zip(specs, got, strict=True):
-            if isinstance(res, str):
-                outcome.failures.append((spec.name, res))
-                outcome.rows.append({"trial": spec.name, "method": "failed", "notes": f"error: {res}"})
-                continue
-            results.append(res)
-            write_trial(res, tmp / "trials" / spec.name)
-            outcome.rows.extend(m.row for m in res.methods)
-        if not results:
+        rows: list[list[dict[str, Any]]] = [[] for _ in specs]
+        info: dict[str, tuple[dict[str, Any], list[str]]] = {}
+        errors: dict[int, TrialFailure] = {}
+        with executor:
+            outcome.executor = executor.description
+            for done, (i, res) in enumerate(executor.imap(fn, specs_sent), start=1):
+                spec = specs[i]
+                if isinstance(res, TrialFailure):
+                    errors[i] = res
+                    row = {"trial": spec.name, "method": FAILED, "notes": f"error: {res.message}"}
+                    rows[i] = [row | ({"run_label": spec.run_label} if spec.run_label else {})]
+                else:
+                    # Written as it arrives: a long sweep never holds every result at once.
+                    write_trial(res, tmp / "trials" / spec.name)
+                    info[spec.name] = (res.info, res.notes)
+                    rows[i] = [
+                        m.row | ({"run_label": spec.run_label} if spec.run_label else {})
+                        for m in res.methods
+                    ]
+                if on_trial is not None:
+                    on_trial(spec.name, errors.get(i), done, len(specs))
+        for i in sorted(errors):
+            outcome.failures.append((specs[i].name, errors[i].message))
+            if errors[i].traceback:
+                outcome.tracebacks.append((specs[i].name, errors[i].traceback or ""))
+        outcome.rows = [r for trial_rows in rows for r in trial_rows]
+        if not info:
+            if outcome.tracebacks:
+                name, text = outcome.tracebacks[0]
+                raise TrialBugError(f"trial {name} failed with an unexpected error:\n{text}")
             name, message = outcome.failures[0]
-            raise InputError(message if len(specs) == 1 else f"every trial failed; first: {name}: {message}")
-        atomic_write_text(
-            tmp / "run.json",
-            json.dumps(run_info(specs, results, argv or sys.argv), indent=2, sort_keys=True) + "\n",
-        )
+            raise InputError(
+                message if len(specs) == 1 else f"every trial failed; first: {name}: {message}"
+            )
+        doc = run_info(specs, info, argv or sys.argv, sweep)
+        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
         write_summary_csv(tmp / "summary.csv", outcome.rows)
         write_derived_tables(tmp)
         if figures:
@@ -200,4 +410,3 @@ def run(
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return outcome
-

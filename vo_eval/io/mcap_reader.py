@@ -577,11 +577,16 @@ def _trajectory(
     keep[1:] = np.diff(stamps) > 0
     if np.count_nonzero(~keep):
         notes.append(f"{where}: dropped {np.count_nonzero(~keep)} samples repeating a timestamp")
-    values = values[keep]
+    values, norms = values[keep], norms[keep]
+    # Renormalise only quaternions that are not unit to double precision, so that poses
+    # written from an already normalised trajectory read back bit for bit.
+    quat = values[:, 3:].copy()
+    off = np.abs(norms - 1.0) > 8 * np.finfo(np.float64).eps
+    quat[off] /= norms[off, None]
     return Trajectory3D(
         stamp_ns=stamps[keep],
         position_m=values[:, :3].copy(),
-        quat_xyzw=values[:, 3:] / norms[keep, None],
+        quat_xyzw=quat,
         source=where,
     )
 
@@ -664,7 +669,7 @@ class McapSource:
         if self._rgb == self._depth:
             raise InputError(f"{src}: colour and depth are the same topic {self._rgb!r}")
         gt = sel.require("gt", src) if "gt" in sel.candidates else sel.get("gt")
-        info = self.options.camera_info_topic or sel.get("camera_info")
+        info = sel.get("camera_info")
         odom = sel.get("odom")
         if odom == gt:
             odom = None

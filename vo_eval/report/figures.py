@@ -294,7 +294,7 @@ def plot_percent_errors(
     methods = ordered_methods(summary_df)
     n_m = max(len(methods), 1)
     width = 0.8 / n_m
-    groups = [*trials, "mean"]
+    groups = [*trials, f"mean of {len(trials)}"]
     for j, m in enumerate(methods):
         sub = summary_df[summary_df["method"] == m].set_index("trial")
         err = np.array([_cell(sub, t, err_col) for t in trials], dtype=np.float64)

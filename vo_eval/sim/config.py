@@ -184,11 +184,11 @@ class VoConfig:
     """What the written ``vo-eval.toml`` tells the VO about the camera and the prior."""
 
     prior_kind: PriorKind = PriorKind.WHEEL_ODOMETRY
-    d_fx_px: float = 0.0  # calibration error injected into the VO's intrinsics
+    d_fx_px: float = 0.0  # calibration error added to the VO's intrinsics (fixed, any sign)
     d_fy_px: float = 0.0
     d_u0_px: float = 0.0
     d_v0_px: float = 0.0
-    random_calibration_error: bool = False  # draw each error uniformly in ± the value above
+    random_calibration_error: bool = False  # instead draw each uniformly within ±|value|
     pixel_error_px: float = 1.0  # feature localisation bound written to [sensor]
     depth_error_factor: float = 0.0  # E2 factor; 0 = derived from the injected noise
 
@@ -211,25 +211,56 @@ class SimConfig:
 
 
 _POSITIVE = {
-    "simulation.trials", "simulation.fps", "trajectory.speed_m_s",
-    "trajectory.max_turn_rate_rad_s", "trajectory.accel_m_s2",
-    "trajectory.angular_accel_rad_s2", "trajectory.length_m", "trajectory.rotation_rate_rad_s",
-    "trajectory.slalom_wavelength_m", "trajectory.wheel_base_m", "trajectory.substeps",
-    "room.size_x_m", "room.size_y_m", "room.height_m", "room.texel_m", "room.tile_px",
-    "room.tiles_per_surface_kind", "camera.width_px", "camera.height_px", "camera.fx",
-    "camera.fy", "camera.height_m", "depth_noise.quantization_coeff",
-    "depth_noise.depth_max_m", "depth_noise.edge_jump_rel", "groundtruth.rate_hz",
+    "simulation.trials",
+    "simulation.fps",
+    "trajectory.speed_m_s",
+    "trajectory.max_turn_rate_rad_s",
+    "trajectory.accel_m_s2",
+    "trajectory.angular_accel_rad_s2",
+    "trajectory.length_m",
+    "trajectory.rotation_rate_rad_s",
+    "trajectory.slalom_wavelength_m",
+    "trajectory.wheel_base_m",
+    "trajectory.substeps",
+    "room.size_x_m",
+    "room.size_y_m",
+    "room.height_m",
+    "room.texel_m",
+    "room.tile_px",
+    "room.tiles_per_surface_kind",
+    "camera.width_px",
+    "camera.height_px",
+    "camera.fx",
+    "camera.fy",
+    "camera.height_m",
+    "depth_noise.quantization_coeff",
+    "depth_noise.depth_max_m",
+    "depth_noise.edge_jump_rel",
+    "groundtruth.rate_hz",
 }
 _NON_NEGATIVE = {
-    "simulation.max_frames", "simulation.lead_in_s", "simulation.lead_out_s",
-    "simulation.start_time_s", "trajectory.curvature_ramp_m", "trajectory.oval_straight_m",
-    "trajectory.slalom_amplitude_m", "trajectory.duration_s",
-    "trajectory.wheel_speed_ripple_m_s", "room.texture_seed", "simulation.seed",
-    "depth_noise.fluctuation_raw_steps", "depth_noise.depth_min_m",
-    "depth_noise.edge_dropout_px", "image_noise.blur_sigma_px", "image_noise.noise_sigma",
-    "groundtruth.position_noise_m", "groundtruth.heading_noise_rad", "groundtruth.margin_s",
-    "odometry.slip_noise_frac", "vo.d_fx_px", "vo.d_fy_px", "vo.d_u0_px", "vo.d_v0_px",
-    "vo.pixel_error_px", "vo.depth_error_factor",
+    "simulation.max_frames",
+    "simulation.lead_in_s",
+    "simulation.lead_out_s",
+    "simulation.start_time_s",
+    "trajectory.curvature_ramp_m",
+    "trajectory.oval_straight_m",
+    "trajectory.slalom_amplitude_m",
+    "trajectory.duration_s",
+    "trajectory.wheel_speed_ripple_m_s",
+    "room.texture_seed",
+    "simulation.seed",
+    "depth_noise.fluctuation_raw_steps",
+    "depth_noise.depth_min_m",
+    "depth_noise.edge_dropout_px",
+    "image_noise.blur_sigma_px",
+    "image_noise.noise_sigma",
+    "groundtruth.position_noise_m",
+    "groundtruth.heading_noise_rad",
+    "groundtruth.margin_s",
+    "odometry.slip_noise_frac",
+    "vo.pixel_error_px",
+    "vo.depth_error_factor",
 }
 
 
@@ -247,11 +278,13 @@ def _check_ranges(cfg: Any, prefix: str, origin: str) -> None:
 
 def _resolve_path(text: str, base: Path | None, key: str, origin: str, is_dir: bool) -> str:
     path = Path(text).expanduser()
-    candidates = [path] if path.is_absolute() else [
-        *([base / path] if base is not None else []), REPO_ROOT / path
-    ]
+    candidates = (
+        [path]
+        if path.is_absolute()
+        else [*([base / path] if base is not None else []), REPO_ROOT / path]
+    )
     for cand in candidates:
-        if (cand.is_dir() if is_dir else cand.is_file()):
+        if cand.is_dir() if is_dir else cand.is_file():
             return str(cand.resolve())
     kind = "folder" if is_dir else "file"
     raise ConfigError(f"{origin}: {key} = {text!r}: {kind} not found")
@@ -263,7 +296,9 @@ def sim_config_from_table(
     """Validate a parsed TOML table; relative paths resolve against ``base_dir``, then the repo."""
     cfg: SimConfig = _build(SimConfig, table, "", origin)
     if cfg.version != FORMAT_VERSION:
-        raise ConfigError(f"{origin}: version = {cfg.version!r}, this simulator writes {FORMAT_VERSION}")
+        raise ConfigError(
+            f"{origin}: version = {cfg.version!r}, this simulator writes {FORMAT_VERSION}"
+        )
     _check_ranges(cfg, "", origin)
     dn, tr, cam, room = cfg.depth_noise, cfg.trajectory, cfg.camera, cfg.room
     if dn.depth_min_m >= dn.depth_max_m:
@@ -272,7 +307,9 @@ def sim_config_from_table(
             f"depth_max_m = {dn.depth_max_m!r}"
         )
     if not 0 < dn.grazing_max_deg <= 90:
-        raise ConfigError(f"{origin}: depth_noise.grazing_max_deg must be in (0, 90], got {dn.grazing_max_deg!r}")
+        raise ConfigError(
+            f"{origin}: depth_noise.grazing_max_deg must be in (0, 90], got {dn.grazing_max_deg!r}"
+        )
     if not abs(cam.pitch_rad) < math.pi / 2:
         raise ConfigError(f"{origin}: camera.pitch_rad must be within ±π/2, got {cam.pitch_rad!r}")
     if cam.height_m >= room.height_m:
@@ -284,7 +321,9 @@ def sim_config_from_table(
         )
     for i, box in enumerate(room.boxes):
         if min(box.size_m) <= 0:
-            raise ConfigError(f"{origin}: room.boxes[{i}].size_m must be positive, got {box.size_m!r}")
+            raise ConfigError(
+                f"{origin}: room.boxes[{i}].size_m must be positive, got {box.size_m!r}"
+            )
     texture_dir = _resolve_path(room.texture_dir, base_dir, "room.texture_dir", origin, True)
     traj_file = tr.file
     if tr.kind is TrajectoryKind.TUM_FILE:

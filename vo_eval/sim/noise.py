@@ -67,14 +67,14 @@ def edge_mask(depth_m: NDArray[np.float32], jump_rel: float, width_px: int) -> N
     mask[:-1, :] |= jump_y
     if width_px > 1:
         k = 2 * width_px - 1
-        mask = cv2.dilate(mask, np.ones((k, k), np.uint8))
+        mask = np.asarray(cv2.dilate(mask, np.ones((k, k), np.uint8)), dtype=np.uint8)
     return mask.astype(bool)
 
 
 def to_raw(depth_m: NDArray[np.float32], scale: float) -> NDArray[np.uint16]:
     """16-bit PNG values ``round(z · scale)`` (0 = no reading)."""
     raw = np.rint(depth_m * F32(scale))
-    return np.clip(raw, 0, 65535).astype(np.uint16)
+    return np.asarray(np.clip(raw, 0, 65535), dtype=np.uint16)
 
 
 _TABLE_SIZE = 65536
@@ -88,7 +88,7 @@ def rounded_gaussian_table(sigma: float) -> NDArray[np.int16]:
     so a uniform 16-bit index into this table draws the exact rounded noise (to 2⁻¹⁶),
     several times faster than drawing floats.
     """
-    kmax = int(math.ceil(8 * sigma)) + 1
+    kmax = math.ceil(8 * sigma) + 1
     ks = np.arange(-kmax, kmax + 1)
     cdf = np.array([0.5 * (1 + math.erf((k + 0.5) / (sigma * math.sqrt(2)))) for k in ks])
     edges = np.rint(cdf * _TABLE_SIZE).astype(np.int64)

@@ -28,6 +28,7 @@ from vo_eval.sim.config import CameraSimConfig
 from vo_eval.sim.scene import Scene
 
 F32 = np.float32
+Rect = tuple[slice, slice]  # rows, columns
 # Columns: level x (right) → −y_base, level y (down) → −z_base, level z (forward) → x_base.
 LEVEL_TO_BASE_LINK = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
@@ -80,7 +81,9 @@ class Renderer:
 
     def __init__(self, cam: CameraSimConfig, scene: Scene) -> None:
         if len(scene.face_axis) > 256:
-            raise ConfigError(f"room.boxes: at most {(256 - 6) // 6} boxes, got {len(scene.box_lo)}")
+            raise ConfigError(
+                f"room.boxes: at most {(256 - 6) // 6} boxes, got {len(scene.box_lo)}"
+            )
         self.cam = cam
         self.scene = scene
         # Ray components are separable: rx depends on the column, ry on the row.
@@ -88,25 +91,35 @@ class Renderer:
         self.ry = (np.arange(cam.height_px) - cam.cy) / cam.fy
         norm2 = self.rx[None, :] ** 2 + self.ry[:, None] ** 2 + 1.0
         self.inv_norm = (1.0 / np.sqrt(norm2)).astype(F32)
-        self.axis_lut = scene.face_axis.astype(np.uint8)
 
-    def _affine(self, row: NDArray[np.float64], k: float = 1.0) -> NDArray[np.float32]:
-        """``k · (row · (rx, ry, 1))`` over the image (H, W), in one float32 pass."""
-        cols = (k * (row[0] * self.rx + row[2])).astype(F32)
-        rows = (k * row[1] * self.ry).astype(F32)
-        return rows[:, None] + cols[None, :]
+    def _affine(self, coef: NDArray[np.float64], rect: Rect | None = None) -> NDArray[np.float32]:
+        """``coef · (rx, ry, 1)`` over the image or a rectangle of it, in one float32 pass."""
+        rows_sl, cols_sl = rect if rect is not None else (slice(None), slice(None))
+        cols = (coef[0] * self.rx[cols_sl] + coef[2]).astype(F32)
+        rows = (coef[1] * self.ry[rows_sl]).astype(F32)
+        return np.asarray(rows[:, None] + cols[None, :], dtype=F32)
 
-    def project(self, pose: NDArray[np.float64], points_w: NDArray[np.float64]) -> NDArray[np.float64]:
+    def project(
+        self, pose: NDArray[np.float64], points_w: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """Pixel ``(u, v)`` and depth ``z`` (k, 3) of world points (k, 3) for base pose ``pose``."""
-        r_wc, o = camera_in_world(self.cam, pose)
+        return self._project(*camera_in_world(self.cam, pose), points_w)
+
+    def _project(
+        self, r_wc: NDArray[np.float64], o: NDArray[np.float64], points_w: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         pc = (np.asarray(points_w, dtype=np.float64) - o) @ r_wc
         z = pc[:, 2]
-        return np.stack([self.cam.fx * pc[:, 0] / z + self.cam.cx, self.cam.fy * pc[:, 1] / z + self.cam.cy, z], axis=1)
+        return np.stack(
+            [self.cam.fx * pc[:, 0] / z + self.cam.cx, self.cam.fy * pc[:, 1] / z + self.cam.cy, z],
+            axis=1,
+        )
 
-    def _rect(self, pose: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]) -> tuple[slice, slice] | None:
-        """Image rectangle that can see the box ``[lo, hi]`` (None: not visible)."""
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        p = self.project(pose, corners)
+    def _rect(
+        self, r_wc: NDArray[np.float64], o: NDArray[np.float64], corners: NDArray[np.float64]
+    ) -> Rect | None:
+        """Image rectangle that can see the convex polygon ``corners`` (None: not visible)."""
+        p = self._project(r_wc, o, corners)
         h, w = self.cam.height_px, self.cam.width_px
         if np.all(p[:, 2] <= 1e-6):
             return None
@@ -120,38 +133,44 @@ class Renderer:
         return slice(v0, v1), slice(u0, u1)
 
     def cast(self, pose: NDArray[np.float64]) -> Hit:
-        """Cast every pixel for base pose ``(x, y, yaw)`` (world, m and rad)."""
+        """Cast every pixel for base pose ``(x, y, yaw)`` (world, m and rad).
+
+        Works in inverse depth ``w = 1/t``: for the plane ``X_a = c`` it is
+        ``D_a / (c − o_a)``, affine in the pixel, as is every edge test of a face
+        (``P_b ≥ β ⇔ D_b − (β − o_b) w ≥ 0`` for ``w > 0``). The nearest surface has the
+        largest ``w``.
+        """
         r_wc, o = camera_in_world(self.cam, pose)
         sc = self.scene
-        # World ray directions D = R_wc · (rx, ry, 1), one (H, W) array per axis.
         d = [self._affine(r_wc[a]) for a in range(3)]
-        pos = [da > 0 for da in d]
-        # The room seen from inside: per axis, the inverse depth of the exit plane is
-        # D_a / (bound − o_a) with the bound on D_a's side, i.e. the larger of the two
-        # (both affine in the pixel); the visible plane has the largest inverse depth.
-        w = [
-            np.maximum(self._affine(r_wc[a], 1.0 / (sc.room_hi[a] - o[a])),
-                       self._affine(r_wc[a], 1.0 / (sc.room_lo[a] - o[a])))
-            for a in range(3)
-        ]
-        on_y = w[1] > w[0]
-        w_max = np.maximum(w[0], w[1])
-        on_z = w[2] > w_max
-        np.maximum(w_max, w[2], out=w_max)
-        t = F32(1.0) / w_max
+        # The room seen from inside: per axis the exit plane is the one on D_a's side,
+        # the one with positive (hence the larger) inverse depth.
+        inv_w = []
+        for a in range(3):
+            w_lo = self._affine(r_wc[a] / (sc.room_lo[a] - o[a]))
+            w_hi = self._affine(r_wc[a] / (sc.room_hi[a] - o[a]))
+            np.maximum(w_lo, w_hi, out=w_lo)
+            inv_w.append(w_lo)
+        on_y = inv_w[1] > inv_w[0]
+        w_max = np.maximum(inv_w[0], inv_w[1])
+        on_z = inv_w[2] > w_max
+        np.maximum(w_max, inv_w[2], out=w_max)
         on_y &= ~on_z
         on_x = ~(on_y | on_z)
-        side = (on_x & pos[0]) | (on_y & pos[1]) | (on_z & pos[2])
-        face = on_y.view(np.uint8) * np.uint8(2) + on_z.view(np.uint8) * np.uint8(4) + side.view(np.uint8)
-        boxes = False
-        for b, (blo, bhi) in enumerate(zip(sc.box_lo, sc.box_hi, strict=True)):
-            rect = self._rect(pose, blo, bhi)
-            if rect is not None:
-                boxes |= self._box(rect, b, blo - o, bhi - o, d, pos, t, face)
-        if boxes:
-            axis = np.take(self.axis_lut, face)
-            on_x, on_z = axis == 0, axis == 2
-        px, py, pz = (F32(o[a]) + t * d[a] for a in range(3))
+        side = (on_x & (d[0] > 0)) | (on_y & (d[1] > 0)) | (on_z & (d[2] > 0))
+        face = (on_y.view(np.uint8) * np.uint8(2) + on_z.view(np.uint8) * np.uint8(4)) + side.view(
+            np.uint8
+        )
+        masks = (on_x, on_z)
+        for b, (lo, hi) in enumerate(zip(sc.box_lo, sc.box_hi, strict=True)):
+            for a in range(3):
+                # Only the face on the camera's side of the box can be seen.
+                if o[a] < lo[a]:
+                    self._face(r_wc, o, lo, hi, a, 0, 6 + 6 * b + 2 * a, w_max, face, masks)
+                elif o[a] > hi[a]:
+                    self._face(r_wc, o, lo, hi, a, 1, 6 + 6 * b + 2 * a + 1, w_max, face, masks)
+        t = np.reciprocal(w_max)
+        px, py, pz = (np.asarray(F32(o[a]) + t * d[a], dtype=F32) for a in range(3))
         u_coord = px
         np.copyto(u_coord, py, where=on_x)
         v_coord = np.negative(pz)
@@ -168,46 +187,50 @@ class Renderer:
         v_coord += np.take(sc.off_y, face)
         return Hit(depth_m=t, face=face, cos_incidence=cos_inc, map_x=u_coord, map_y=v_coord)
 
-    def _box(
+    def _face(
         self,
-        rect: tuple[slice, slice],
-        b: int,
+        r_wc: NDArray[np.float64],
+        o: NDArray[np.float64],
         lo: NDArray[np.float64],
         hi: NDArray[np.float64],
-        d: list[NDArray[np.float32]],
-        pos: list[NDArray[np.bool_]],
-        t: NDArray[np.float32],
+        axis: int,
+        side: int,
+        face_id: int,
+        w_max: NDArray[np.float32],
         face: NDArray[np.uint8],
-    ) -> bool:
-        """Slab test of one box (camera-relative corners) inside ``rect``; updates t and face."""
-        near: list[NDArray[np.float32]] = []
-        far: list[NDArray[np.float32]] = []
-        for a in range(3):
-            inv = F32(1.0) / d[a][rect]
-            t_lo, t_hi = F32(lo[a]) * inv, F32(hi[a]) * inv
-            near.append(np.minimum(t_lo, t_hi))
-            far.append(np.maximum(t_lo, t_hi))
-        on_y = near[1] > near[0]
-        t_near = np.maximum(near[0], near[1])
-        on_z = near[2] > t_near
-        np.maximum(t_near, near[2], out=t_near)
-        on_y &= ~on_z
-        on_x = ~(on_y | on_z)
-        t_far = np.minimum(np.minimum(far[0], far[1]), far[2])
-        t_sub = t[rect]
-        hit = (t_near <= t_far) & (t_near > 0) & (t_near < t_sub)
+        masks: tuple[NDArray[np.bool_], NDArray[np.bool_]],
+    ) -> None:
+        """Draw one box face (the rectangle ``X_axis = lo|hi`` within the box) where nearer.
+
+        Updates ``w_max``, ``face`` and the per-pixel "normal is x / z" ``masks`` in place.
+        """
+        c = (lo, hi)[side][axis]
+        others = [b for b in range(3) if b != axis]
+        corners = np.empty((4, 3))
+        corners[:, axis] = c
+        corners[:, others[0]] = [lo[others[0]], hi[others[0]], hi[others[0]], lo[others[0]]]
+        corners[:, others[1]] = [lo[others[1]], lo[others[1]], hi[others[1]], hi[others[1]]]
+        rect = self._rect(r_wc, o, corners)
+        if rect is None:
+            return
+        coef_w = r_wc[axis] / (c - o[axis])
+        w = self._affine(coef_w, rect)
+        w_sub = w_max[rect]
+        hit = w > w_sub
+        for b in others:
+            hit &= self._affine(r_wc[b] - (lo[b] - o[b]) * coef_w, rect) >= 0  # P_b ≥ lo_b
+            hit &= self._affine((hi[b] - o[b]) * coef_w - r_wc[b], rect) >= 0  # P_b ≤ hi_b
         if not hit.any():
-            return False
-        # A ray entering an axis' slab with D > 0 comes in through its low plane (side 0).
-        side = (on_x & ~pos[0][rect]) | (on_y & ~pos[1][rect]) | (on_z & ~pos[2][rect])
-        f = on_y.view(np.uint8) * np.uint8(2) + on_z.view(np.uint8) * np.uint8(4) + side.view(np.uint8)
-        f += np.uint8(6 + 6 * b)
-        np.copyto(t_sub, t_near, where=hit)
-        np.copyto(face[rect], f, where=hit)
-        return True
+            return
+        np.copyto(w_sub, w, where=hit)
+        face[rect][hit] = face_id
+        masks[0][rect][hit] = axis == 0
+        masks[1][rect][hit] = axis == 2
 
 
 def shade(hit: Hit, atlas: NDArray[np.uint8]) -> NDArray[np.uint8]:
     """Colour image (H, W, 3) uint8 BGR: bilinear lookup of the texture atlas."""
-    out = cv2.remap(atlas, hit.map_x, hit.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    out = cv2.remap(
+        atlas, hit.map_x, hit.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
     return np.asarray(out, dtype=np.uint8)

@@ -35,7 +35,14 @@ _KIND_TINT = {
     "box": ((0.80, 0.95, 1.05), 1.0),
 }
 # Lambert-like brightness per face orientation (fixed light from above, slightly +x +y).
-_AXIS_SIDE_GAIN = {(0, 0): 0.95, (0, 1): 0.80, (1, 0): 0.90, (1, 1): 0.75, (2, 0): 0.85, (2, 1): 1.05}
+_AXIS_SIDE_GAIN = {
+    (0, 0): 0.95,
+    (0, 1): 0.80,
+    (1, 0): 0.90,
+    (1, 1): 0.75,
+    (2, 0): 0.85,
+    (2, 1): 1.05,
+}
 
 
 @dataclass(frozen=True)
@@ -70,10 +77,12 @@ class Scene:
         inside = np.all((p > self.room_lo + margin_m) & (p < self.room_hi - margin_m), axis=1)
         for lo, hi in zip(self.box_lo, self.box_hi, strict=True):
             inside &= ~np.all((p > lo - margin_m) & (p < hi + margin_m), axis=1)
-        return inside
+        return np.asarray(inside, dtype=bool)
 
 
-def _uv_extent(lo: NDArray[np.float64], hi: NDArray[np.float64], axis: int) -> tuple[float, float, float, float]:
+def _uv_extent(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], axis: int
+) -> tuple[float, float, float, float]:
     """In-plane ``(U_min, U_max, V_min, V_max)`` of a face normal to ``axis``."""
     if axis == 0:
         return lo[1], hi[1], -hi[2], -lo[2]
@@ -119,36 +128,65 @@ def _mosaic(
 ) -> NDArray[np.uint8]:
     size = pool[0].shape[0]
     nx, ny = -(-w // size), -(-h // size)
-    rows = [np.concatenate([pool[int(rng.integers(len(pool)))] for _ in range(nx)], axis=1) for _ in range(ny)]
+    rows = [
+        np.concatenate([pool[int(rng.integers(len(pool)))] for _ in range(nx)], axis=1)
+        for _ in range(ny)
+    ]
     tex = np.concatenate(rows, axis=0)[:h, :w].astype(np.float32)
     tint, contrast = _KIND_TINT[kind]
     mean = tex.mean()
     tex = (mean + contrast * (tex - mean)) * np.asarray(tint, dtype=np.float32) * gain
-    return np.clip(tex + 0.5, 0, 255).astype(np.uint8)
+    return np.asarray(np.clip(tex + 0.5, 0, 255), dtype=np.uint8)
 
 
 def build_scene(room: RoomConfig) -> Scene:
     """Faces, boxes and the texture atlas of ``room`` (deterministic in ``room.texture_seed``)."""
     rng = np.random.default_rng(room.texture_seed)
     photos = load_photos(Path(room.texture_dir))
-    pools = {kind: _patches(photos, room.tiles_per_surface_kind, room.tile_px, rng) for kind in _KIND_TINT}
+    pools = {
+        kind: _patches(photos, room.tiles_per_surface_kind, room.tile_px, rng)
+        for kind in _KIND_TINT
+    }
     room_lo = np.zeros(3)
     room_hi = np.array([room.size_x_m, room.size_y_m, room.height_m])
-    box_lo = np.array([[b.center_xy_m[0] - b.size_m[0] / 2, b.center_xy_m[1] - b.size_m[1] / 2, 0.0] for b in room.boxes]).reshape(-1, 3)
-    box_hi = np.array([[b.center_xy_m[0] + b.size_m[0] / 2, b.center_xy_m[1] + b.size_m[1] / 2, b.size_m[2]] for b in room.boxes]).reshape(-1, 3)
-    objects = [(room_lo, room_hi, True)] + [(lo, hi, False) for lo, hi in zip(box_lo, box_hi, strict=True)]
+    box_lo = np.array(
+        [
+            [b.center_xy_m[0] - b.size_m[0] / 2, b.center_xy_m[1] - b.size_m[1] / 2, 0.0]
+            for b in room.boxes
+        ]
+    ).reshape(-1, 3)
+    box_hi = np.array(
+        [
+            [b.center_xy_m[0] + b.size_m[0] / 2, b.center_xy_m[1] + b.size_m[1] / 2, b.size_m[2]]
+            for b in room.boxes
+        ]
+    ).reshape(-1, 3)
+    objects = [(room_lo, room_hi, True)] + [
+        (lo, hi, False) for lo, hi in zip(box_lo, box_hi, strict=True)
+    ]
     textures: list[NDArray[np.uint8]] = []
     extents: list[tuple[float, float, float, float]] = []
     axes: list[int] = []
     for lo, hi, is_room in objects:
         for axis in range(3):
             for side in range(2):
-                kind = ("floor" if side == 0 else "ceiling") if is_room and axis == 2 else ("wall" if is_room else "box")
+                kind = (
+                    ("floor" if side == 0 else "ceiling")
+                    if is_room and axis == 2
+                    else ("wall" if is_room else "box")
+                )
                 ext = _uv_extent(lo, hi, axis)
                 w = int(np.ceil((ext[1] - ext[0]) / room.texel_m))
                 h = int(np.ceil((ext[3] - ext[2]) / room.texel_m))
-                tex = _mosaic(pools[kind], max(w, 1), max(h, 1), kind, _AXIS_SIDE_GAIN[(axis, side)], rng)
-                textures.append(cv2.copyMakeBorder(tex, _PAD, _PAD, _PAD, _PAD, cv2.BORDER_REPLICATE))
+                tex = _mosaic(
+                    pools[kind], max(w, 1), max(h, 1), kind, _AXIS_SIDE_GAIN[(axis, side)], rng
+                )
+                textures.append(
+                    np.asarray(
+                        cv2.copyMakeBorder(tex, _PAD, _PAD, _PAD, _PAD, cv2.BORDER_REPLICATE),
+                        dtype=np.uint8,
+                    )
+                )
                 extents.append(ext)
                 axes.append(axis)
     origins, atlas_h = _pack([t.shape[1] for t in textures], [t.shape[0] for t in textures])
@@ -166,10 +204,21 @@ def build_scene(room: RoomConfig) -> Scene:
         off_x[i] = ox + _PAD - 0.5 - ext[0] / room.texel_m
         off_y[i] = oy + _PAD - 0.5 - ext[2] / room.texel_m
     return Scene(
-        room_lo=room_lo, room_hi=room_hi, box_lo=box_lo, box_hi=box_hi,
-        face_axis=np.asarray(axes, dtype=np.int64), off_x=off_x, off_y=off_y,
-        block=np.array([(ox, oy, t.shape[1], t.shape[0]) for (ox, oy), t in zip(origins, textures, strict=True)]),
-        texel_m=room.texel_m, atlas=atlas,
+        room_lo=room_lo,
+        room_hi=room_hi,
+        box_lo=box_lo,
+        box_hi=box_hi,
+        face_axis=np.asarray(axes, dtype=np.int64),
+        off_x=off_x,
+        off_y=off_y,
+        block=np.array(
+            [
+                (ox, oy, t.shape[1], t.shape[0])
+                for (ox, oy), t in zip(origins, textures, strict=True)
+            ]
+        ),
+        texel_m=room.texel_m,
+        atlas=atlas,
     )
 
 
@@ -180,7 +229,10 @@ def _pack(widths: list[int], heights: list[int]) -> tuple[list[tuple[int, int]],
     x = y = shelf = 0
     for i in order:
         if widths[i] > _ATLAS_WIDTH:
-            raise ConfigError(f"a face {widths[i]} texels wide does not fit the {_ATLAS_WIDTH}-texel atlas; use larger room.texel_m")
+            raise ConfigError(
+                f"a face {widths[i]} texels wide does not fit the {_ATLAS_WIDTH}-texel "
+                "atlas; use a larger room.texel_m"
+            )
         if x + widths[i] > _ATLAS_WIDTH:
             x, y, shelf = 0, y + shelf, 0
         origins[i] = (x, y)

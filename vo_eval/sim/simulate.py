@@ -46,7 +46,17 @@ from vo_eval.sim.trajectory import Motion, build_motion
 
 DEPTH_SCALE = 5000.0  # TUM RGB-D: raw units per metre
 _CHUNK = 40  # frames per task
-_PNG = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+# Fastest zlib level; measured on noisy renders: SUB + RLE suits colour (≈470 kB, the
+# encoder dominates the run time), no filter suits depth (≈180 kB).
+_PNG_RGB = [
+    cv2.IMWRITE_PNG_COMPRESSION,
+    1,
+    cv2.IMWRITE_PNG_FILTER,
+    cv2.IMWRITE_PNG_FILTER_SUB,
+    cv2.IMWRITE_PNG_STRATEGY,
+    cv2.IMWRITE_PNG_STRATEGY_RLE,
+]
+_PNG_DEPTH = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 # Random streams (the second SeedSequence word); frame k uses (seed, _FRAME, k).
 _RIPPLE, _MOCAP, _ODOM, _CALIB, _FRAME = 1, 2, 3, 4, 10
 
@@ -97,7 +107,13 @@ def trial_configs(cfg: SimConfig) -> list[tuple[str, SimConfig]]:
     return [
         (
             f"trial_{i:02d}",
-            replace_in(cfg, "simulation", trials=1, seed=trial_seed(sim.seed, i), name=f"{sim.name}/trial_{i:02d}"),
+            replace_in(
+                cfg,
+                "simulation",
+                trials=1,
+                seed=trial_seed(sim.seed, i),
+                name=f"{sim.name}/trial_{i:02d}",
+            ),
         )
         for i in range(sim.trials)
     ]
@@ -118,9 +134,13 @@ def frame_stamps_ns(cfg: SimConfig, motion: Motion) -> NDArray[np.int64]:
 
 def _check_free_space(cfg: SimConfig, scene: Scene) -> None:
     """The whole planned motion (even when truncated) keeps the robot and camera in free space."""
-    full = build_motion(replace_in(cfg, "simulation", max_frames=0), _rng(cfg.simulation.seed, _RIPPLE))
+    full = build_motion(
+        replace_in(cfg, "simulation", max_frames=0), _rng(cfg.simulation.seed, _RIPPLE)
+    )
     poses = full.frame_pose
-    cams = np.array([camera_in_world(cfg.camera, p)[1] for p in poses[:: max(1, len(poses) // 400)]])
+    cams = np.array(
+        [camera_in_world(cfg.camera, p)[1] for p in poses[:: max(1, len(poses) // 400)]]
+    )
     bases = np.column_stack([poses[:, :2], np.full(len(poses), 0.1)])
     for what, pts in (("robot", bases), ("camera", cams)):
         ok = scene.contains(pts, margin_m=0.05)
@@ -132,7 +152,9 @@ def _check_free_space(cfg: SimConfig, scene: Scene) -> None:
             )
 
 
-def _write_series(path: Path, stamps_ns: NDArray[np.int64], series: PlanarSeries, header: str) -> None:
+def _write_series(
+    path: Path, stamps_ns: NDArray[np.int64], series: PlanarSeries, header: str
+) -> None:
     yaw = series.pose[:, 2]
     pos = np.column_stack([series.pose[:, :2], series.z_m])
     quat = np.column_stack([np.zeros((len(yaw), 2)), np.sin(yaw / 2), np.cos(yaw / 2)])
@@ -145,7 +167,7 @@ def _calibration_error(cfg: SimConfig) -> dict[str, float]:
     if not vo.random_calibration_error:
         return bounds
     rng = _rng(cfg.simulation.seed, _CALIB)
-    return {k: float(rng.uniform(-b, b)) if b > 0 else 0.0 for k, b in bounds.items()}
+    return {k: float(rng.uniform(-abs(b), abs(b))) if b else 0.0 for k, b in bounds.items()}
 
 
 def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
@@ -156,18 +178,28 @@ def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
     factor = vo.depth_error_factor if vo.depth_error_factor > 0 else max_depth_error_factor(dn)
     tables: dict[str, Any] = {
         "camera": {
-            "fx": cam.fx + err["fx"], "fy": cam.fy + err["fy"],
-            "cx": cam.cx + err["cx"], "cy": cam.cy + err["cy"],
+            "fx": cam.fx + err["fx"],
+            "fy": cam.fy + err["fy"],
+            "cx": cam.cx + err["cx"],
+            "cy": cam.cy + err["cy"],
             "distortion": [0.0] * 5,
             "depth_scale": DEPTH_SCALE,
-            "extrinsic": {"pitch_rad": ext.pitch_rad, "roll_rad": ext.roll_rad, "offset_m": list(ext.offset_m)},
+            "extrinsic": {
+                "pitch_rad": ext.pitch_rad,
+                "roll_rad": ext.roll_rad,
+                "offset_m": list(ext.offset_m),
+            },
         },
         "sensor": {
             "quantization_coeff": dn.quantization_coeff,
             # No depth noise at all still needs a positive factor; 1e-6 Qz is "exact".
             "depth_error_factor": max(factor, 1e-6),
             "pixel_error_px": vo.pixel_error_px,
-            "d_u0_px": vo.d_u0_px, "d_v0_px": vo.d_v0_px, "d_fx_px": vo.d_fx_px, "d_fy_px": vo.d_fy_px,
+            # the bound on the calibration error (what the VO's error model must cover)
+            "d_u0_px": abs(vo.d_u0_px),
+            "d_v0_px": abs(vo.d_v0_px),
+            "d_fx_px": abs(vo.d_fx_px),
+            "d_fy_px": abs(vo.d_fy_px),
             "depth_min_m": dn.depth_min_m,
             "depth_max_m": dn.depth_max_m,
             "source": f"simulated: {cfg.simulation.name}",
@@ -190,28 +222,43 @@ def _prepare_trial(cfg: SimConfig, folder: Path) -> tuple[Motion, NDArray[np.int
     (folder / "depth").mkdir(exist_ok=True)
     names = [format_stamp(int(s)) for s in stamps]
     title = f"vo-eval {__version__} simulation {cfg.simulation.name!r}"
-    for kind, what in (("rgb", "color images"), ("depth", "depth maps (m × 5000, 16 bit, 0 = no reading)")):
+    for kind, what in (
+        ("rgb", "color images"),
+        ("depth", "depth maps (m × 5000, 16 bit, 0 = no reading)"),
+    ):
         lines = [f"# {what}", f"# {title}", "# timestamp filename"]
         lines += [f"{n} {kind}/{n}.png" for n in names]
         (folder / f"{kind}.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
     truth = PlanarSeries(t_s=motion.frame_t_s, pose=motion.frame_pose, z_m=np.zeros(len(stamps)))
-    _write_series(folder / "truth.txt", stamps, truth, f"{title}\nexact base_link pose (world z-up) at the colour frame times")
+    _write_series(
+        folder / "truth.txt",
+        stamps,
+        truth,
+        f"{title}\nexact base_link pose (world z-up) at the colour frame times",
+    )
     gt = mocap(motion, cfg.groundtruth, _rng(seed, _MOCAP))
     start_us = round(cfg.simulation.start_time_s * 1e6)
     gt_ns = (start_us + np.round(gt.t_s * 1e6).astype(np.int64)) * 1000
     _write_series(
-        folder / "groundtruth.txt", gt_ns, gt,
+        folder / "groundtruth.txt",
+        gt_ns,
+        gt,
         f"{title}\nmocap of base_link (world z-up), {cfg.groundtruth.rate_hz:g} Hz, mocap clock = "
         f"camera clock + {cfg.groundtruth.time_offset_s:g} s",
     )
     odo = wheel_odometry(motion, cfg.odometry, cfg.trajectory.wheel_base_m, _rng(seed, _ODOM))
-    _write_series(folder / "odometry.txt", stamps, odo, f"{title}\nwheel odometry of base_link (odom frame)")
+    _write_series(
+        folder / "odometry.txt", stamps, odo, f"{title}\nwheel odometry of base_link (odom frame)"
+    )
     sim_dict = sim_config_to_dict(dataclasses.replace(cfg, vo_eval_version=__version__))
     (folder / "simulation.toml").write_text(
-        to_toml(sim_dict, f"{title}\nreproduce: vo-eval simulate simulation.toml --out DIR"), encoding="utf-8"
+        to_toml(sim_dict, f"{title}\nreproduce: vo-eval simulate simulation.toml --out DIR"),
+        encoding="utf-8",
     )
     (folder / "vo-eval.toml").write_text(
-        to_toml(vo_eval_toml(cfg), f"{title}\nrun config for this trial (written by the simulator)"),
+        to_toml(
+            vo_eval_toml(cfg), f"{title}\nrun config for this trial (written by the simulator)"
+        ),
         encoding="utf-8",
     )
     return motion, stamps
@@ -245,18 +292,21 @@ def render_frame(
 def _render_chunk(
     cfg: SimConfig, folder: str, first: int, poses: NDArray[np.float64], names: list[str]
 ) -> tuple[int, float, float]:
-    """Render and write frames ``first …``; returns (count, render s, write s)."""
+    """Render and write frames ``first …``; returns (count, render s, write s).
+
+    The times are the worker's CPU time, so they measure the cost, not the machine's load.
+    """
     cv2.setNumThreads(1)  # parallelism is over processes
     render_s = write_s = 0.0
     for j, (pose, name) in enumerate(zip(poses, names, strict=True)):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         bgr, depth = render_frame(cfg, pose, first + j)
-        t1 = time.perf_counter()
-        ok = cv2.imwrite(os.path.join(folder, "rgb", f"{name}.png"), bgr, _PNG)
-        ok &= cv2.imwrite(os.path.join(folder, "depth", f"{name}.png"), depth, _PNG)
+        t1 = time.process_time()
+        ok = cv2.imwrite(os.path.join(folder, "rgb", f"{name}.png"), bgr, _PNG_RGB)
+        ok &= cv2.imwrite(os.path.join(folder, "depth", f"{name}.png"), depth, _PNG_DEPTH)
         if not ok:
             raise InputError(f"{folder}: cannot write frame {name}")
-        write_s += time.perf_counter() - t1
+        write_s += time.process_time() - t1
         render_s += t1 - t0
     return len(names), render_s, write_s
 
@@ -321,14 +371,17 @@ def simulate(
             entry[2] += w_s
             done += count
             if done / total >= next_report or done == total:
-                say(f"  {done}/{total} frames ({100 * done / total:.0f} %, {time.perf_counter() - t_start:.0f} s)")
+                elapsed = time.perf_counter() - t_start
+                say(f"  {done}/{total} frames ({100 * done / total:.0f} %, {elapsed:.0f} s)")
                 next_report = math.floor(10 * done / total + 1) / 10
         _publish(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     results = tuple(
-        TrialResult(name=name or out.name, frames=int(s[0]), render_s=float(s[1]), write_s=float(s[2]))
+        TrialResult(
+            name=name or out.name, frames=int(s[0]), render_s=float(s[1]), write_s=float(s[2])
+        )
         for name, s in stats.items()
     )
     return SimulationResult(out=out, trials=results, elapsed_s=time.perf_counter() - t_start)
@@ -342,13 +395,17 @@ def _run_tasks(
             yield name, _render_chunk(tcfg, folder, first, poses, names)
         return
     ctx = multiprocessing.get_context("spawn")  # no inherited threads or caches
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+    try:
         futures: list[tuple[str, Future[tuple[int, float, float]]]] = [
             (name, pool.submit(_render_chunk, tcfg, folder, first, poses, names))
             for name, tcfg, folder, first, poses, names in tasks
         ]
         for name, fut in futures:
             yield name, fut.result()
+    finally:
+        # On an error or Ctrl-C, drop the queued chunks instead of rendering them.
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _publish(tmp: Path, out: Path) -> None:

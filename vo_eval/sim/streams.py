@@ -46,7 +46,9 @@ def mocap(motion: Motion, cfg: GroundTruthConfig, rng: np.random.Generator) -> P
     return PlanarSeries(t_s=t_mocap, pose=pose, z_m=cfg.position_noise_m * noise[:, 2])
 
 
-def wheel_distances(motion: Motion, wheel_base_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def wheel_distances(
+    motion: Motion, wheel_base_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """True (right, left) wheel distances (m) per frame interval, (n−1,) each."""
     seg_dt = np.diff(motion.seg_t_s)
     arc = motion.v_m_s * seg_dt

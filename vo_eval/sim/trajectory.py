@@ -79,7 +79,11 @@ def arc_end(
     chord = v_m_s * dt_s * np.sinc(dtheta / (2.0 * np.pi))
     mid = pose[..., 2] + 0.5 * dtheta
     return np.stack(
-        [pose[..., 0] + chord * np.cos(mid), pose[..., 1] + chord * np.sin(mid), pose[..., 2] + dtheta],
+        [
+            pose[..., 0] + chord * np.cos(mid),
+            pose[..., 1] + chord * np.sin(mid),
+            pose[..., 2] + dtheta,
+        ],
         axis=-1,
     )
 
@@ -167,7 +171,9 @@ def _planned_steps(cfg: SimConfig, dt: float) -> tuple[NDArray[np.float64], NDAr
         return np.zeros(n), np.zeros(n)
     if tr.kind is TrajectoryKind.ROTATE_IN_PLACE:
         rate = min(tr.rotation_rate_rad_s, tr.max_turn_rate_rad_s)
-        w = np.asarray(_profile(abs(tr.rotation_rad), rate, tr.angular_accel_rad_s2, dt, lambda s: rate))
+        w = np.asarray(
+            _profile(abs(tr.rotation_rad), rate, tr.angular_accel_rad_s2, dt, lambda s: rate)
+        )
         return np.zeros_like(w), math.copysign(dt, tr.rotation_rad) * w
     total, kappa = _curvature_fn(tr)
 
@@ -180,7 +186,9 @@ def _planned_steps(cfg: SimConfig, dt: float) -> tuple[NDArray[np.float64], NDAr
     return ds, ds * np.array([kappa(s) for s in s_mid])
 
 
-def _file_steps(tr: TrajectoryConfig, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[float, float, float]]:
+def _file_steps(
+    tr: TrajectoryConfig, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[float, float, float]]:
     """Arc length and heading change per interval that follow a TUM file's path, and its start pose.
 
     The file is resampled at the frame rate (linear position, linear unwrapped yaw);
@@ -192,8 +200,12 @@ def _file_steps(tr: TrajectoryConfig, dt: float) -> tuple[NDArray[np.float64], N
         raise InputError(f"{tr.file}: a trajectory needs at least 2 poses")
     t = (traj.stamp_ns - traj.stamp_ns[0]) / 1e9
     q = traj.quat_xyzw
-    yaw = np.unwrap(np.arctan2(2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)))
-    n = int(math.floor(t[-1] / dt)) + 1
+    yaw = np.unwrap(
+        np.arctan2(
+            2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+        )
+    )
+    n = math.floor(t[-1] / dt) + 1
     ts = frame_times_s(n, 1.0 / dt)
     x, y, psi = (np.interp(ts, t, c) for c in (traj.position_m[:, 0], traj.position_m[:, 1], yaw))
     dpsi = np.diff(psi)
@@ -203,7 +215,10 @@ def _file_steps(tr: TrajectoryConfig, dt: float) -> tuple[NDArray[np.float64], N
 
 
 def _ripple(
-    cfg: TrajectoryConfig, v: NDArray[np.float64], omega: NDArray[np.float64], dts: NDArray[np.float64],
+    cfg: TrajectoryConfig,
+    v: NDArray[np.float64],
+    omega: NDArray[np.float64],
+    dts: NDArray[np.float64],
     rng: np.random.Generator,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Split each interval into substeps whose wheel speeds ripple (zero mean) around it.

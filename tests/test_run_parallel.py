@@ -1,0 +1,129 @@
+"""`vo-eval run` on several trials: worker processes and a dask cluster give the same
+results as one process, and one broken trial does not stop the others."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from conftest import SAMPLE
+from vo_eval.cli import main
+
+BROKEN_PNG = "1305031102.226738.png"  # the 4th depth image of the sample
+
+
+def cut_sample(dst: Path, frames: int) -> Path:
+    """A TUM folder of the first ``frames`` colour frames of the shipped sample."""
+    dst.mkdir(parents=True)
+    rgb = [ln for ln in (SAMPLE / "rgb.txt").read_text().splitlines() if not ln.startswith("#")]
+    rgb = rgb[:frames]
+    t_last = float(rgb[-1].split()[0])
+    depth = [
+        ln for ln in (SAMPLE / "depth.txt").read_text().splitlines()
+        if not ln.startswith("#") and float(ln.split()[0]) <= t_last + 0.02
+    ]
+    (dst / "rgb").mkdir()
+    (dst / "depth").mkdir()
+    for line in rgb + depth:
+        rel = line.split()[1]
+        shutil.copy(SAMPLE / rel, dst / rel)
+    (dst / "rgb.txt").write_text("\n".join(rgb) + "\n")
+    (dst / "depth.txt").write_text("\n".join(depth) + "\n")
+    for name in ("groundtruth.txt", "vo-eval.toml", "accelerometer.txt"):
+        shutil.copy(SAMPLE / name, dst / name)
+    return dst
+
+
+def invoke(*args: str | Path) -> tuple[int, str, str]:
+    """Run the CLI in this process; a non-exit exception is re-raised."""
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    if result.exception and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return result.exit_code, result.stdout, result.stderr
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Three short trials (the middle one with a truncated depth PNG) in a manifest."""
+    root = tmp_path_factory.mktemp("trials")
+    cut_sample(root / "data" / "first", 8)
+    broken = cut_sample(root / "data" / "broken", 8)
+    png = broken / "depth" / BROKEN_PNG
+    png.write_bytes(png.read_bytes()[:100])
+    cut_sample(root / "data" / "last", 10)
+    path = root / "datasets.toml"
+    path.write_text(
+        '[[trial]]\npath = "data/first"\n\n'
+        '[[trial]]\npath = "data/broken"\nname = "corrupt"\n\n'
+        '[[trial]]\npath = "data/last"\nprior = "zero"\n'
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[str]:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+        dashboard_address=None,
+    ) as lc:
+        yield lc.scheduler_address
+
+
+def _tree(out: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(out)): p.read_bytes()
+        for p in sorted((out / "trials").rglob("*")) if p.is_file()
+    } | {"summary.csv": (out / "summary.csv").read_bytes()}
+
+
+def test_every_executor_gives_the_same_results_and_reports_the_broken_trial(
+    manifest: Path, cluster: str, tmp_path: Path
+) -> None:
+    trees = {}
+    for how, extra in {
+        "jobs1": ["--jobs", "1"],
+        "jobs2": ["--jobs", "2"],
+        "dask": ["--dask-scheduler", cluster],
+    }.items():
+        out = tmp_path / how
+        code, stdout, stderr = invoke("run", manifest, "--out", out, "--no-figures", *extra)
+        assert code == 2, (how, stderr)
+        assert f"vo-eval: error: trial corrupt: {manifest.parent / 'data' / 'broken'}" in stderr
+        assert BROKEN_PNG in stderr and "Traceback" not in stderr
+        trees[how] = _tree(out)
+    assert trees["jobs2"] == trees["jobs1"]
+    assert trees["dask"] == trees["jobs1"]
+    summary = trees["jobs1"]["summary.csv"].decode()
+    lines = summary.splitlines()[1:]
+    assert [ln.split(",")[:2] for ln in lines] == [
+        ["first", "unweighted"], ["first", "error_weighted"], ["first", "inverse_variance"],
+        ["corrupt", "failed"],
+        ["last", "unweighted"], ["last", "error_weighted"], ["last", "inverse_variance"],
+    ]
+    assert "error:" in lines[3] and BROKEN_PNG in lines[3]
+    assert all(",zero," in ln for ln in lines[4:])  # the manifest's prior
+    assert not any(k.startswith("corrupt/") for k in trees["jobs1"])
+
+
+def test_unreachable_scheduler_is_one_line(manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("distributed")
+    monkeypatch.setattr("vo_eval.app.executors.DASK_CONNECT_TIMEOUT_S", 1.0)
+    code, _, stderr = invoke(
+        "run", manifest, "--out", tmp_path / "o", "--dask-scheduler", "tcp://127.0.0.1:9"
+    )
+    assert code == 2
+    assert stderr.startswith("vo-eval: error: --dask-scheduler 'tcp://127.0.0.1:9': cannot connect")
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_dask_extra_is_a_clear_error(manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # makes the import fail
+    code, _, stderr = invoke("run", manifest, "--out", tmp_path / "o", "--dask-scheduler", "tcp://x:1")
+    assert code == 2 and "needs the dask extra" in stderr and "pip install" in stderr

@@ -1,0 +1,280 @@
+"""Where trials run: in this process, in worker processes, or on a dask.distributed cluster.
+
+Every executor runs the same top-level function on the same (picklable) trial specs
+and hands back ``(index, outcome)`` pairs as trials finish; the caller orders them by
+index, so the results do not depend on the executor. A trial's failure is an
+outcome (:class:`TrialFailure`), never an exception that stops the other trials.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import signal
+import threading
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from types import TracebackType
+from typing import Any, Generic, TypeVar
+
+from vo_eval import __version__
+from vo_eval.errors import VoEvalError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+DASK_CONNECT_TIMEOUT_S = 20.0
+
+
+class ExecutorError(VoEvalError):
+    """A worker pool or cluster that cannot be used (missing extra, unreachable scheduler)."""
+
+
+@dataclass(frozen=True)
+class TrialFailure:
+    """A trial that produced no result.
+
+    Attributes:
+        message: one line; a :class:`VoEvalError`'s message, or for anything else
+            (a bug, a dead worker) the exception type and message.
+        traceback: the formatted traceback of an unexpected exception, else None.
+    """
+
+    message: str
+    traceback: str | None = None
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line."""
+    return " ".join(str(exc).split())
+
+
+def guarded(fn: Callable[[T], R], item: T) -> R | TrialFailure:
+    """``fn(item)``, with every exception turned into a :class:`TrialFailure`.
+
+    A bug in one trial of a long batch should not discard the others; its traceback
+    travels with the failure so the CLI still shows it.
+    """
+    try:
+        return fn(item)
+    except VoEvalError as exc:
+        return TrialFailure(one_line(exc))
+    except Exception as exc:
+        return TrialFailure(
+            f"internal error (a bug): {type(exc).__name__}: {one_line(exc)}",
+            traceback.format_exc(),
+        )
+
+
+class Executor(Generic[T, R]):
+    """Base: run ``fn`` over ``items``; a context manager that stops the workers on exit."""
+
+    description = "in process"
+
+    def __enter__(self) -> Executor[T, R]:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        return None
+
+    def imap(
+        self, fn: Callable[[T], R], items: Sequence[T]
+    ) -> Iterator[tuple[int, R | TrialFailure]]:
+        """``(index, outcome)`` for each item, in the order the trials finish."""
+        for i, item in enumerate(items):
+            yield i, guarded(fn, item)
+
+
+class SerialExecutor(Executor[T, R]):
+    """One trial after the other in this process (progress bars work here)."""
+
+
+def _watch_parent(parent: int) -> None:
+    # The fork server, not the run, is our parent process: poll the run's pid.
+    while True:
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            os._exit(1)  # the run was killed (even with SIGKILL): do not finish its trials
+        except PermissionError:
+            pass
+        time.sleep(0.5)
+
+
+def _worker_init(parent: int) -> None:
+    # Ctrl-C reaches the whole process group: let the parent decide and stop us.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+class ProcessExecutor(Executor[T, R]):
+    """``jobs`` worker processes on this machine.
+
+    Forked from a fork server that has imported vo-eval once (a cold import costs
+    seconds) and holds no threads or locks of the caller, unlike a plain fork.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs = jobs
+        self.description = f"{jobs} worker processes"
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> ProcessExecutor[T, R]:
+        ctx = get_context("forkserver")
+        ctx.set_forkserver_preload(["vo_eval.app.run"])
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.jobs,
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        )
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        if exc_type is not None:
+            # Interrupted (SIGTERM, Ctrl-C, a write error): stop the running trials now
+            # instead of waiting for them. Python 3.11 has no public terminate_workers().
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            pool.shutdown(wait=True)
+
+    def imap(
+        self, fn: Callable[[T], R], items: Sequence[T]
+    ) -> Iterator[tuple[int, R | TrialFailure]]:
+        if self._pool is None:
+            raise RuntimeError("ProcessExecutor used outside its with block")
+        futures: dict[Future[R | TrialFailure], int] = {
+            self._pool.submit(guarded, fn, item): i for i, item in enumerate(items)
+        }
+        for fut in as_completed(futures):
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # BrokenProcessPool: a worker died (OOM, a crash)
+                outcome = TrialFailure(
+                    f"worker process failed: {type(exc).__name__}: {one_line(exc)}"
+                )
+            yield futures[fut], outcome
+
+
+def _worker_version() -> str:
+    return __version__
+
+
+class DaskExecutor(Executor[T, R]):
+    """Trials as tasks on a ``dask.distributed`` cluster.
+
+    The workers need the same vo-eval installed and the trial files at the same
+    (absolute) paths, e.g. on a shared file system.
+    """
+
+    def __init__(self, address: str) -> None:
+        self.address = address
+        self.description = f"dask.distributed at {address}"
+        self._client: Any = None
+        self._futures: list[Any] = []
+
+    def __enter__(self) -> DaskExecutor[T, R]:
+        try:
+            import distributed
+        except ImportError as exc:
+            raise ExecutorError(
+                f"--dask-scheduler {self.address!r} needs the dask extra "
+                f"(pip install 'vo-eval[dask]'): {exc}"
+            ) from None
+        try:
+            dist: Any = distributed  # untyped package
+            client = dist.Client(self.address, timeout=DASK_CONNECT_TIMEOUT_S, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ExecutorError(
+                f"--dask-scheduler {self.address!r}: cannot connect: {one_line(exc)}"
+            ) from None
+        self._client = client
+        try:
+            client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT_S)
+            versions = client.run(_worker_version)
+        except (OSError, TimeoutError) as exc:
+            self._close()
+            raise ExecutorError(
+                f"--dask-scheduler {self.address!r}: no usable workers: {one_line(exc)}"
+            ) from None
+        except Exception as exc:  # a worker without vo-eval cannot unpickle the function
+            self._close()
+            raise ExecutorError(
+                f"--dask-scheduler {self.address!r}: workers cannot run vo-eval: "
+                f"{type(exc).__name__}: {one_line(exc)}"
+            ) from None
+        wrong = {w: v for w, v in versions.items() if v != __version__}
+        if wrong:
+            worker, version = sorted(wrong.items())[0]
+            self._close()
+            raise ExecutorError(
+                f"--dask-scheduler {self.address!r}: worker {worker} runs vo-eval {version!r}, "
+                f"this is {__version__!r}"
+            )
+        self.description = f"dask.distributed at {self.address} ({len(versions)} workers)"
+        return self
+
+    def _close(self) -> None:
+        client, self._client = self._client, None
+        if client is not None:
+            if self._futures:
+                client.cancel(self._futures)
+            client.close()
+        self._futures = []
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self._close()
+
+    def imap(
+        self, fn: Callable[[T], R], items: Sequence[T]
+    ) -> Iterator[tuple[int, R | TrialFailure]]:
+        dist: Any = importlib.import_module("distributed")
+        if self._client is None:
+            raise RuntimeError("DaskExecutor used outside its with block")
+        run_id = uuid.uuid4().hex[:8]
+        index: dict[str, int] = {}
+        for i, item in enumerate(items):
+            key = f"vo-eval-trial-{run_id}-{i}"
+            index[key] = i
+            self._futures.append(self._client.submit(guarded, fn, item, key=key, pure=False))
+        for fut in dist.as_completed(self._futures):
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # KilledWorker, a lost connection, a cancelled task
+                outcome = TrialFailure(f"dask task failed: {type(exc).__name__}: {one_line(exc)}")
+            yield index[fut.key], outcome
+            fut.release()
+
+
+def make_executor(jobs: int = 1, dask_scheduler: str | None = None) -> Executor[Any, Any]:
+    """The executor for ``--jobs`` / ``--dask-scheduler`` (the cluster wins)."""
+    if dask_scheduler:
+        return DaskExecutor(dask_scheduler)
+    if jobs > 1:
+        return ProcessExecutor(jobs)
+    return SerialExecutor()
