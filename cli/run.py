@@ -128,13 +128,19 @@ def run(
         sets.append(f"prior.kind={prior}")
     if detector:
         sets.append(f"features.detector={detector}")
-    outcome = run_trials(
-        inputs, out, configs, sets, sensor=sensor, force=force, jobs=jobs,
-        progress=_progress if sys.stderr.isatty() else None,
-        figures=not no_figures, argv=sys.argv,
-    )
+    parallel = jobs > 1 or dask_scheduler is not None
+    tty = sys.stderr.isatty()
+    with _sigterm_unwinds():
+        outcome = run_trials(
+            inputs, out, configs, sets, sensor=sensor, force=force, jobs=jobs,
+            progress=_progress if tty else None,
+            figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
+            on_trial=_TrialBar() if parallel and tty else None,
+        )
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     click.echo(f"results: {outcome.out}")
+    for name, text in outcome.tracebacks:
+        click.echo(f"vo-eval: trial {name} hit a bug:\n{text}", err=True)
     for name, message in outcome.failures:
         click.echo(f"vo-eval: error: trial {name}: {message}", err=True)
     if outcome.failures:

@@ -523,7 +523,7 @@ class PixelStats:
         n_frames: (P,) frames of the window; n_valid: readings other than 0.
         n_distinct: (P,) distinct raw values among the valid readings.
         raw_min, raw_max: (P,) smallest and largest raw value (depth_scale units).
-        gap_raw: (P,) smallest spacing of consecutive distinct values (NaN with one value).
+        gap_raw: (P,) median spacing of consecutive distinct values (NaN with one value).
         z_m: (P,) mean depth, m.
         range_steps: (P,) ``(max − min) / Qz`` with the configured E1 ``Qz = q z²``.
     """
@@ -573,8 +573,13 @@ def pixel_depth_statistics(
     d = np.diff(s, axis=0)
     step = d > 0  # NaN compares False
     n_distinct = 1 + step.sum(axis=0)
-    gap = np.where(step, d, np.inf).min(axis=0)
-    gap = np.where(np.isfinite(gap), gap, np.nan)
+    # The median spacing belongs to the middle levels, near the mean depth (the smallest
+    # belongs to the nearest level, ~1/n smaller); a level never seen doubles one spacing,
+    # which the median also shrugs off.
+    has = step.any(axis=0)
+    gap = np.full(has.shape, np.nan)
+    if np.any(has):
+        gap[has] = np.nanmedian(np.where(step, d, np.nan)[:, has], axis=0)
     lo, hi = np.nanmin(r, axis=0), np.nanmax(r, axis=0)
     z = np.nanmean(r, axis=0) / depth_scale
     qz = sensor.quantization_coeff * z**2  # E1

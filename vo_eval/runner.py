@@ -6,6 +6,7 @@ frame source hands it and writes nothing (``vo_eval.io.results`` writes).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -15,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.bounds import accumulate_bounds
-from vo_eval.config import Config, PriorKind, Weighting
+from vo_eval.config import CameraConfig, Config, PriorKind, Weighting
 from vo_eval.errors import EvaluationError
 from vo_eval.evaluation import (
     align_se2,
@@ -51,6 +52,7 @@ class FrameSource(Protocol):
     def ground_truth(self) -> Trajectory3D | None: ...
     def odometry(self) -> Trajectory3D | None: ...
     def accelerometer(self) -> NDArray[np.float64] | None: ...
+    def camera(self) -> CameraConfig | None: ...
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,19 @@ def evaluate_trial(
 ) -> TrialResult:
     """Run the VO over ``source`` and evaluate every configured method against its
     ground truth (SPEC: evaluation section)."""
+    notes: list[str] = []
+    logged = source.camera()
+    if logged is not None:
+        cam = cfg.camera
+        if (logged.fx, logged.fy, logged.cx, logged.cy, logged.distortion) != (
+            cam.fx, cam.fy, cam.cx, cam.cy, cam.distortion,
+        ):
+            notes.append(
+                f"intrinsics from the log's CameraInfo override the config: fx {logged.fx:g}, "
+                f"fy {logged.fy:g}, cx {logged.cx:g}, cy {logged.cy:g}, distortion "
+                f"{list(logged.distortion)}"
+            )
+        cfg = dataclasses.replace(cfg, camera=logged)
     ev = cfg.evaluation
     gt_raw = source.ground_truth()
     if gt_raw is None:
@@ -125,7 +140,6 @@ def evaluate_trial(
     gt_track = smooth_track(
         planar_track(gt_raw, vertical.up, forward), ev.smoothing_window_s, ev.smoothing
     )
-    notes: list[str] = []
 
     # The prior.
     step_fn = None

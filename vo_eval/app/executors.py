@@ -262,7 +262,7 @@ class DaskExecutor(Executor[T, R]):
             key = f"vo-eval-trial-{run_id}-{i}"
             index[key] = i
             self._futures.append(self._client.submit(guarded, fn, item, key=key, pure=False))
-        for fut in dist.as_completed(self._futures):
+        for fut in dist.as_completed(self._futures, loop=self._client.loop):
             try:
                 outcome = fut.result()
             except Exception as exc:  # KilledWorker, a lost connection, a cancelled task

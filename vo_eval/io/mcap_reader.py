@@ -1,4 +1,5 @@
-"""ROS 2 logs in MCAP as a frame source: colour + depth + intrinsics + ground truth.
+"""ROS 2 logs in MCAP as a frame source: colour + depth + intrinsics + ground truth
+(+ wheel odometry and an accelerometer).
 
 Messages are read lazily, topic by topic, through the MCAP index when the file has
 one; a file without a usable summary (a recorder that died, a cut copy) is read by
@@ -592,6 +593,69 @@ def _trajectory(
 
 
 # ---------------------------------------------------------------------------
+# Accelerometer.
+
+
+def seconds_from_ns(stamp_ns: NDArray[np.int64]) -> NDArray[np.float64]:
+    """int ns → float s, split at the second so that a stamp written from float seconds
+    (:func:`vo_eval.io.convert.ns_from_seconds`) reads back as the same float."""
+    whole, frac = np.divmod(np.asarray(stamp_ns, np.int64), 1_000_000_000)
+    return whole.astype(np.float64) + frac.astype(np.float64) / 1e9
+
+
+class _ImuCollector:
+    """Gathers ``linear_acceleration`` of one ``sensor_msgs/Imu`` topic (compact arrays)."""
+
+    def __init__(self, topic: str, where: str, use_log_time: bool) -> None:
+        self.topic, self.where, self.use_log_time = topic, where, use_log_time
+        self.stamps: array[int] = array("q")
+        self.flat: array[float] = array("d")
+        self.frames: set[str] = set()
+        self.no_accel = 0  # messages flagged "no linear acceleration" (covariance[0] = -1)
+
+    def add(self, msg: Any, log_time: int) -> None:
+        if float(msg.linear_acceleration_covariance[0]) == -1.0:
+            self.no_accel += 1
+            return
+        a = msg.linear_acceleration
+        self.stamps.append(log_time if self.use_log_time else _stamp_ns(msg.header.stamp))
+        self.flat.extend((a.x, a.y, a.z))
+        self.frames.add(str(msg.header.frame_id))
+
+    def accelerometer(self, colour_frame: str, notes: list[str]) -> NDArray[np.float64]:
+        """(n, 4) ``t_s, fx, fy, fz`` in stamp order; checks the frame (see McapSource)."""
+        where = self.where
+        if not self.stamps:
+            why = f" ({self.no_accel} flag no linear acceleration)" if self.no_accel else ""
+            raise InputError(f"{where}: no Imu messages with a linear acceleration{why}")
+        if len(self.frames) > 1:
+            raise InputError(f"{where}: Imu messages in several frames {sorted(self.frames)!r}")
+        (frame,) = self.frames
+        if _frame(frame) != _frame(colour_frame):
+            if not _frame(frame).endswith("optical_frame"):
+                raise InputError(
+                    f"{where}: Imu frame_id {frame!r} is neither the colour image's frame "
+                    f"{colour_frame!r} nor an '*optical_frame'; vo-eval needs the specific force "
+                    f"in the camera optical frame (x right, y down, z forward) and applies no TF: "
+                    f"republish it in that frame, or level the camera from the config "
+                    f"(camera.extrinsic.level_from_accelerometer = false, pitch_rad, roll_rad)"
+                )
+            notes.append(
+                f"{where}: Imu frame {frame!r} taken as axis-aligned with the colour frame "
+                f"{colour_frame!r} (no rotation between them applied)"
+            )
+        stamps = np.frombuffer(self.stamps, np.int64)
+        force = np.frombuffer(self.flat, np.float64).reshape(-1, 3)
+        good = np.all(np.isfinite(force), axis=1)
+        if not np.any(good):
+            raise InputError(f"{where}: no finite linear acceleration in {len(good)} Imu messages")
+        if not np.all(good):
+            notes.append(f"{where}: dropped {np.count_nonzero(~good)} non-finite Imu samples")
+        order = np.argsort(stamps[good], kind="stable")
+        return np.column_stack([seconds_from_ns(stamps[good][order]), force[good][order]])
+
+
+# ---------------------------------------------------------------------------
 # Colour–depth association.
 
 
@@ -676,6 +740,17 @@ class McapSource:
         types = sel.types
         wanted = [t for t in (self._rgb, self._depth, info, gt, odom) if t]
         decode = {t: _decoder(log, t) for t in wanted}
+        self._accel: NDArray[np.float64] | None = None
+        self._accel_error: str | None = None
+        imu = sel.get("imu")
+        if imu is not None:
+            try:
+                decode[imu] = _decoder(log, imu)
+                wanted.append(imu)
+            except InputError as exc:
+                self._imu_failed(str(exc))
+                imu = None
+        accel = _ImuCollector(imu, f"{src}: topic {imu!r}", self.options.use_log_time) if imu else None
         poses = {
             t: _PoseCollector(t, types[t], self.options, self.options.gt_child_frame)
             for t in (gt, odom)
@@ -699,15 +774,21 @@ class McapSource:
             elif topic == info:
                 if info_msg is None:
                     info_msg = decode[topic](message.data)
+            elif topic == imu:
+                if accel is not None:
+                    try:
+                        accel.add(decode[topic](message.data), message.log_time)
+                    except InputError as exc:
+                        self._imu_failed(str(exc))
+                        accel = None
             else:
                 poses[topic].add(decode[topic](message.data), message.log_time)
         for topic in (self._rgb, self._depth):
             if not stamps[topic]:
                 raise InputError(f"{src}: topic {topic!r} has no messages")
         where = {t: f"{src}: topic {t!r}" for t in wanted}
-        colour0 = decode_colour(
-            decode[self._rgb](first[self._rgb]), types[self._rgb], where[self._rgb]
-        )
+        colour_msg = decode[self._rgb](first[self._rgb])
+        colour0 = decode_colour(colour_msg, types[self._rgb], where[self._rgb])
         decode_depth(
             decode[self._depth](first[self._depth]), types[self._depth], where[self._depth]
         )
@@ -724,6 +805,11 @@ class McapSource:
                 )
         self._gt = poses[gt].trajectory(where[gt], self.notes) if gt else None
         self._odom = poses[odom].trajectory(where[odom], self.notes) if odom else None
+        if accel is not None:
+            try:
+                self._accel = accel.accelerometer(str(colour_msg.header.frame_id), self.notes)
+            except InputError as exc:
+                self._imu_failed(str(exc))
         rgb_ns = np.frombuffer(stamps[self._rgb], np.int64).copy()
         depth_ns = np.frombuffer(stamps[self._depth], np.int64).copy()
         max_dt_ns = round(self.cfg.association.max_dt_s * 1e9)
@@ -737,6 +823,13 @@ class McapSource:
         self._counts = {t: len(v) for t, v in stamps.items()}
         self._decode = decode
         self._log = log
+
+    def _imu_failed(self, message: str) -> None:
+        """An Imu topic the user named must be usable; a detected one only when it is used."""
+        if self.options.imu_topic is not None:
+            raise InputError(message)
+        self._accel_error = message
+        self.notes.append(f"{message} (only a problem if levelling from the accelerometer)")
 
     def _opened(self) -> _Log:
         if self._log is None:
@@ -797,8 +890,30 @@ class McapSource:
         return self._odom
 
     def accelerometer(self) -> NDArray[np.float64] | None:
+        """The Imu topic's ``linear_acceleration`` as (n, 4) ``t_s, fx, fy, fz`` in stamp
+        order: t_s in s (header stamps, or log time with ``use_log_time``), the specific
+        force (m/s², pointing up at rest, REP 145) in the colour camera's optical frame —
+        the same array as :meth:`vo_eval.io.tum.TumSource.accelerometer`. ``None`` when
+        the log has no Imu topic.
+
+        No TF is applied: the Imu's ``header.frame_id`` must be the colour image's frame,
+        or a frame named ``*optical_frame`` (RealSense ``camera_imu_optical_frame``,
+        ``camera_accel_optical_frame``), taken as axis-aligned with it, with a note.
+        Messages with ``linear_acceleration_covariance[0] = -1`` carry no acceleration
+        and are skipped.
+
+        Raises:
+            InputError: the Imu is in another frame, has no usable samples, or several
+                Imu topics qualify. A topic named with ``imu_topic`` is checked already in
+                ``open()``; a detected one only here, so that a log with an unusable Imu
+                still runs when the levelling comes from the config.
+        """
         self._opened()
-        return None
+        if self._accel_error is not None:
+            raise InputError(self._accel_error)
+        if self._accel is None and "imu" in self.selection.candidates:
+            self.selection.require("imu", str(self.path))
+        return self._accel
 
     def camera(self) -> CameraConfig | None:
         """Intrinsics from the log's CameraInfo (they override the config), else ``None``."""

@@ -130,6 +130,19 @@ geometry_msgs/TwistWithCovariance twist""",
     ("geometry_msgs/Vector3", _POINT),
 )
 
+IMU = _concat(
+    """std_msgs/Header header
+geometry_msgs/Quaternion orientation
+float64[9] orientation_covariance
+geometry_msgs/Vector3 angular_velocity
+float64[9] angular_velocity_covariance
+geometry_msgs/Vector3 linear_acceleration
+float64[9] linear_acceleration_covariance""",
+    *_DEP_HEADER,
+    ("geometry_msgs/Quaternion", _QUATERNION),
+    ("geometry_msgs/Vector3", _POINT),
+)
+
 PATH = _concat(
     """std_msgs/Header header
 geometry_msgs/PoseStamped[] poses""",
@@ -149,6 +162,7 @@ SCHEMAS: dict[str, str] = {
     "geometry_msgs/msg/TransformStamped": TRANSFORM_STAMPED,
     "tf2_msgs/msg/TFMessage": TF_MESSAGE,
     "nav_msgs/msg/Odometry": ODOMETRY,
+    "sensor_msgs/msg/Imu": IMU,
     "nav_msgs/msg/Path": PATH,
 }
 

@@ -1,4 +1,5 @@
-"""Which topics of a robot log hold the colour, depth, intrinsics, ground truth and odometry.
+"""Which topics of a robot log hold the colour, depth, intrinsics, ground truth, odometry
+and accelerometer.
 
 Explicit :class:`TopicOptions` win; otherwise the common driver layouts (presets) are
 tried, then detection by message type. A required role with several equally good
@@ -22,17 +23,19 @@ POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 ODOMETRY = "nav_msgs/msg/Odometry"
+IMU = "sensor_msgs/msg/Imu"
 
 IMAGE_TYPES = frozenset({IMAGE, COMPRESSED_IMAGE})
 POSE_TYPES = frozenset({POSE_STAMPED, TRANSFORM_STAMPED, TF_MESSAGE, ODOMETRY})
 
-ROLES = ("rgb", "depth", "camera_info", "gt", "odom")
+ROLES = ("rgb", "depth", "camera_info", "gt", "odom", "imu")
 _ALLOWED: dict[str, frozenset[str]] = {
     "rgb": IMAGE_TYPES,
     "depth": IMAGE_TYPES,
     "camera_info": frozenset({CAMERA_INFO}),
     "gt": POSE_TYPES,
     "odom": frozenset({ODOMETRY}),
+    "imu": frozenset({IMU}),
 }
 _OPTION = {
     "rgb": "rgb_topic",
@@ -40,6 +43,7 @@ _OPTION = {
     "camera_info": "camera_info_topic",
     "gt": "gt_topic",
     "odom": "odom_topic",
+    "imu": "imu_topic",
 }
 
 
@@ -49,6 +53,9 @@ class TopicOptions:
 
     Attributes:
         rgb_topic, depth_topic, camera_info_topic, gt_topic, odom_topic: topic names.
+        imu_topic: a ``sensor_msgs/Imu`` topic whose ``linear_acceleration`` levels the
+            camera (``camera.extrinsic.level_from_accelerometer``); see
+            :meth:`vo_eval.io.mcap_reader.McapSource.accelerometer` for its frame.
         gt_child_frame, gt_parent_frame: the TF frames of the tracked body and of the
             mocap world, for a ``tf2_msgs/TFMessage`` or ``TransformStamped`` topic.
         use_log_time: stamp messages with the MCAP log time instead of ``header.stamp``.
@@ -60,6 +67,7 @@ class TopicOptions:
     camera_info_topic: str | None = None
     gt_topic: str | None = None
     odom_topic: str | None = None
+    imu_topic: str | None = None
     gt_child_frame: str | None = None
     gt_parent_frame: str | None = None
     use_log_time: bool = False
@@ -119,6 +127,16 @@ MOCAP_PRESETS: tuple[tuple[str, re.Pattern[str]], ...] = (
     ("mocap_optitrack", re.compile(r"^/[^/]+/pose$")),
 )
 
+# Accelerometer topics of the drivers, in order of preference within a driver: the raw
+# accelerometer samples before the combined IMU topic (which may resample them to the
+# gyroscope's rate). TUM's own bags publish the Kinect accelerometer on /imu.
+IMU_PRESETS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("RealSense ROS wrapper 3.x", ("/camera/accel/sample", "/camera/imu")),
+    ("RealSense ROS wrapper 4.x", ("/camera/camera/accel/sample", "/camera/camera/imu")),
+    ("TUM/OpenNI", ("/imu",)),
+)
+
+_NOT_ACCEL = re.compile(r"gyro", re.IGNORECASE)
 _NOT_COLOUR = re.compile(r"depth|infra|disparity|confidence", re.IGNORECASE)
 
 
@@ -127,7 +145,7 @@ class TopicSelection:
     """The topics a run would use, and why.
 
     Attributes:
-        topics: role → topic or ``None`` (roles: rgb, depth, camera_info, gt, odom).
+        topics: role → topic or ``None`` (roles: rgb, depth, camera_info, gt, odom, imu).
         how: role → a short reason ("explicit", "preset RealSense 4.x", "by type", ...).
         candidates: role → the topics it could not choose between.
         types: topic → canonical message type, for every topic in the log.
@@ -273,7 +291,36 @@ def select_topics(types: Mapping[str, str], options: TopicOptions, source: str) 
         how["odom"] = _reason("by type", topics["odom"], found)
         candidates.update({"odom": tuple(rest)} if rest else {})
 
+    if topics["imu"] is None:
+        _select_imu(types, topics, how, candidates)
+
     return TopicSelection(topics, how, candidates, types)
+
+
+def _select_imu(
+    types: Mapping[str, str],
+    topics: dict[str, str | None],
+    how: dict[str, str],
+    candidates: dict[str, tuple[str, ...]],
+) -> None:
+    matched = [
+        (name, next(t for t in names if types.get(t) == IMU))
+        for name, names in IMU_PRESETS
+        if any(types.get(t) == IMU for t in names)
+    ]
+    if len(matched) == 1:
+        topics["imu"] = matched[0][1]
+        how["imu"] = f"preset {matched[0][0]}"
+        return
+    if matched:
+        candidates["imu"] = tuple(t for _, t in matched)
+        how["imu"] = "several driver presets match: " + ", ".join(n for n, _ in matched)
+        return
+    found = sorted(t for t, v in types.items() if v == IMU and not _NOT_ACCEL.search(t))
+    topics["imu"], rest = _one_of(found)
+    how["imu"] = _reason("by type", topics["imu"], found)
+    if rest:
+        candidates["imu"] = tuple(rest)
 
 
 def _select_gt(

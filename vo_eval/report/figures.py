@@ -279,6 +279,8 @@ def plot_percent_errors(
     black ticks are the predicted bounds ±d (E26/E27 over the trial's distance or
     turning); the last group is the mean over trials (error bar: sample std) with
     the mean bound. A trial whose percentage is n/a (too little motion) is labelled.
+    When the bounds exceed 4× the largest error the axis follows the errors and the
+    bounds off the scale become ▲/▼ at the edge with their value printed.
 
     Args:
         ax: target Axes.
@@ -295,30 +297,57 @@ def plot_percent_errors(
     n_m = max(len(methods), 1)
     width = 0.8 / n_m
     groups = [*trials, f"mean of {len(trials)}"]
+    # Per method: (x positions, values incl. the mean, std of the mean, bounds incl. the mean).
+    data = []
     for j, m in enumerate(methods):
         sub = summary_df[summary_df["method"] == m].set_index("trial")
         err = np.array([_cell(sub, t, err_col) for t in trials], dtype=np.float64)
         bound = np.array([_cell(sub, t, bound_col) for t in trials], dtype=np.float64)
-        fin = err[np.isfinite(err)]
+        fin, fin_b = err[np.isfinite(err)], bound[np.isfinite(bound)]
         mean = float(fin.mean()) if fin.size else math.nan
         std = float(fin.std(ddof=1)) if fin.size > 1 else math.nan
-        fin_b = bound[np.isfinite(bound)]
         mean_b = float(fin_b.mean()) if fin_b.size else math.nan
         x = np.arange(len(groups)) + (j - (n_m - 1) / 2.0) * width
+        data.append((m, x, np.append(err, mean), std, np.append(bound, mean_b)))
+    # Bounds far above the errors would flatten the bars to nothing: then the axis
+    # follows the errors and the bounds off the scale are marked at the edge with
+    # their value printed.
+    extent = max(
+        [abs(v) for _, _, vals, _, _ in data for v in vals if math.isfinite(v)]
+        + [abs(vals[-1]) + std for _, _, vals, std, _ in data if math.isfinite(std + vals[-1])]
+        + [0.0]
+    )
+    top_bound = max([b for *_, bs in data for b in bs if math.isfinite(b)] + [0.0])
+    clip = extent > 0.0 and top_bound > 4.0 * extent
+    y_max = 1.35 * extent if clip else 1.1 * max(extent, top_bound, 1e-9)
+    off_scale: dict[int, list[float]] = {}
+    for m, x, values, std, bounds in data:
         color = method_color(m, methods)
-        values = np.append(err, mean)
         ax.bar(x, np.nan_to_num(values), width=width * 0.92, color=color,
                label=method_label(m), zorder=2)
-        ax.errorbar(x[-1:], [mean], yerr=[std] if math.isfinite(std) else None, fmt="none",
-                    ecolor="black", elinewidth=1.0, capsize=3, zorder=3)
-        bounds = np.append(bound, mean_b)
+        ax.errorbar(x[-1:], values[-1:], yerr=[std] if math.isfinite(std) else None,
+                    fmt="none", ecolor="black", elinewidth=1.0, capsize=3, zorder=3)
+        shown = np.where(bounds <= y_max, bounds, np.nan)
         for sign in (1.0, -1.0):
-            ax.scatter(x, sign * bounds, marker="_", s=(72.0 * width * 2.2) ** 2 / 4.0,
+            ax.scatter(x, sign * shown, marker="_", s=(72.0 * width * 2.2) ** 2 / 4.0,
                        color="black", linewidths=1.6, zorder=4)
+        hidden = np.isfinite(bounds) & (bounds > y_max)
+        if hidden.any():
+            for sign, marker in ((1.0, "^"), (-1.0, "v")):
+                ax.plot(x[hidden], np.full(int(hidden.sum()), sign * y_max), marker,
+                        color="black", ms=5, ls="none", clip_on=False, zorder=5,
+                        label="bound off scale (value printed)"
+                        if sign > 0 and not off_scale else None)
+            for k in np.flatnonzero(hidden):
+                off_scale.setdefault(int(k), []).append(float(bounds[k]))
         for xi, v in zip(x, values, strict=True):
             if not math.isfinite(v):
                 ax.text(xi, 0.0, "n/a", rotation=90, ha="center", va="bottom", fontsize=7,
                         color=color)
+    for group, hidden_bounds in off_scale.items():
+        text = "/".join(f"{v:.3g}" for v in dict.fromkeys(round(v, 3) for v in hidden_bounds))
+        ax.text(float(group), 0.96 * y_max, f"±{text}", ha="center", va="top", fontsize=7)
+    ax.set_ylim(-y_max, y_max)
     ax.axhline(0.0, color="0.3", lw=0.7, zorder=1)
     ax.axvline(len(trials) - 0.5, color="0.5", lw=0.8, ls=":")
     ax.set_xticks(np.arange(len(groups)))
@@ -330,18 +359,19 @@ def plot_percent_errors(
     ax.grid(axis="x", visible=False)
     if legend:
         handles, labels = percent_error_legend(ax)
-        ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.08), ncols=4,
-                  frameon=False, borderaxespad=0.0)
+        ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.08),
+                  ncols=min(len(labels), 4), frameon=False, borderaxespad=0.0)
 
 
 def percent_error_legend(ax: Axes) -> tuple[list[Any], list[str]]:
     """Legend entries of a :func:`plot_percent_errors` panel: the methods and the bound tick."""
     handles, labels = ax.get_legend_handles_labels()
-    handles.append(
-        Line2D([], [], color="black", marker="_", ls="none", markersize=12, markeredgewidth=1.6)
-    )
-    labels.append("predicted bound ±d")
-    return list(handles), list(labels)
+    pairs = list(zip(handles, labels, strict=True))
+    bars = [p for p in pairs if not p[1].startswith("bound off scale")]
+    extra = [p for p in pairs if p[1].startswith("bound off scale")]
+    tick = Line2D([], [], color="black", marker="_", ls="none", markersize=12, markeredgewidth=1.6)
+    ordered = [*bars, (tick, "predicted bound ±d"), *extra]
+    return [h for h, _ in ordered], [label for _, label in ordered]
 
 
 def _cell(sub: pd.DataFrame, trial: str, column: str) -> float:
@@ -356,7 +386,7 @@ def _cell(sub: pd.DataFrame, trial: str, column: str) -> float:
 def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
     """Fig. 6/8 for a run: distance (top) and heading (bottom) percent errors."""
     n_trials = int(summary_df["trial"].nunique())
-    width = max(7.0, min(16.0, 2.0 + 0.9 * (n_trials + 1)))
+    width = max(8.5, min(16.0, 2.0 + 0.9 * (n_trials + 1)))
     fig = Figure(figsize=(width, 7.0), layout="constrained")
     ax_d, ax_h = fig.subplots(2, 1)
     plot_percent_errors(ax_d, summary_df, "distance", legend=False)
@@ -365,7 +395,8 @@ def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
     if title:
         fig.suptitle(title)
     handles, labels = percent_error_legend(ax_d)
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), frameon=False)
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), frameon=False,
+               columnspacing=1.2)
     return fig
 
 
