@@ -140,3 +140,23 @@ def test_bad_config_value_names_the_key(sample_copy: Path, tmp_path: Path) -> No
     code, _, stderr = _invoke("run", sample_copy, "--out", tmp_path / "o", "--set", "matching.k_b=-2")
     assert code == 2 and "matching.k_b must be > 0" in stderr
 
+
+
+def test_heading_sign_matches_ground_truth_on_real_rotation(tmp_path: Path) -> None:
+    """fr1_rpy turns the camera about all axes; its yaw about the vertical must come out
+    with the ground truth's sign, frame by frame (SPEC: pin the sign on real data)."""
+    import numpy as np
+    import pandas as pd
+
+    data = shared_dataset("tum_fr1_rpy")
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "rpy"
+    code, _, stderr = _invoke("run", data, "--config", root / "configs" / "tum_fr1.toml",
+                              "--out", out, "--no-figures")
+    assert code == 0, stderr
+    s = pd.read_csv(out / "trials" / "tum_fr1_rpy" / "series.csv")
+    gt = np.diff(s["Theta_gt_rad"].to_numpy())
+    vo = np.diff(s["Theta_vo_rad_error_weighted"].to_numpy())
+    assert np.abs(gt).sum() > 2.0  # the trial really turns (about 4 rad in total)
+    assert np.corrcoef(gt, vo)[0, 1] > 0.9
+    assert 0.7 < float(np.sum(gt * vo) / np.sum(gt * gt)) < 1.3

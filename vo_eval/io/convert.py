@@ -7,7 +7,12 @@ Topics (an OpenNI/Kinect layout, so ``vo-eval run`` finds them without options):
 - ``/camera/depth/image`` — ``sensor_msgs/Image`` 16UC1 (mm, REP 118) or 32FC1 (m), or
   ``/camera/depth/image/compressedDepth`` — image_transport's compressedDepth (16UC1 PNG);
 - ``/camera/rgb/camera_info`` — ``sensor_msgs/CameraInfo`` from the config's camera;
-- ``/groundtruth`` — ``geometry_msgs/PoseStamped`` in frame ``world``.
+- ``/groundtruth`` — ``geometry_msgs/PoseStamped`` in frame ``world``;
+- ``/imu`` — ``sensor_msgs/Imu`` (TUM's own bags use this name) from ``accelerometer.txt``:
+  ``linear_acceleration`` is the specific force in the colour optical frame, as
+  :meth:`vo_eval.io.tum.TumSource.accelerometer` maps it, with
+  ``header.frame_id = openni_rgb_optical_frame`` (the colour images' frame); no
+  orientation or angular velocity (element 0 of their covariances is -1, REP 145).
 
 Each frame is written at its colour stamp, depth included (the depth image of a frame
 is the one the source associated with it), so the log reproduces the source's frames.
@@ -16,8 +21,9 @@ is the one the source associated with it), so the log reproduces the source's fr
 
 from __future__ import annotations
 
+import heapq
 import struct
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +47,7 @@ RGB_TOPIC = "/camera/rgb/image_color/compressed"
 DEPTH_TOPIC = "/camera/depth/image"
 CAMERA_INFO_TOPIC = "/camera/rgb/camera_info"
 GT_TOPIC = "/groundtruth"
+IMU_TOPIC = "/imu"
 OPTICAL_FRAME = "openni_rgb_optical_frame"
 WORLD_FRAME = "world"
 _JPEG_QUALITY = 95
@@ -58,12 +65,22 @@ class ConvertResult:
         frames: colour/depth pairs written.
         ground_truth_poses: poses on the ground-truth topic (0 if the source has none).
         topics: the topics written.
+        imu_samples: messages on the Imu topic (0 if the source has no accelerometer).
     """
 
     path: Path
     frames: int
     ground_truth_poses: int
     topics: tuple[str, ...]
+    imu_samples: int = 0
+
+
+def ns_from_seconds(t_s: NDArray[np.float64]) -> NDArray[np.int64]:
+    """float s → int ns, rounded at the second so that
+    :func:`vo_eval.io.mcap_reader.seconds_from_ns` gives back the same floats."""
+    t = np.asarray(t_s, np.float64)
+    whole = np.floor(t)
+    return whole.astype(np.int64) * 1_000_000_000 + np.rint((t - whole) * 1e9).astype(np.int64)
 
 
 def depth_to_mm(depth_m: NDArray[np.float32]) -> NDArray[np.uint16]:
@@ -102,14 +119,21 @@ def write_rgbd_mcap(
     camera: CameraConfig,
     ground_truth: Trajectory3D | None,
     *,
+    accelerometer: NDArray[np.float64] | None = None,
     depth_format: str = "16UC1",
     colour_format: str = "png",
     overwrite: bool = False,
 ) -> ConvertResult:
-    """Write frames, intrinsics and ground truth as a ROS 2 bag (layout: module docstring).
+    """Write frames, intrinsics, ground truth and accelerometer as a ROS 2 bag (layout:
+    module docstring). All topics are interleaved in time order.
+
+    Args:
+        accelerometer: (n, 4) ``t_s, fx, fy, fz``, the specific force in the colour
+            optical frame (m/s²), as ``FrameSource.accelerometer()`` returns it.
 
     Raises:
-        InputError: a bad format, ``dst`` exists without ``overwrite``, or cannot be written.
+        InputError: a bad format or accelerometer array, ``dst`` exists without
+            ``overwrite``, or cannot be written.
     """
     if depth_format not in DEPTH_FORMATS:
         raise InputError(f"depth format {depth_format!r} is not one of {', '.join(DEPTH_FORMATS)}")
@@ -117,6 +141,7 @@ def write_rgbd_mcap(
         raise InputError(
             f"colour format {colour_format!r} is not one of {', '.join(COLOUR_FORMATS)}"
         )
+    acc = _accelerometer_rows(dst, accelerometer)
     depth_topic = DEPTH_TOPIC + ("/compressedDepth" if depth_format == "compressedDepth" else "")
     topics = [RGB_TOPIC, depth_topic, CAMERA_INFO_TOPIC]
     n = 0
@@ -128,13 +153,23 @@ def write_rgbd_mcap(
         image = writer.register_msgdef("sensor_msgs/msg/Image", ros_msgs.IMAGE)
         info = writer.register_msgdef("sensor_msgs/msg/CameraInfo", ros_msgs.CAMERA_INFO)
         pose = writer.register_msgdef("geometry_msgs/msg/PoseStamped", ros_msgs.POSE_STAMPED)
+        imu = writer.register_msgdef("sensor_msgs/msg/Imu", ros_msgs.IMU)
         gt_rows = _pose_rows(ground_truth)
-        g = 0
+        # Ground truth and accelerometer merged by stamp, written up to each frame's stamp
+        # so that the whole log is in time order.
+        side: Iterator[tuple[int, int, dict[str, Any]]] = heapq.merge(
+            ((t, 0, m) for t, m in gt_rows),
+            ((t, 1, _imu_msg(t, f)) for t, f in acc),
+            key=lambda row: (row[0], row[1]),
+        )
+        schema_topic = ((pose, GT_TOPIC), (imu, IMU_TOPIC))
+        pending = next(side, None)
         for frame in frames:
             t = frame.stamp_ns
-            while g < len(gt_rows) and gt_rows[g][0] <= t:  # keep the log in time order
-                writer.write_message(GT_TOPIC, pose, gt_rows[g][1], gt_rows[g][0], gt_rows[g][0])
-                g += 1
+            while pending is not None and pending[0] <= t:
+                schema, topic = schema_topic[pending[1]]
+                writer.write_message(topic, schema, pending[2], pending[0], pending[0])
+                pending = next(side, None)
             header = ros_header(t, OPTICAL_FRAME)
             if colour_format == "png":
                 data = _encode(".png", frame.bgr)
@@ -160,12 +195,46 @@ def write_rgbd_mcap(
                 writer.write_message(depth_topic, image, msg, t, t)
             writer.write_message(CAMERA_INFO_TOPIC, info, _camera_info(camera, t, w, h), t, t)
             n += 1
-        for stamp, msg in gt_rows[g:]:
-            writer.write_message(GT_TOPIC, pose, msg, stamp, stamp)
+        while pending is not None:
+            schema, topic = schema_topic[pending[1]]
+            writer.write_message(topic, schema, pending[2], pending[0], pending[0])
+            pending = next(side, None)
         writer.finish()  # type: ignore[no-untyped-call]
     if gt_rows:
         topics.append(GT_TOPIC)
-    return ConvertResult(Path(dst), n, len(gt_rows), tuple(topics))
+    if acc:
+        topics.append(IMU_TOPIC)
+    return ConvertResult(Path(dst), n, len(gt_rows), tuple(topics), len(acc))
+
+
+def _accelerometer_rows(
+    dst: Path, accelerometer: NDArray[np.float64] | None
+) -> list[tuple[int, tuple[float, float, float]]]:
+    """(stamp_ns, specific force) per sample, in the source's order."""
+    if accelerometer is None:
+        return []
+    acc = np.asarray(accelerometer, np.float64)
+    if acc.ndim != 2 or acc.shape[1] != 4 or not np.all(np.isfinite(acc)):
+        raise InputError(
+            f"{dst}: accelerometer must be a finite (n, 4) array t_s, fx, fy, fz, "
+            f"got shape {acc.shape}"
+        )
+    stamps = ns_from_seconds(acc[:, 0]).tolist()
+    return [(int(t), (f[0], f[1], f[2])) for t, f in zip(stamps, acc[:, 1:].tolist(), strict=True)]
+
+
+def _imu_msg(stamp_ns: int, force: tuple[float, float, float]) -> dict[str, Any]:
+    unknown = [-1.0] + [0.0] * 8  # REP 145: element 0 = -1 means "not provided"
+    zero = {"x": 0.0, "y": 0.0, "z": 0.0}
+    return {
+        "header": ros_header(stamp_ns, OPTICAL_FRAME),
+        "orientation": {**zero, "w": 0.0},
+        "orientation_covariance": unknown,
+        "angular_velocity": zero,
+        "angular_velocity_covariance": unknown,
+        "linear_acceleration": {"x": force[0], "y": force[1], "z": force[2]},
+        "linear_acceleration_covariance": [0.0] * 9,  # unknown (TUM publishes none)
+    }
 
 
 def _pose_rows(traj: Trajectory3D | None) -> list[tuple[int, dict[str, Any]]]:
@@ -197,7 +266,8 @@ def tum_to_mcap(
 ) -> ConvertResult:
     """A TUM RGB-D folder → a ROS 2 bag (see the module docstring).
 
-    The intrinsics written are ``cfg.camera`` (TUM folders carry none).
+    The intrinsics written are ``cfg.camera`` (TUM folders carry none); the Imu topic is
+    written when the folder has an ``accelerometer.txt``.
     """
     with TumSource(Path(src_dir), cfg) as source:
         return write_rgbd_mcap(
@@ -205,6 +275,7 @@ def tum_to_mcap(
             source.frames(),
             cfg.camera,
             source.ground_truth(),
+            accelerometer=source.accelerometer(),
             depth_format=depth_format,
             colour_format=colour_format,
             overwrite=overwrite,

@@ -743,14 +743,15 @@ class McapSource:
         self._accel: NDArray[np.float64] | None = None
         self._accel_error: str | None = None
         imu = sel.get("imu")
+        accel: _ImuCollector | None = None
         if imu is not None:
             try:
                 decode[imu] = _decoder(log, imu)
-                wanted.append(imu)
             except InputError as exc:
                 self._imu_failed(str(exc))
-                imu = None
-        accel = _ImuCollector(imu, f"{src}: topic {imu!r}", self.options.use_log_time) if imu else None
+            else:
+                wanted.append(imu)
+                accel = _ImuCollector(imu, f"{src}: topic {imu!r}", self.options.use_log_time)
         poses = {
             t: _PoseCollector(t, types[t], self.options, self.options.gt_child_frame)
             for t in (gt, odom)

@@ -464,6 +464,8 @@ def plot_matches(ax: Axes, frames_df: pd.DataFrame) -> None:
         ax.plot(t[fallback], np.ones(int(fallback.sum())), "v", color="#d62728", ms=5,
                 transform=ax.get_xaxis_transform(), clip_on=False,
                 label=f"no match: fell back to the prior ({int(fallback.sum())} frames)")
+    elif fallback is not None:
+        ax.plot([], [], ls="none", label="no frame fell back to the prior")
     # Head room so the legend sits above the data rather than on it.
     top = float(np.nanmax(n)) if np.isfinite(n).any() else 1.0
     ax.set_ylim(0.0, max(top, 1.0) * 1.35)

@@ -1,0 +1,87 @@
+"""Sweeps: ``--set key=v1,v2`` expands into labelled runs in one summary."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from test_run_parallel import invoke
+from vo_eval.app.run import split_sweep, sweep_combinations
+from vo_eval.errors import ConfigError
+
+
+def test_no_sweep_is_one_unlabelled_combination() -> None:
+    assert sweep_combinations(["matching.k_b=1.4", "x.y=[0,1]"]) == [
+        ("", ("matching.k_b=1.4", "x.y=[0,1]"))
+    ]
+
+
+def test_cartesian_product_first_key_slowest() -> None:
+    combos = sweep_combinations(["a.b=1,2", "c.d=x", "e.f=p,q"])
+    assert [label for label, _ in combos] == [
+        "a.b=1,e.f=p", "a.b=1,e.f=q", "a.b=2,e.f=p", "a.b=2,e.f=q",
+    ]
+    assert combos[1][1] == ("a.b=1", "c.d=x", "e.f=q")
+
+
+@pytest.mark.parametrize(
+    ("text", "values"),
+    [
+        ("k.v=[0,0.1,0]", ["[0,0.1,0]"]),
+        ("k.v=[0,1],[1,0]", ["[0,1]", "[1,0]"]),
+        ('k.v="a,b",c', ['"a,b"', "c"]),
+        ("k.v={x = 1, y = 2}", ["{x = 1, y = 2}"]),
+        ("k.v= 1.0 , 2.0", ["1.0", "2.0"]),
+    ],
+)
+def test_commas_inside_toml_values_do_not_split(text: str, values: list[str]) -> None:
+    assert split_sweep(text) == ("k.v", values)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "fragment"),
+    [
+        (["k.v=1,"], "empty value in a sweep"),
+        (["k.v=1,1"], "a sweep value repeats"),
+        (["k.v=1,2", "k.v=3"], "a swept key is given more than once"),
+        (["=1,2"], "expected section.key=value"),
+    ],
+)
+def test_bad_sweeps_are_config_errors(overrides: list[str], fragment: str) -> None:
+    with pytest.raises(ConfigError, match=fragment):
+        sweep_combinations(overrides)
+
+
+def test_sweep_writes_labelled_rows_and_folders(sample_copy: Path, tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    code, stdout, stderr = invoke(
+        "run", sample_copy, "--out", out, "--no-figures",
+        "--set", "matching.k_b=1.0,2.0", "--prior", "zero", "--set", "prior.seed=3",
+    )
+    assert code == 0, stderr
+    with open(out / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["trial"], r["run_label"]) for r in rows[::3]] == [
+        ("sample@matching.k_b=1.0", "matching.k_b=1.0"),
+        ("sample@matching.k_b=2.0", "matching.k_b=2.0"),
+    ]
+    assert {r["prior"] for r in rows} == {"zero"}
+    assert sorted(p.name for p in (out / "trials").iterdir()) == [
+        "sample@matching.k_b=1.0", "sample@matching.k_b=2.0",
+    ]
+    run = json.loads((out / "run.json").read_text())
+    assert run["sweep"] == {"matching.k_b": ["1.0", "2.0"]}
+    assert [t["config"]["matching"]["k_b"] for t in run["trials"]] == [1.0, 2.0]
+    # A wider box admits more matches: the sweep really changed the config.
+    assert rows[0]["mean_matches"] != rows[3]["mean_matches"]
+
+
+def test_a_bad_value_in_a_sweep_fails_before_anything_runs(sample_copy: Path, tmp_path: Path) -> None:
+    code, _, stderr = invoke(
+        "run", sample_copy, "--out", tmp_path / "o", "--set", "matching.k_b=1.0,-1"
+    )
+    assert code == 2 and "--set matching.k_b=-1: matching.k_b must be > 0" in stderr
+    assert not (tmp_path / "o").exists()
