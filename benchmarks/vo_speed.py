@@ -14,31 +14,43 @@ Prints ms/frame for each and the ratios against our VO stage.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from vo_eval.config import load_config  # noqa: E402
-from vo_eval.features import FeatureExtractor  # noqa: E402
-from vo_eval.io.tum import TumSource  # noqa: E402
-from vo_eval.odometry import ConstantVelocityPrior, FrameRecord, odometry_step  # noqa: E402
+from vo_eval.config import load_config
+from vo_eval.features import FeatureExtractor
+from vo_eval.io.tum import TumSource
+from vo_eval.odometry import ConstantVelocityPrior, FrameRecord, odometry_step
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folder", nargs="?", type=Path, default=ROOT / "datasets" / "tum_fr1_xyz_60")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "folder", nargs="?", type=Path, default=ROOT / "datasets" / "tum_fr1_xyz_60"
+    )
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--config", type=Path, action="append", default=[])
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        help="config override, e.g. features.detector=orb")
-    parser.add_argument("--repeat", type=int, default=3, help="passes over the frames; the best is kept")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        help="config override, e.g. features.detector=orb",
+    )
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="passes over the frames; the best is kept"
+    )
     args = parser.parse_args()
     cv2.setNumThreads(1)
     cfg = load_config(args.config, args.overrides, dataset_dir=args.folder)
@@ -56,7 +68,7 @@ def main() -> None:
         t = time.perf_counter()
         prev = extract(frames[0].bgr, frames[0].depth_m)
         matches = 0
-        for a, b in zip(frames[:-1], frames[1:], strict=True):
+        for a, b in itertools.pairwise(frames):
             cur = extract(b.bgr, b.depth_m)
             rec = FrameRecord(stamp_ns=b.stamp_ns, n_features=len(cur))
             odometry_step(prev, cur, prior.predict(a.stamp_ns, b.stamp_ns), cfg, rec)
@@ -77,7 +89,10 @@ def main() -> None:
     grays = [cv2.cvtColor(f.bgr, cv2.COLOR_BGR2GRAY) for f in frames]
     depths = [np.nan_to_num(f.depth_m, nan=0.0) for f in frames]
     timings = {}
-    for name, kind in (("RGB_DEPTH", cv2.OdometryType_RGB_DEPTH), ("DEPTH", cv2.OdometryType_DEPTH)):
+    for name, kind in (
+        ("RGB_DEPTH", cv2.OdometryType_RGB_DEPTH),
+        ("DEPTH", cv2.OdometryType_DEPTH),
+    ):
         odo = cv2.Odometry(kind, settings, cv2.OdometryAlgoType_COMMON)
         t = time.perf_counter()
         for i in range(n - 1):
@@ -87,13 +102,17 @@ def main() -> None:
                 odo.compute(depths[i], depths[i + 1])
         timings[name] = (time.perf_counter() - t) / (n - 1)
 
-    print(f"frames: {n} from {args.folder} (detector {cfg.features.detector.value}, "
-          f"max {cfg.features.max_features} features, mean matches {mean_matches:.1f})")
+    print(
+        f"frames: {n} from {args.folder} (detector {cfg.features.detector.value}, "
+        f"max {cfg.features.max_features} features, mean matches {mean_matches:.1f})"
+    )
     print(f"decode (colour + depth PNG)      {decode_s * 1e3:8.2f} ms/frame")
     print(f"vo-eval VO stage (no decode)     {vo_s * 1e3:8.2f} ms/frame")
     for name, sec in timings.items():
-        print(f"cv2.Odometry {name:<10}           {sec * 1e3:8.2f} ms/frame   "
-              f"= {sec / vo_s:6.1f}x our VO stage")
+        print(
+            f"cv2.Odometry {name:<10}           {sec * 1e3:8.2f} ms/frame   "
+            f"= {sec / vo_s:6.1f}x our VO stage"
+        )
     print(f"VO stage / decode                 {vo_s / decode_s:8.2f}")
 
 

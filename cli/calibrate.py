@@ -7,10 +7,11 @@ import sys
 from pathlib import Path
 
 import click
-
-from vo_eval.app.calibrate import SENSOR_TOML, calibrate_noise as run_calibration
-from vo_eval.calibration import CalibrationOptions
 from vo_eval.cli._common import handle_errors
+
+from vo_eval.app.calibrate import SENSOR_TOML
+from vo_eval.app.calibrate import calibrate_noise as run_calibration
+from vo_eval.calibration import CalibrationOptions
 
 _DEFAULTS = CalibrationOptions()
 
@@ -110,4 +111,5 @@ def calibrate_noise(
         f"sensor: quantization_coeff = {cal.quantization_coeff:.4g}, depth_error_factor = "
         f"{cal.depth_error_factor:.3g}, pixel_error_px = {cal.pixel_error_px:.3g}"
     )
-    click.echo(f"results: {outcome.out} (use: vo-eval run DATA --sensor {outcome.out / SENSOR_TOML})")
+    sensor_file = outcome.out / SENSOR_TOML
+    click.echo(f"results: {outcome.out} (use: vo-eval run DATA --sensor {sensor_file})")

@@ -32,11 +32,14 @@ def sample_copy(tmp_path: Path) -> Path:
     """A writable copy of the first 12 frames of the shipped sample."""
     dst = tmp_path / "sample"
     dst.mkdir()
-    rgb = [l for l in (SAMPLE / "rgb.txt").read_text().splitlines() if not l.startswith("#")][:12]
+    rgb = [ln for ln in (SAMPLE / "rgb.txt").read_text().splitlines() if not ln.startswith("#")][
+        :12
+    ]
     t_last = float(rgb[-1].split()[0])
     depth = [
-        l for l in (SAMPLE / "depth.txt").read_text().splitlines()
-        if not l.startswith("#") and float(l.split()[0]) <= t_last + 0.02
+        ln
+        for ln in (SAMPLE / "depth.txt").read_text().splitlines()
+        if not ln.startswith("#") and float(ln.split()[0]) <= t_last + 0.02
     ]
     (dst / "rgb").mkdir()
     (dst / "depth").mkdir()

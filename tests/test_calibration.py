@@ -143,12 +143,12 @@ def test_tracker_statistics_separate_depth_noise_from_pixel_jumps() -> None:
     assert np.all(stats.n_obs == n_frames)
     for i in range(3):
         row = s[i]
-        assert stats.max_dev_m[row, 2] == pytest.approx(
-            np.max(np.abs(z0[i] + steps[:, i] * Q * z0[i] ** 2 - np.mean(z0[i] + steps[:, i] * Q * z0[i] ** 2))))
+        zi = z0[i] + steps[:, i] * Q * z0[i] ** 2
+        assert stats.max_dev_m[row, 2] == pytest.approx(np.max(np.abs(zi - zi.mean())))
         assert stats.pixel_dev_px[row] == pytest.approx([0.0, 0.0], abs=1e-6)
         assert stats.n_fixed[row] == n_frames
         assert stats.dev_z_fixed_m[row] == pytest.approx(stats.max_dev_m[row, 2])
-        assert stats.n_raw_values[row] == len(np.unique(np.rint((z0[i] + steps[:, i] * Q * z0[i] ** 2) * 5000)))
+        assert stats.n_raw_values[row] == len(np.unique(np.rint(zi * 5000)))
     r3 = s[3]
     # The one-pixel jump shows as du ≈ 0.75 px from the mean (jumps 1/4 of the time),
     # nothing in v; the depth at the modal pixel leaves the 1 cm jump out.

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from conftest import SAMPLE, shared_dataset
 from vo_eval.cli import main
+
 from vo_eval.report.tables import REQUIRED_COLUMNS
 
 
@@ -44,8 +44,14 @@ def test_shipped_sample_end_to_end(tmp_path: Path) -> None:
         assert float(r["gt_distance_m"]) > 0.3
         assert r["distance_error_pct"] != "" and r["ate_rmse_m"] != ""
     trial = out / "trials" / "tum_fr1_xyz_60"
-    for name in ("frames.csv", "series.csv", "traj_unweighted.txt", "traj_error_weighted.txt",
-                 "traj_inverse_variance.txt", "groundtruth_planar.txt"):
+    for name in (
+        "frames.csv",
+        "series.csv",
+        "traj_unweighted.txt",
+        "traj_error_weighted.txt",
+        "traj_inverse_variance.txt",
+        "groundtruth_planar.txt",
+    ):
         assert (trial / name).stat().st_size > 0
     for name in ("summary.md", "summary.json", "run.json"):
         assert (out / name).stat().st_size > 0
@@ -58,8 +64,9 @@ def test_real_recordings_complete_match_and_are_flagged(tmp_path: Path, name: st
     data = shared_dataset(name)
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / name
-    code, _, stderr = _invoke("run", data, "--config", root / "configs" / "tum_fr1.toml",
-                              "--out", out, "--no-figures")
+    code, _, stderr = _invoke(
+        "run", data, "--config", root / "configs" / "tum_fr1.toml", "--out", out, "--no-figures"
+    )
     assert code == 0, stderr
     frames = _frames(out, name)[1:]
     with_match = sum(int(f["n_matches"]) >= 1 for f in frames)
@@ -76,7 +83,9 @@ def test_same_input_gives_byte_identical_results(sample_copy: Path, tmp_path: Pa
     assert digests[0] == digests[1]
 
 
-def test_existing_results_are_not_overwritten_without_force(sample_copy: Path, tmp_path: Path) -> None:
+def test_existing_results_are_not_overwritten_without_force(
+    sample_copy: Path, tmp_path: Path
+) -> None:
     out = tmp_path / "res"
     out.mkdir()
     (out / "mine.txt").write_text("keep me")
@@ -116,8 +125,13 @@ def _break_missing_depth_list(d: Path) -> str:
 
 @pytest.mark.parametrize(
     "breaker",
-    [_break_missing_image, _break_corrupt_png, _break_empty_groundtruth, _break_no_overlap,
-     _break_missing_depth_list],
+    [
+        _break_missing_image,
+        _break_corrupt_png,
+        _break_empty_groundtruth,
+        _break_no_overlap,
+        _break_missing_depth_list,
+    ],
 )
 def test_bad_input_is_one_line_and_nonzero(sample_copy: Path, tmp_path: Path, breaker) -> None:  # type: ignore[no-untyped-def]
     fragment = breaker(sample_copy)
@@ -137,9 +151,10 @@ def test_missing_folder(tmp_path: Path) -> None:
 
 
 def test_bad_config_value_names_the_key(sample_copy: Path, tmp_path: Path) -> None:
-    code, _, stderr = _invoke("run", sample_copy, "--out", tmp_path / "o", "--set", "matching.k_b=-2")
+    code, _, stderr = _invoke(
+        "run", sample_copy, "--out", tmp_path / "o", "--set", "matching.k_b=-2"
+    )
     assert code == 2 and "matching.k_b must be > 0" in stderr
-
 
 
 def test_heading_sign_matches_ground_truth_on_real_rotation(tmp_path: Path) -> None:
@@ -151,8 +166,9 @@ def test_heading_sign_matches_ground_truth_on_real_rotation(tmp_path: Path) -> N
     data = shared_dataset("tum_fr1_rpy")
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "rpy"
-    code, _, stderr = _invoke("run", data, "--config", root / "configs" / "tum_fr1.toml",
-                              "--out", out, "--no-figures")
+    code, _, stderr = _invoke(
+        "run", data, "--config", root / "configs" / "tum_fr1.toml", "--out", out, "--no-figures"
+    )
     assert code == 0, stderr
     s = pd.read_csv(out / "trials" / "tum_fr1_rpy" / "series.csv")
     gt = np.diff(s["Theta_gt_rad"].to_numpy())

@@ -14,7 +14,11 @@ def test_defaults_are_the_papers_sensor_model() -> None:
     cfg = load_config()
     assert cfg.sensor.quantization_coeff == pytest.approx(1.4e-3)
     assert cfg.sensor.depth_error_factor == 4.0
-    assert cfg.methods == (Weighting.UNWEIGHTED, Weighting.ERROR_WEIGHTED, Weighting.INVERSE_VARIANCE)
+    assert cfg.methods == (
+        Weighting.UNWEIGHTED,
+        Weighting.ERROR_WEIGHTED,
+        Weighting.INVERSE_VARIANCE,
+    )
     assert cfg.prior.kind is PriorKind.CONSTANT_VELOCITY
 
 
@@ -25,7 +29,12 @@ def test_shipped_configs_load(name: str) -> None:
 
 def test_kinect_config_has_paper_calibration() -> None:
     cfg = load_config([ROOT / "configs" / "kinect_v1.toml"])
-    assert (cfg.camera.fx, cfg.camera.fy, cfg.camera.cx, cfg.camera.cy) == (590.5, 582.8, 324.2, 232.6)
+    assert (cfg.camera.fx, cfg.camera.fy, cfg.camera.cx, cfg.camera.cy) == (
+        590.5,
+        582.8,
+        324.2,
+        232.6,
+    )
 
 
 def test_precedence_dataset_then_config_then_set(tmp_path: Path) -> None:
@@ -45,7 +54,10 @@ def test_precedence_dataset_then_config_then_set(tmp_path: Path) -> None:
         ("[matching]\nk_b = 'wide'\n", "matching.k_b must be a number"),
         ("[features]\ndetector = 'surf'\n", "features.detector = 'surf' is not one of"),
         ("[camera]\ndistortion = 'none'\n", "camera.distortion must be an array"),
-        ("[camera.extrinsic]\noffset_m = [0.0, 1.0]\n", "camera.extrinsic.offset_m must have 3 elements"),
+        (
+            "[camera.extrinsic]\noffset_m = [0.0, 1.0]\n",
+            "camera.extrinsic.offset_m must have 3 elements",
+        ),
         ("[bogus]\nx = 1\n", "unknown key 'bogus'"),
         ("[matching]\nkb = 1\n", "unknown key matching.'kb'"),
         ("[matching\n", "invalid TOML"),
@@ -64,10 +76,10 @@ def test_override_parsing() -> None:
     assert parse_override("matching.k_b=1.4") == ("matching.k_b", 1.4)
     assert parse_override("prior.kind=zero") == ("prior.kind", "zero")
     assert parse_override("camera.distortion=[0,0,0,0,0]") == ("camera.distortion", [0, 0, 0, 0, 0])
-    with pytest.raises(ConfigError, match="expected section.key=value"):
+    with pytest.raises(ConfigError, match=r"expected section\.key=value"):
         parse_override("k_b")
 
 
 def test_set_error_names_the_override() -> None:
-    with pytest.raises(ConfigError, match="--set matching.k_b=0"):
+    with pytest.raises(ConfigError, match=r"--set matching\.k_b=0"):
         load_config(overrides=["matching.k_b=0"])

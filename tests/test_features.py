@@ -3,7 +3,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
 
 from vo_eval.config import CameraConfig, Detector, ExtrinsicConfig, FeatureConfig, SensorConfig
@@ -31,7 +30,9 @@ def test_undistortion_inverts_opencv_projection() -> None:
     k = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]])
     rng = np.random.default_rng(0)
     ideal = np.column_stack([rng.uniform(60, 580, 50), rng.uniform(40, 440, 50)])
-    rays = np.column_stack([(ideal[:, 0] - cam.cx) / cam.fx, (ideal[:, 1] - cam.cy) / cam.fy, np.ones(50)])
+    rays = np.column_stack(
+        [(ideal[:, 0] - cam.cx) / cam.fx, (ideal[:, 1] - cam.cy) / cam.fy, np.ones(50)]
+    )
     distorted, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), k, np.array(cam.distortion))
     back = undistort_pixels(distorted.reshape(-1, 2), cam)
     np.testing.assert_allclose(back, ideal, atol=0.05)
@@ -45,7 +46,9 @@ def test_pitch_down_rotation_and_levelling() -> None:
     for _ in range(20):
         g = rng.normal(size=3) + [0, 3, 0]
         lev = level_from_gravity(g)
-        np.testing.assert_allclose(camera_to_base_rotation(lev) @ (g / np.linalg.norm(g)), [0, 1, 0], atol=1e-12)
+        np.testing.assert_allclose(
+            camera_to_base_rotation(lev) @ (g / np.linalg.norm(g)), [0, 1, 0], atol=1e-12
+        )
 
 
 def _scene() -> tuple[np.ndarray, np.ndarray]:

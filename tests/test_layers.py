@@ -17,7 +17,10 @@ def _imports(path: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.add(node.module.split(".")[0])
             if node.module.startswith("vo_eval.") and node.module.split(".")[1] in {
-                "io", "report", "cli", "app",
+                "io",
+                "report",
+                "cli",
+                "app",
             }:
                 names.add(node.module)
     return names

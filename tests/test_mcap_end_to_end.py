@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from click.testing import CliRunner
 from vo_eval.cli import main
 
-# The bag carries no accelerometer, so both runs level the camera from the config alone.
-NO_ACCEL = ["--set", "camera.extrinsic.level_from_accelerometer=false", "--no-figures"]
+from vo_eval.config import load_config
+
+OPTIONS = ["--no-figures"]
 
 
 def test_tum_folder_and_mcap_give_identical_results(sample_copy: Path, tmp_path: Path) -> None:
+    # The sample levels the camera from its accelerometer; the bag carries it as /imu.
+    assert load_config(dataset_dir=sample_copy).camera.extrinsic.level_from_accelerometer
     bag = tmp_path / "bag" / "sample.mcap"  # same stem → same trial name
     bag.parent.mkdir()
     runner = CliRunner()
@@ -19,7 +23,8 @@ def test_tum_folder_and_mcap_give_identical_results(sample_copy: Path, tmp_path:
         main, ["convert", "tum", str(sample_copy), str(bag), "--depth-format", "32FC1"]
     )
     assert conv.exit_code == 0, conv.output
-    a = runner.invoke(main, ["run", str(sample_copy), "--out", str(tmp_path / "a"), *NO_ACCEL])
+    assert "/imu" in conv.output
+    a = runner.invoke(main, ["run", str(sample_copy), "--out", str(tmp_path / "a"), *OPTIONS])
     assert a.exit_code == 0, a.output
     # a bag has no vo-eval.toml beside it: give the same config explicitly
     b = runner.invoke(
@@ -31,9 +36,16 @@ def test_tum_folder_and_mcap_give_identical_results(sample_copy: Path, tmp_path:
             str(tmp_path / "b"),
             "--config",
             str(sample_copy / "vo-eval.toml"),
-            *NO_ACCEL,
+            *OPTIONS,
         ],
     )
     assert b.exit_code == 0, b.output
     for name in ("trials/sample/frames.csv", "trials/sample/series.csv", "summary.csv"):
         assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text(), name
+    # ... and both runs were levelled by the same accelerometer samples
+    notes = [
+        json.loads((tmp_path / r / "summary.json").read_text())["run"]["trials"][0]["notes"]
+        for r in ("a", "b")
+    ]
+    assert notes[0] == notes[1]
+    assert any(n.startswith("levelled from the accelerometer: pitch") for n in notes[0]), notes

@@ -44,7 +44,7 @@ def write_log(path: Path, messages: Sequence[Msg], chunk_size: int = 1 << 20) ->
             if type_name not in schemas:
                 schemas[type_name] = writer.register_msgdef(type_name, SCHEMAS[type_name])
             writer.write_message(topic, schemas[type_name], msg, log_time, log_time)
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]
     return path
 
 
@@ -431,6 +431,133 @@ def test_lost_mocap_samples_are_dropped_with_a_note(tmp_path: Path) -> None:
     assert traj is not None and list(traj.position_m[:, 0]) == [0.0, 3.0]
 
 
+# --- accelerometer ---------------------------------------------------------------------
+
+IMU = "sensor_msgs/msg/Imu"
+
+
+def imu_msg(
+    stamp: int, force: Sequence[float], frame: str = "cam", no_accel: bool = False
+) -> dict[str, Any]:
+    zero = {"x": 0.0, "y": 0.0, "z": 0.0}
+    unknown = [-1.0] + [0.0] * 8
+    return {
+        "header": header(stamp, frame),
+        "orientation": {**zero, "w": 0.0},
+        "orientation_covariance": unknown,
+        "angular_velocity": zero,
+        "angular_velocity_covariance": unknown,
+        "linear_acceleration": dict(zip("xyz", force, strict=True)),
+        "linear_acceleration_covariance": unknown if no_accel else [0.0] * 9,
+    }
+
+
+def test_imu_preset_gives_time_ordered_specific_force(tmp_path: Path) -> None:
+    rng = np.random.default_rng(11)
+    force = rng.normal([0.0, -9.8, 0.3], 0.05, size=(6, 3))
+    stamps = T0 - 10**8 + np.arange(6) * 5_000_000 + 123  # sub-µs stamps survive
+    order = [1, 0, 2, 3, 5, 4]  # header stamps out of log order
+    imu = [
+        ("/camera/camera/imu", IMU, T0 + k, imu_msg(int(stamps[i]), force[i], "cam"))
+        for k, i in enumerate(order)
+    ]
+    imu.append(("/camera/camera/gyro/sample", IMU, T0, imu_msg(T0, (0, 0, 0), "cam", True)))
+    log = rgbd_log(tmp_path / "log.mcap", extra=imu)
+    with McapSource(log, Config()) as src:
+        assert src.selection.how["imu"] == "preset RealSense ROS wrapper 4.x"
+        acc = src.accelerometer()
+    assert acc is not None and acc.shape == (6, 4)
+    np.testing.assert_array_equal(acc[:, 1:], force)
+    np.testing.assert_array_equal(acc[:, 0], (stamps // 10**9) + (stamps % 10**9) / 1e9)
+    with McapSource(log, Config(), TopicOptions(use_log_time=True)) as src:
+        by_log_time = src.accelerometer()
+    assert by_log_time is not None
+    np.testing.assert_array_equal(by_log_time[:, 1:], force[order])
+    with McapSource(rgbd_log(tmp_path / "none.mcap"), Config()) as src:
+        assert src.accelerometer() is None and src.selection.how["imu"] == "by type: none found"
+
+
+def test_imu_serialised_by_rosbags_decodes(tmp_path: Path) -> None:
+    stores = pytest.importorskip("rosbags.typesys")
+    ts = stores.get_typestore(stores.Stores.ROS2_HUMBLE)
+    t = ts.types
+    vec = t["geometry_msgs/msg/Vector3"]
+    cov = np.array([-1.0] + [0.0] * 8)
+    msg = t["sensor_msgs/msg/Imu"](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=T0 // 10**9, nanosec=5), frame_id="cam"
+        ),
+        orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        orientation_covariance=cov,
+        angular_velocity=vec(x=0.1, y=0.2, z=0.3),
+        angular_velocity_covariance=cov,
+        linear_acceleration=vec(x=0.5, y=-9.75, z=1.25),
+        linear_acceleration_covariance=np.zeros(9),
+    )
+    raw = bytes(ts.serialize_cdr(msg, IMU))
+    encode = serialize_dynamic("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])
+    records: list[tuple[str, str, int, bytes]] = [("/imu", IMU, T0, raw)]
+    for i in range(2):
+        for topic, arr, enc in zip((RGB, DEPTH), scene(i), ("bgr8", "16UC1"), strict=True):
+            image = encode["sensor_msgs/msg/Image"](image_msg(T0 + i * DT, arr, enc))
+            records.append((topic, "sensor_msgs/msg/Image", T0 + i * DT, image))
+    log = tmp_path / "log.mcap"
+    with open(log, "wb") as fh:
+        writer = RawWriter(fh)
+        writer.start("ros2", "test")
+        schemas = {
+            name: writer.register_schema(name, "ros2msg", SCHEMAS[name].encode())
+            for name in {r[1] for r in records}
+        }
+        channels = {
+            topic: writer.register_channel(topic, "cdr", schemas[name])
+            for topic, name, _, _ in records
+        }
+        for topic, _, log_time, data in records:
+            writer.add_message(channels[topic], log_time, data, log_time)
+        writer.finish()  # type: ignore[no-untyped-call]
+    with McapSource(log, Config()) as src:
+        acc = src.accelerometer()
+    assert acc is not None
+    np.testing.assert_array_equal(acc, [[T0 // 10**9 + 5e-9, 0.5, -9.75, 1.25]])
+
+
+def test_imu_frame_must_be_the_camera_optical_frame(tmp_path: Path) -> None:
+    def log_with(frame: str, name: str) -> Path:
+        imu = [("/imu", IMU, T0 + i, imu_msg(T0 + i, (0.0, -9.8, 0.0), frame)) for i in range(3)]
+        return rgbd_log(tmp_path / name, extra=imu)
+
+    with McapSource(log_with("camera_imu_optical_frame", "a.mcap"), Config()) as src:
+        assert src.accelerometer() is not None
+        assert any("'camera_imu_optical_frame' taken as axis-aligned" in n for n in src.notes)
+    body = log_with("imu_link", "b.mcap")
+    with McapSource(body, Config()) as src:  # detected: a problem only once it is used
+        assert src.frames() is not None and any("'imu_link'" in n for n in src.notes)
+        with pytest.raises(InputError, match=r"Imu frame_id 'imu_link' is neither .* 'cam'"):
+            src.accelerometer()
+    with pytest.raises(InputError, match="level_from_accelerometer = false"):
+        McapSource(body, Config(), TopicOptions(imu_topic="/imu")).open()  # named: at open
+
+
+def test_imu_without_acceleration_and_ambiguous_imu_topics(tmp_path: Path) -> None:
+    flagged = [("/imu", IMU, T0, imu_msg(T0, (0.0, 0.0, 0.0), no_accel=True))]
+    with pytest.raises(InputError, match=r"no Imu messages with a linear acceleration \(1 flag"):
+        McapSource(
+            rgbd_log(tmp_path / "a.mcap", extra=flagged), Config(), TopicOptions(imu_topic="/imu")
+        ).open()
+    two = [(topic, IMU, T0, imu_msg(T0, (0.0, -9.8, 0.0))) for topic in ("/left/imu", "/right/imu")]
+    with McapSource(rgbd_log(tmp_path / "b.mcap", extra=two), Config()) as src:
+        with pytest.raises(InputError, match=r"\['/left/imu', '/right/imu'\].*--imu-topic"):
+            src.accelerometer()
+    chosen = McapSource(
+        rgbd_log(tmp_path / "c.mcap", extra=two), Config(), TopicOptions(imu_topic="/right/imu")
+    )
+    with chosen as src:
+        assert src.accelerometer() is not None
+    with pytest.raises(InputError, match=r"imu topic '/imu' is not in the log"):
+        McapSource(rgbd_log(tmp_path / "d.mcap"), Config(), TopicOptions(imu_topic="/imu")).open()
+
+
 # --- bad input ------------------------------------------------------------------------
 
 
@@ -521,7 +648,7 @@ def _write_raw_channel(
             bgr, mm = scene(0)
             msg = image_msg(T0, bgr, "bgr8") if topic == RGB else image_msg(T0, mm, "16UC1")
             w.add_message(cid, T0, enc["sensor_msgs/msg/Image"](msg), T0)
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
 
 
 def test_idl_schema_of_a_standard_type_is_decoded(tmp_path: Path) -> None:

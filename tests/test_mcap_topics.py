@@ -110,3 +110,31 @@ def test_explicit_topic_checks() -> None:
         pick({"/c/image": "sensor_msgs/Image", "/c/depth": "sensor_msgs/Image"})["rgb"]
         == "/c/image"
     )
+
+
+def test_imu_presets_and_detection() -> None:
+    imu = "sensor_msgs/msg/Imu"
+    rs4 = {
+        **REALSENSE_4,
+        "/camera/camera/imu": imu,
+        "/camera/camera/accel/sample": imu,
+        "/camera/camera/gyro/sample": imu,
+    }
+    sel = select_topics(rs4, TopicOptions(), "log.mcap")
+    assert (sel.get("imu"), sel.how["imu"]) == (
+        "/camera/camera/accel/sample",  # raw samples before the united topic
+        "preset RealSense ROS wrapper 4.x",
+    )
+    assert pick({**REALSENSE_4, "/camera/imu": imu})["imu"] == "/camera/imu"
+    assert pick({**REALSENSE_4, "/imu": imu})["imu"] == "/imu"  # TUM's bags
+    both = select_topics({**rs4, "/imu": imu}, TopicOptions(), "log.mcap")
+    assert both.get("imu") is None
+    assert both.candidates["imu"] == ("/camera/camera/accel/sample", "/imu")
+    by_type = select_topics(
+        {**REALSENSE_4, "/robot/imu_gyro": imu, "/robot/accel": imu}, TopicOptions(), "x"
+    )
+    assert (by_type.get("imu"), by_type.how["imu"]) == ("/robot/accel", "by type")
+    assert pick(rs4, imu_topic="/camera/camera/imu")["imu"] == "/camera/camera/imu"
+    with pytest.raises(InputError, match=r"imu topic '/camera/camera/color/camera_info' has type"):
+        pick(rs4, imu_topic="/camera/camera/color/camera_info")
+    assert pick(REALSENSE_4)["imu"] is None

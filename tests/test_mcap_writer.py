@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -87,6 +88,10 @@ def test_tum_to_mcap_round_trip(
         assert gt_log is not None and gt_tum is not None
         np.testing.assert_array_equal(gt_log.stamp_ns, gt_tum.stamp_ns)
         np.testing.assert_array_equal(gt_log.position_m, gt_tum.position_m)
+        acc_log, acc_tum = log.accelerometer(), tum.accelerometer()
+        assert acc_log is not None and acc_tum is not None
+        np.testing.assert_array_equal(acc_log, acc_tum)  # t_s and force, bit for bit
+        assert result.imu_samples == acc_tum.shape[0]
         for a, b in zip(log.frames(), tum.frames(), strict=True):
             assert a.stamp_ns == b.stamp_ns
             if colour_format == "png":
@@ -97,6 +102,30 @@ def test_tum_to_mcap_round_trip(
                 np.testing.assert_array_equal(a.depth_m, b.depth_m)
             else:  # whole millimetres
                 np.testing.assert_allclose(a.depth_m, b.depth_m, atol=0.0005 + 1e-7)
+
+
+def test_tum_to_mcap_imu_messages(sample_copy: Path, tmp_path: Path) -> None:
+    cfg = load_config(dataset_dir=sample_copy)
+    result = tum_to_mcap(sample_copy, tmp_path / "out.mcap", cfg)
+    assert "/imu" in result.topics
+    msgs = _decoded(result.path)
+    assert [m[1] for m in msgs] == sorted(m[1] for m in msgs)  # all topics in time order
+    imu = [d for topic, _, d in msgs if topic == "/imu"]
+    with TumSource(sample_copy, cfg) as tum:
+        acc = tum.accelerometer()
+    assert acc is not None and len(imu) == acc.shape[0]
+    first: Any = imu[0]
+    assert first.header.frame_id == "openni_rgb_optical_frame"
+    assert first.orientation_covariance[0] == -1 and first.angular_velocity_covariance[0] == -1
+    a = first.linear_acceleration
+    np.testing.assert_array_equal([a.x, a.y, a.z], acc[0, 1:])
+    assert first.header.stamp.sec + first.header.stamp.nanosec * 1e-9 == pytest.approx(acc[0, 0])
+    no_accel = sample_copy / "accelerometer.txt"
+    no_accel.unlink()
+    bare = tum_to_mcap(sample_copy, tmp_path / "bare.mcap", cfg)
+    assert "/imu" not in bare.topics and bare.imu_samples == 0
+    with McapSource(bare.path, cfg) as log:
+        assert log.accelerometer() is None
 
 
 def test_convert_refuses_overwrite_and_bad_format(sample_copy: Path, tmp_path: Path) -> None:

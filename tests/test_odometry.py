@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vo_eval.config import CameraConfig, Config, PriorKind, PriorConfig, SensorConfig, Weighting
+from vo_eval.config import CameraConfig, Config, PriorConfig, PriorKind, SensorConfig, Weighting
 from vo_eval.features import Features
 from vo_eval.kinematics import predict_features
 from vo_eval.odometry import (
@@ -28,7 +28,9 @@ def _features(xyz: np.ndarray) -> Features:
 
 
 def _scene(rng: np.random.Generator, n: int = 150) -> np.ndarray:
-    return np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1, 0.5, n), rng.uniform(1.0, 4.5, n)])
+    return np.column_stack(
+        [rng.uniform(-2, 2, n), rng.uniform(-1, 0.5, n), rng.uniform(1.0, 4.5, n)]
+    )
 
 
 def _move(xyz: np.ndarray, length: float, theta: float) -> np.ndarray:
@@ -37,13 +39,21 @@ def _move(xyz: np.ndarray, length: float, theta: float) -> np.ndarray:
     return np.column_stack([xz[:, 0], xyz[:, 1], xz[:, 1]])
 
 
-@pytest.mark.parametrize(("length", "theta"), [(0.012, 0.02), (0.0, 0.03), (0.01, -0.015), (0.015, 0.0)])
+@pytest.mark.parametrize(
+    ("length", "theta"), [(0.012, 0.02), (0.0, 0.03), (0.01, -0.015), (0.015, 0.0)]
+)
 def test_exact_features_recover_the_motion_for_every_method(length: float, theta: float) -> None:
     rng = np.random.default_rng(7)
     pts = _scene(rng)
     rec = FrameRecord(stamp_ns=1, n_features=len(pts))
     # The prior is off by less than the box (δ_max = 8 mm, α_max = 0.03 rad).
-    odometry_step(_features(pts), _features(_move(pts, length, theta)), (length + 0.004, theta - 0.01), CFG, rec)
+    odometry_step(
+        _features(pts),
+        _features(_move(pts, length, theta)),
+        (length + 0.004, theta - 0.01),
+        CFG,
+        rec,
+    )
     assert rec.n_matches == len(pts) and not rec.fallback
     for m in CFG.methods:
         assert rec.L_m[m] == pytest.approx(length, abs=1e-9)

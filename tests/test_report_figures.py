@@ -16,6 +16,7 @@ from vo_eval.cli import main
 
 from vo_eval.config import Config
 from vo_eval.errors import ReportError
+from vo_eval.report import figures
 from vo_eval.report.bounds_map import (
     BoundsMapParams,
     bounds_map_figure,
@@ -161,10 +162,14 @@ def test_write_figures_missing_series_names_file(tmp_path: Path) -> None:
         write_figures(root, "jpg")
 
 
-def test_write_figures_skips_failed_trials(tmp_path: Path) -> None:
+def test_write_figures_skips_failed_trials(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     root = make_results(tmp_path / "res", trials=("only",))
     with (root / "summary.csv").open("a") as fh:
         fh.write("broken,failed" + "," * 29 + "error: no frames\n")
+    # Which figures, not how they look (rendering is tested above): skip the rendering.
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path, fmt: path)
     names = {p.name for p in write_figures(root)}
     assert names == {"only_cumulative.png", "only_trajectory.png", "only_matches.png",
                      "percent_errors.png"}

@@ -132,6 +132,17 @@ def test_derived_tables(tmp_path: Path) -> None:
     assert tex.count("\\\\\n") == 7  # header + 6 rows
 
 
+def test_non_finite_provenance_becomes_null(tmp_path: Path) -> None:
+    root = make_results(tmp_path / "res")
+    (root / "run.json").write_text('{"tool": "vo-eval", "trials": [{"gap_s": NaN}]}')
+    write_derived_tables(root)
+    doc = json.loads((root / "summary.json").read_text())
+    assert doc["run"]["trials"] == [{"gap_s": None}]
+    (root / "run.json").write_text("[1, 2]")
+    with pytest.raises(ReportError, match="expected a JSON object"):
+        write_derived_tables(root)
+
+
 def test_failed_trial_row_is_tolerated(tmp_path: Path) -> None:
     root = make_results(tmp_path / "res")
     rows = summary_rows(read_summary_csv(root / "summary.csv"))

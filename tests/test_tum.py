@@ -6,6 +6,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import SAMPLE
 
 from vo_eval.config import load_config
 from vo_eval.errors import InputError
@@ -18,15 +19,13 @@ from vo_eval.io.tum import (
     write_tum_trajectory,
 )
 
-from conftest import SAMPLE
-
 
 def test_stamp_parsing_is_exact() -> None:
     assert parse_stamp_ns("1305031102.175304", "x") == 1305031102175304000
     assert parse_stamp_ns("12", "x") == 12_000_000_000
     assert parse_stamp_ns("0.000000001", "x") == 1
     assert format_stamp(1305031102175304000) == "1305031102.175304"
-    with pytest.raises(InputError, match="bad timestamp '-1.0'"):
+    with pytest.raises(InputError, match=r"bad timestamp '-1\.0'"):
         parse_stamp_ns("-1.0", "f:3")
 
 
@@ -90,7 +89,9 @@ def test_bad_groundtruth_is_one_clear_error(tmp_path: Path, content: str, fragme
 
 def test_missing_image_is_found_on_open(sample_copy: Path) -> None:
     (sample_copy / "rgb" / "1305031102.211214.png").unlink()
-    with pytest.raises(InputError, match=r"rgb\.txt: listed image .*1305031102\.211214\.png.* is missing"):
+    with pytest.raises(
+        InputError, match=r"rgb\.txt: listed image .*1305031102\.211214\.png.* is missing"
+    ):
         TumSource(sample_copy, load_config()).open()
 
 
@@ -98,7 +99,9 @@ def test_corrupt_png_names_the_file(sample_copy: Path) -> None:
     bad = sample_copy / "rgb" / "1305031102.211214.png"
     bad.write_bytes(bad.read_bytes()[:200])
     with TumSource(sample_copy, load_config()) as src:
-        with pytest.raises(InputError, match=r"1305031102\.211214\.png: corrupt or unsupported image"):
+        with pytest.raises(
+            InputError, match=r"1305031102\.211214\.png: corrupt or unsupported image"
+        ):
             list(src.frames())
 
 
@@ -119,9 +122,8 @@ def test_no_association_within_tolerance(sample_copy: Path) -> None:
 def test_accelerometer_in_optical_frame_agrees_with_ground_truth() -> None:
     """Independent check of the axis map and of TUM's z-up world: the specific force,
     rotated into the world by the ground-truth orientation, points along world +z."""
-    from scipy.spatial.transform import Rotation
-
     from conftest import shared_dataset
+    from scipy.spatial.transform import Rotation
 
     src = TumSource(shared_dataset("tum_fr1_rpy"), load_config())
     acc = src.accelerometer()

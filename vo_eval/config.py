@@ -194,18 +194,37 @@ class Config:
 
 # Values that must be strictly positive / non-negative, by dotted key.
 _POSITIVE = {
-    "camera.fx", "camera.fy", "camera.depth_scale", "sensor.quantization_coeff",
-    "sensor.depth_error_factor", "sensor.depth_max_m", "features.max_features",
-    "matching.k_b", "association.max_dt_s", "evaluation.max_gap_s",
+    "camera.fx",
+    "camera.fy",
+    "camera.depth_scale",
+    "sensor.quantization_coeff",
+    "sensor.depth_error_factor",
+    "sensor.depth_max_m",
+    "features.max_features",
+    "matching.k_b",
+    "association.max_dt_s",
+    "evaluation.max_gap_s",
     "evaluation.rpe_delta_s",
 }
 _NON_NEGATIVE = {
-    "sensor.pixel_error_px", "sensor.d_u0_px", "sensor.d_v0_px", "sensor.d_fx_px",
-    "sensor.d_fy_px", "sensor.depth_min_m", "features.quality_level",
-    "features.min_distance_px", "features.fast_threshold", "matching.delta_max_m",
-    "matching.alpha_max_rad", "evaluation.smoothing_window_s", "evaluation.min_distance_m",
-    "evaluation.min_heading_rad", "evaluation.planar_max_out_of_plane_m",
-    "evaluation.planar_max_tilt_deg", "camera.cx", "camera.cy",
+    "sensor.pixel_error_px",
+    "sensor.d_u0_px",
+    "sensor.d_v0_px",
+    "sensor.d_fx_px",
+    "sensor.d_fy_px",
+    "sensor.depth_min_m",
+    "features.quality_level",
+    "features.min_distance_px",
+    "features.fast_threshold",
+    "matching.delta_max_m",
+    "matching.alpha_max_rad",
+    "evaluation.smoothing_window_s",
+    "evaluation.min_distance_m",
+    "evaluation.min_heading_rad",
+    "evaluation.planar_max_out_of_plane_m",
+    "evaluation.planar_max_tilt_deg",
+    "camera.cx",
+    "camera.cy",
 }
 
 
@@ -249,7 +268,10 @@ def _coerce(value: Any, tp: Any, key: str, origin: str) -> Any:
             return tuple(_coerce(v, args[0], f"{key}[{i}]", origin) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(f"{where} must have {len(args)} elements, got {value!r}")
-        return tuple(_coerce(v, a, f"{key}[{i}]", origin) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+        return tuple(
+            _coerce(v, a, f"{key}[{i}]", origin)
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if isinstance(tp, types.UnionType):
         raise ConfigError(f"{where}: unsupported union type")  # not used by Config
     raise ConfigError(f"{where}: unsupported type {tp!r}")

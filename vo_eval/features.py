@@ -43,11 +43,11 @@ def make_detector(cfg: FeatureConfig) -> cv2.Feature2D | None:
     if cfg.detector is Detector.GFTT:
         return None
     if cfg.detector is Detector.FAST:
-        return cv2.FastFeatureDetector_create(threshold=cfg.fast_threshold)
+        return cv2.FastFeatureDetector.create(threshold=cfg.fast_threshold)
     if cfg.detector is Detector.ORB:
-        return cv2.ORB_create(nfeatures=cfg.max_features)
+        return cv2.ORB.create(nfeatures=cfg.max_features)
     if cfg.detector is Detector.SIFT:
-        return cv2.SIFT_create(nfeatures=cfg.max_features)
+        return cv2.SIFT.create(nfeatures=cfg.max_features)
     raise ConfigError(f"features.detector = {cfg.detector!r} is not supported")
 
 
@@ -80,9 +80,7 @@ def detect_keypoints(
 
 def camera_matrix(camera: CameraConfig) -> NDArray[np.float64]:
     """The 3×3 pinhole matrix K."""
-    return np.array(
-        [[camera.fx, 0.0, camera.cx], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]]
-    )
+    return np.array([[camera.fx, 0.0, camera.cx], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]])
 
 
 def undistort_pixels(uv_px: NDArray[np.float64], camera: CameraConfig) -> NDArray[np.float64]:
@@ -96,7 +94,8 @@ def undistort_pixels(uv_px: NDArray[np.float64], camera: CameraConfig) -> NDArra
     k = camera_matrix(camera)
     dist = np.asarray(camera.distortion, dtype=np.float64)
     out = cv2.undistortPoints(uv_px.reshape(-1, 1, 2), k, dist, P=k)
-    return np.asarray(out, dtype=np.float64).reshape(-1, 2)
+    ideal: NDArray[np.float64] = np.asarray(out, dtype=np.float64).reshape(-1, 2)
+    return ideal
 
 
 def back_project(
@@ -123,7 +122,8 @@ def camera_to_base_rotation(extrinsic: ExtrinsicConfig) -> NDArray[np.float64]:
     cr, sr = np.cos(extrinsic.roll_rad), np.sin(extrinsic.roll_rad)
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cp, sp], [0.0, -sp, cp]])  # Rx(−pitch)
     rz = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
-    return rx @ rz
+    rot: NDArray[np.float64] = rx @ rz
+    return rot
 
 
 def level_from_gravity(gravity_cam: NDArray[np.float64]) -> ExtrinsicConfig:
@@ -162,7 +162,7 @@ class FeatureExtractor:
             bgr: (H, W, 3) uint8 colour image.
             depth_m: (H, W) float32 depth registered to the colour image, m.
         """
-        gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr
+        gray = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr, np.uint8)
         uv = detect_keypoints(gray, self.cfg, self.detector)
         n_detected = uv.shape[0]
         h, w = depth_m.shape

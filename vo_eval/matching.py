@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 from vo_eval.config import MatchingConfig
 from vo_eval.kinematics import predict_features

@@ -89,7 +89,9 @@ def _shift(traj: Trajectory3D, offset_s: float) -> Trajectory3D:
     )
 
 
-def _step_function(track: PlanarTrack, max_gap_s: float) -> Callable[[int, int], tuple[float, float] | None]:
+def _step_function(
+    track: PlanarTrack, max_gap_s: float
+) -> Callable[[int, int], tuple[float, float] | None]:
     """(L̂, θ̂) between two stamps from a planar track: chord length and heading change."""
 
     def step(t0: int, t1: int) -> tuple[float, float] | None:
@@ -122,7 +124,11 @@ def evaluate_trial(
     if logged is not None:
         cam = cfg.camera
         if (logged.fx, logged.fy, logged.cx, logged.cy, logged.distortion) != (
-            cam.fx, cam.fy, cam.cx, cam.cy, cam.distortion,
+            cam.fx,
+            cam.fy,
+            cam.cx,
+            cam.cy,
+            cam.distortion,
         ):
             notes.append(
                 f"intrinsics from the log's CameraInfo override the config: fx {logged.fx:g}, "
@@ -133,7 +139,9 @@ def evaluate_trial(
     ev = cfg.evaluation
     gt_raw = source.ground_truth()
     if gt_raw is None:
-        raise EvaluationError(f"{name}: no ground truth (groundtruth.txt or a pose topic) to evaluate against")
+        raise EvaluationError(
+            f"{name}: no ground truth (groundtruth.txt or a pose topic) to evaluate against"
+        )
     gt_raw = _shift(gt_raw, ev.time_offset_s)
     vertical = choose_vertical(gt_raw, ev.vertical)
     forward = ev.gt_forward_axis if any(ev.gt_forward_axis) else None
@@ -164,11 +172,14 @@ def evaluate_trial(
         acc = source.accelerometer()
         if acc is None:
             raise EvaluationError(
-                f"{name}: camera.extrinsic.level_from_accelerometer is set but there is no accelerometer data"
+                f"{name}: camera.extrinsic.level_from_accelerometer is set but the log "
+                "has no accelerometer data"
             )
         lev = level_from_gravity(-np.mean(acc[:200, 1:4], axis=0))
         extrinsic = type(extrinsic)(
-            pitch_rad=lev.pitch_rad, roll_rad=lev.roll_rad, offset_m=extrinsic.offset_m,
+            pitch_rad=lev.pitch_rad,
+            roll_rad=lev.roll_rad,
+            offset_m=extrinsic.offset_m,
             level_from_accelerometer=True,
         )
         notes.append(

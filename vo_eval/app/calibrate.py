@@ -21,6 +21,7 @@ which case only its stationary windows are used (and listed in the summary).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -54,7 +55,7 @@ from vo_eval.calibration import (
     track_statistics,
 )
 from vo_eval.config import Config, ExtrinsicConfig, SensorConfig, config_to_dict, load_config
-from vo_eval.errors import InputError
+from vo_eval.errors import EvaluationError, InputError
 from vo_eval.features import FeatureExtractor
 from vo_eval.io.source import is_trial, open_source
 from vo_eval.report._files import atomic_write_text
@@ -66,6 +67,7 @@ PIXELS_CSV = "depth_pixels.csv"
 SENSOR_TOML = "sensor.toml"
 SUMMARY_MD = "summary.md"
 SUMMARY_JSON = "summary.json"
+MIN_TRACKS = 10  # fewer tracked features make no fit worth writing down
 
 
 @dataclass
@@ -93,23 +95,48 @@ def _moving_message(path: Path, by: str, index: int, t_s: float, change: Change,
     )
 
 
+@dataclass
+class _Scan:
+    """What one pass over the frames collected."""
+
+    seg: StationarySegmenter
+    tracker: FeatureTracker
+    raw_by_window: dict[int, list[NDArray[np.uint16]]]
+    grid: tuple[NDArray[np.int64], NDArray[np.int64]]
+    frames: int
+    by: str
+    skipped: list[int]
+    detected: int  # features detected, all frames
+    kept: int  # ... with a valid depth
+    cfg: Config  # with the log's intrinsics when it has them
+    notes: list[str]
+
+
 def _scan(
     path: Path, cfg: Config, opts: CalibrationOptions, stationary_windows: bool,
     progress: Progress,
-) -> tuple[StationarySegmenter, FeatureTracker, dict[int, list[NDArray[np.uint16]]],
-           tuple[NDArray[np.int64], NDArray[np.int64]], int, str, list[int]]:
+) -> _Scan:
     """One pass over the frames: stationarity, features, raw depth at the grid."""
     seg = StationarySegmenter(opts)
     tracker = FeatureTracker(opts)
-    # Features in the camera optical frame: E5/E6 are written there.
-    extractor = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor, ExtrinsicConfig())
+    notes: list[str] = []
     raw_by_window: dict[int, list[NDArray[np.uint16]]] = {}
     grid: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None
-    scale = cfg.camera.depth_scale
     skipped: list[int] = []
-    n = 0
+    n = detected = kept = 0
     t0_ns: int | None = None
     with open_source(path, cfg) as source:
+        logged = source.camera()
+        if logged is not None and logged != cfg.camera:
+            # As `vo-eval run` does: a log's CameraInfo is the calibration it was taken with.
+            notes.append(
+                f"intrinsics from the log's CameraInfo override the config: fx {logged.fx:g}, "
+                f"fy {logged.fy:g}, cx {logged.cx:g}, cy {logged.cy:g}"
+            )
+            cfg = dataclasses.replace(cfg, camera=logged)
+        # Features in the camera optical frame: E5/E6 are written there.
+        extractor = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor, ExtrinsicConfig())
+        scale = cfg.camera.depth_scale
         gt = source.ground_truth()
         use_gt = gt is not None and len(gt) >= 2
         by = "ground truth" if use_gt else "image differences"
@@ -132,6 +159,8 @@ def _scan(
                 raise InputError(_moving_message(path, by, index, t_s, change, opts))
             window = seg.window_index
             feats = extractor(frame.bgr, frame.depth_m)
+            detected += feats.n_detected
+            kept += len(feats)
             h, w = frame.depth_m.shape
             col = np.clip(np.rint(feats.uv_px[:, 0]).astype(np.intp), 0, w - 1)
             row = np.clip(np.rint(feats.uv_px[:, 1]).astype(np.intp), 0, h - 1)
@@ -146,7 +175,7 @@ def _scan(
                 progress(f"  {n} frames")
     if grid is None:
         raise InputError(f"{path}: no frame could be judged (no ground truth near any frame)")
-    return seg, tracker, raw_by_window, grid, n, by, skipped
+    return _Scan(seg, tracker, raw_by_window, grid, n, by, skipped, detected, kept, cfg, notes)
 
 
 def calibrate_noise(
@@ -189,10 +218,9 @@ def calibrate_noise(
                       sensor=sensor)
     tmp = prepare_out(Path(out), force)
     try:
-        seg, tracker, raw_by_window, grid, n_frames, by, skipped = _scan(
-            path, cfg, opts, stationary_windows, say
-        )
-        all_windows = seg.windows()
+        scan = _scan(path, cfg, opts, stationary_windows, say)
+        cfg, by, skipped, grid = scan.cfg, scan.by, scan.skipped, scan.grid
+        all_windows = scan.seg.windows()
         used = tuple(w for w in all_windows if len(w) >= opts.min_window_frames)
         dropped = [w for w in all_windows if len(w) < opts.min_window_frames]
         if not used:
@@ -203,18 +231,28 @@ def calibrate_noise(
             )
         index_of = {w.start: i for i, w in enumerate(all_windows)}
         frames_of = {index_of[w.start]: len(w) for w in used}
-        tracks = track_statistics(tracker.observations(), frames_of, cfg.camera,
+        tracks = track_statistics(scan.tracker.observations(), frames_of, cfg.camera,
                                   opts.min_track_fraction)
+        if len(tracks) < MIN_TRACKS:
+            sensor_cfg, judged = cfg.sensor, max(sum(len(w) for w in all_windows), 1)
+            raise EvaluationError(
+                f"{path}: only {len(tracks)} features were tracked through their stationary "
+                f"window (need {MIN_TRACKS}); per frame {scan.detected / judged:.0f} were "
+                f"detected and {scan.kept / judged:.0f} had a depth in "
+                f"[{sensor_cfg.depth_min_m:g}, {sensor_cfg.depth_max_m:g}] m "
+                f"(camera.depth_scale = {cfg.camera.depth_scale:g} raw units per m)"
+            )
         pixels = concat_pixel_stats([
-            pixel_depth_statistics(np.stack(raw_by_window[i]), grid[0], grid[1], i,
+            pixel_depth_statistics(np.stack(scan.raw_by_window[i]), grid[0], grid[1], i,
                                    cfg.camera.depth_scale, cfg.sensor)
             for i in sorted(frames_of)
         ])
         result = summarise(tracks, pixels, used, cfg.camera, cfg.sensor, opts,
-                           source=f"calibrate-noise: {path}")
-        outcome = CalibrationOutcome(path=path, out=Path(out), result=result, frames=n_frames,
+                           source=f"calibrate-noise: {path}", min_tracks=MIN_TRACKS)
+        outcome = CalibrationOutcome(path=path, out=Path(out), result=result, frames=scan.frames,
                                      stationarity_by=by, windows_dropped=dropped)
         info = summary_info(outcome, cfg, opts, skipped, argv or sys.argv)
+        info["notes"] = scan.notes + info["notes"]
         atomic_write_text(tmp / CALIBRATION_CSV, tracks_csv(result))
         atomic_write_text(tmp / PIXELS_CSV, pixels_csv(pixels))
         atomic_write_text(tmp / SENSOR_TOML, sensor_toml(result.calibrated, info))
@@ -298,7 +336,8 @@ def sensor_toml(sensor: SensorConfig, info: dict[str, Any]) -> str:
         "[sensor]",
     ]
     for key, value in config_to_dict(sensor).items():
-        lines.append(f"{key} = {_toml_str(value) if isinstance(value, str) else repr(float(value))}")
+        text = _toml_str(value) if isinstance(value, str) else repr(float(value))
+        lines.append(f"{key} = {text}")
     return "\n".join(lines) + "\n"
 
 
@@ -316,7 +355,8 @@ def summary_info(outcome: CalibrationOutcome, cfg: Config, opts: CalibrationOpti
     """``summary.json``: every number of the summary, the configs and the provenance."""
     r = outcome.result
     px = r.pixels
-    counts = np.bincount(np.minimum(px.n_distinct, 6), minlength=7)[1:] if len(px) else []
+    counts: list[int] = np.bincount(np.minimum(px.n_distinct, 6), minlength=7)[1:].tolist()
+    has_px = len(px) > 0
     conf_c, cal_c = r.configured_depth_coeff, r.calibrated_depth_coeff
     return {
         "tool": f"vo-eval {__version__}",
@@ -347,11 +387,13 @@ def summary_info(outcome: CalibrationOutcome, cfg: Config, opts: CalibrationOpti
         "within_calibrated": vars(r.within_calibrated),
         "raw_depth": {
             "pixels": len(px),
-            "n_distinct_counts": {("6+" if i == 5 else str(i + 1)): int(c) for i, c in enumerate(counts)},
-            "n_distinct_max": int(px.n_distinct.max()) if len(px) else 0,
-            "n_distinct_median": float(np.median(px.n_distinct)) if len(px) else None,
-            "range_raw_median": _num(float(np.median(px.raw_max - px.raw_min))) if len(px) else None,
-            "range_steps_median": _num(float(np.nanmedian(px.range_steps))) if len(px) else None,
+            "n_distinct_counts": {
+                ("6+" if i == 5 else str(i + 1)): int(c) for i, c in enumerate(counts)
+            },
+            "n_distinct_max": int(px.n_distinct.max()) if has_px else 0,
+            "n_distinct_median": float(np.median(px.n_distinct)) if has_px else None,
+            "range_raw_median": _num(float(np.median(px.raw_max - px.raw_min))) if has_px else None,
+            "range_steps_median": _num(float(np.nanmedian(px.range_steps))) if has_px else None,
             "depth_scale": cfg.camera.depth_scale,
         },
         "depth_range_m": [_num(float(r.tracks.xyz_m[:, 2].min())),

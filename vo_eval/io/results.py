@@ -72,7 +72,9 @@ def series_columns(result: TrialResult) -> dict[str, Any]:
 
 
 def _yaw_quat(yaw: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
-    return np.asarray(Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_quat(), dtype=np.float64)  # xyzw
+    return np.asarray(
+        Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_quat(), dtype=np.float64
+    )  # xyzw
 
 
 def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
@@ -92,7 +94,10 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
         xyz = np.column_stack([xy, np.zeros(len(stamps))])
         path = trial_dir / f"traj_{m.method.value}.txt"
         write_tum_trajectory(
-            path, stamps, xyz, _yaw_quat(yaw),
+            path,
+            stamps,
+            xyz,
+            _yaw_quat(yaw),
             header=f"vo-eval {m.method.value} trajectory of {result.name} (planar, start frame)",
         )
         written.append(path)
@@ -101,7 +106,10 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
     xyz = np.column_stack([gt.xy_m[ok], np.zeros(int(ok.sum()))])
     path = trial_dir / "groundtruth_planar.txt"
     write_tum_trajectory(
-        path, gt.stamp_ns[ok], xyz, _yaw_quat(gt.yaw_rad[ok]),
+        path,
+        gt.stamp_ns[ok],
+        xyz,
+        _yaw_quat(gt.yaw_rad[ok]),
         header=f"planar ground truth of {result.name} at the evaluated frame times",
     )
     written.append(path)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -24,7 +25,10 @@ from vo_eval.frames import RGBDFrame
 from vo_eval.trajectory import Trajectory3D
 
 _STAMP = re.compile(r"^[+]?(\d+)(?:\.(\d*))?$")
+_MAX_STAMP_NS = 2**63 - 1
 _MAX_DIM = 16384  # refuse absurd image headers before allocating
+_MAX_PIXELS = 1 << 26  # 64 Mpx (a Kinect frame has 0.3): a header may claim far more
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def parse_stamp_ns(text: str, where: str) -> int:
@@ -33,7 +37,10 @@ def parse_stamp_ns(text: str, where: str) -> int:
     if m is None:
         raise InputError(f"{where}: bad timestamp {text!r}")
     frac = (m.group(2) or "")[:9].ljust(9, "0")
-    return int(m.group(1)) * 1_000_000_000 + int(frac)
+    stamp_ns = int(m.group(1)) * 1_000_000_000 + int(frac)
+    if stamp_ns > _MAX_STAMP_NS:
+        raise InputError(f"{where}: timestamp {text!r} is out of range (int64 ns)")
+    return stamp_ns
 
 
 def format_stamp(stamp_ns: int) -> str:
@@ -84,7 +91,9 @@ def read_tum_trajectory(path: Path) -> Trajectory3D:
     for lineno, parts in _data_lines(path):
         where = f"{path}:{lineno}"
         if len(parts) != 8:
-            raise InputError(f"{where}: expected 8 values 't tx ty tz qx qy qz qw', got {len(parts)}")
+            raise InputError(
+                f"{where}: expected 8 values 't tx ty tz qx qy qz qw', got {len(parts)}"
+            )
         stamps.append(parse_stamp_ns(parts[0], where))
         try:
             vals = [float(v) for v in parts[1:]]
@@ -192,7 +201,18 @@ def _imread(path: Path, flags: int) -> NDArray[np.generic]:
         raise InputError(f"{path}: cannot read image: {exc.strerror}") from None
     if buf.size == 0:
         raise InputError(f"{path}: empty image file")
-    img = cv2.imdecode(buf, flags)
+    head = buf[:24].tobytes()
+    if len(head) == 24 and head[:8] == _PNG_SIGNATURE and head[12:16] == b"IHDR":
+        # The decoder allocates what the header claims before it reads any pixel.
+        width, height = struct.unpack(">II", head[16:24])
+        if max(width, height) > _MAX_DIM or width * height > _MAX_PIXELS:
+            raise InputError(f"{path}: image dimensions {(height, width)} too large")
+    try:
+        img = cv2.imdecode(buf, flags)
+    except cv2.error as exc:  # e.g. other formats' headers beyond OpenCV's own size limit
+        raise InputError(
+            f"{path}: corrupt or unsupported image: {' '.join(str(exc).split())}"
+        ) from None
     if img is None:
         raise InputError(f"{path}: corrupt or unsupported image")
     if max(img.shape[:2]) > _MAX_DIM:
@@ -292,7 +312,8 @@ class TumSource:
         if not path.exists():
             return None
         acc = read_accelerometer(path)
-        return acc * np.array([1.0, -1.0, -1.0, 1.0])
+        mapped: NDArray[np.float64] = acc * np.array([1.0, -1.0, -1.0, 1.0])
+        return mapped
 
     def camera(self) -> CameraConfig | None:
         """TUM folders carry no calibration: the config states it."""

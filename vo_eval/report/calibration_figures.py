@@ -144,7 +144,7 @@ def plot_pixel_jitter(ax: Axes, tracks: pd.DataFrame, info: Mapping[str, Any]) -
     du = _arr(tracks, "du_px")
     dv = _arr(tracks, "dv_px")
     top = float(np.nanmax(np.r_[du, dv, 1.0]))
-    bins = np.linspace(0.0, top * 1.05 + 1e-9, 24)
+    bins = np.linspace(0.0, top * 1.05 + 1e-9, 24).tolist()
     ax.hist([du, dv], bins=bins, color=[MEASURED, ALL_OBS], label=["du", "dv"])
     ax.axvline(info["sensor_configured"]["pixel_error_px"], color=CONFIGURED, lw=1.2,
                label="configured")

@@ -501,9 +501,20 @@ def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _json_safe(value: Any) -> Any:
+    """``value`` with non-finite floats as None (strict JSON has no NaN)."""
+    if isinstance(value, Mapping):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def summary_json(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
     """``summary.json``: ``{"run": <run.json>, "rows": [<summary.csv rows>]}``."""
-    doc = {"run": dict(run), "rows": summary_rows(df)}
+    doc = {"run": _json_safe(run), "rows": summary_rows(df)}
     return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 

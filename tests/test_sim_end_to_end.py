@@ -1,0 +1,55 @@
+"""Simulator → ``vo_eval.runner``: a noise-free circular trial comes back as the truth.
+
+The runner's per-trial entry point is ``evaluate_trial`` (the brief named it
+``run_trial``). "Numerical precision" is not reachable through rendered images: the
+VO detects corners at pixel positions, so a feature's 3-D point in two frames is the
+surface point under two different pixel centres (≈ 0.5 px · z/f ≈ 2 mm at 2.5 m) and the
+texture is bilinearly resampled. What the test pins: every noise source off, the
+conventions (heading sign, extrinsic, depth scale, clocks) agree and the VO lands within
+a small fraction of a percent of the exact arc lengths and heading changes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vo_eval.config import load_config
+from vo_eval.io.tum import TumSource, read_tum_trajectory
+from vo_eval.sim.config import sim_config_from_table
+from vo_eval.sim.simulate import simulate
+from vo_eval.sim.trajectory import frame_steps
+
+runner = pytest.importorskip("vo_eval.runner")
+
+CLEAN = {
+    "simulation": {"name": "clean_circle", "seed": 1, "lead_in_s": 0.2, "max_frames": 60},
+    # A circle of radius 0.4 m at 0.3 m/s: constant curvature after the start.
+    "trajectory": {"kind": "oval", "oval_straight_m": 0.0, "length_m": 2.5, "speed_m_s": 0.3},
+    "depth_noise": {"quantize": False, "fluctuation_raw_steps": 0.0},
+    "image_noise": {"noise_sigma": 0.0},
+    "groundtruth": {"position_noise_m": 0.0, "heading_noise_rad": 0.0},
+    "odometry": {"slip_noise_frac": 0.0},
+}
+
+
+def test_noise_free_circle_is_recovered(tmp_path: Path) -> None:
+    out = tmp_path / "clean"
+    simulate(sim_config_from_table(CLEAN, "test"), out)
+    cfg = load_config(dataset_dir=out)
+    with TumSource(out, cfg) as src:
+        result = runner.evaluate_trial("clean", src, cfg)
+    truth = read_tum_trajectory(out / "truth.txt")
+    yaw = np.unwrap(2 * np.arctan2(truth.quat_xyzw[:, 2], truth.quat_xyzw[:, 3]))
+    length_true, theta_true = frame_steps(np.column_stack([truth.position_m[:, :2], yaw]))
+    assert theta_true.sum() > 1.0  # it does turn (left: positive)
+    for method in result.methods:
+        length, theta = result.odometry.steps(method.method)
+        assert length.shape == length_true.shape
+        assert method.row["fallback_frames"] == 0
+        assert abs(length.sum() - length_true.sum()) < 0.01 * length_true.sum()
+        assert abs(theta.sum() - theta_true.sum()) < 0.01 * theta_true.sum()
+        assert np.sqrt(np.mean((theta - theta_true) ** 2)) < 2e-3  # rad per frame
+        assert abs(method.row["heading_error_pct"]) < 1.0
