@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import click
 from vo_eval.cli._common import handle_errors
 
-from vo_eval.app.calibrate import SENSOR_TOML
+from vo_eval.app.calibrate import SENSOR_TOML, SUMMARY_JSON
 from vo_eval.app.calibrate import calibrate_noise as run_calibration
 from vo_eval.calibration import CalibrationOptions
 
@@ -95,12 +96,12 @@ def calibrate_noise(
         f"{len(r.tracks)} features tracked in {len(r.windows)} stationary window(s) "
         f"(frames {windows}; by {outcome.stationarity_by})"
     )
+    tighter = json.loads((outcome.out / SUMMARY_JSON).read_text(encoding="utf-8"))["tighter"]
     click.echo(
         f"depth: c = {r.c_fit.value:.4g} ± {r.c_fit.std:.2g} /m (fit), "
         f"{100 * coverage:g} % bound {r.c_bound.value:.4g} /m; configured E2 "
         f"{r.configured_depth_coeff:.4g} /m; "
-        f"{'calibrated' if r.calibrated_depth_coeff < r.configured_depth_coeff else 'configured'}"
-        f" is tighter"
+        + ("neither is tighter" if tighter == "neither" else f"{tighter} is tighter")
     )
     click.echo(
         f"within configured bounds: x {100 * r.within_configured.x:.1f} %, "

@@ -18,6 +18,7 @@ from vo_eval.cli import main
 from vo_eval.app.calibrate import calibrate_noise
 from vo_eval.calibration import CalibrationOptions, huber_location
 from vo_eval.config import load_config
+from vo_eval.io.convert import tum_to_mcap
 from vo_eval.sim.config import load_sim_config, replace_in
 from vo_eval.sim.noise import noisy_depth, to_raw
 from vo_eval.sim.simulate import simulate
@@ -133,6 +134,23 @@ def test_real_fr1_xyz_is_detected_as_moving(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())  # no temporary folder left behind
 
 
+def test_mcap_capture_gives_the_same_model(still: Path, tmp_path: Path) -> None:
+    bag = tmp_path / "still.mcap"
+    tum_to_mcap(still, bag, load_config(dataset_dir=still))  # depth as 16UC1 mm
+    out = tmp_path / "calib"
+    outcome = calibrate_noise(bag, out, options=CalibrationOptions(bootstrap=50), figures=False)
+    r = outcome.result
+    assert outcome.stationarity_by == "ground truth"
+    assert r.q_steps.value == pytest.approx(1.4e-3, rel=0.05)
+    assert r.calibrated_depth_coeff == pytest.approx(2 * 1.4e-3, rel=0.10)
+    assert r.calibrated.source == f"calibrate-noise: {bag}"
+    assert load_config(sensor=out / "sensor.toml").sensor == r.calibrated
+    # A bag carries no vo-eval.toml: the comparison is with the paper's dz = 4 Qz.
+    info = json.loads((out / "summary.json").read_text())
+    assert r.configured.depth_error_factor == 4.0 and info["tighter"] == "calibrated"
+    assert "The **calibrated** model is tighter" in (out / "summary.md").read_text()
+
+
 def _copy_without_gt(src: Path, dst: Path, shift_from: int | None = None) -> Path:
     """A copy of a TUM folder without groundtruth.txt; frames from ``shift_from`` on are
     shifted 24 px sideways (colour and depth alike), as if the camera had been moved."""
@@ -186,3 +204,9 @@ def test_cli_refuses_bad_input(still: Path, tmp_path: Path) -> None:
                                "--set", "sensor.depth_error_factor=-1"])
     assert res.exit_code == 2 and "depth_error_factor" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+    # A wrong depth scale puts every feature out of range: the message says so.
+    res = runner.invoke(main, ["calibrate-noise", str(still), "-o", str(tmp_path / "o"),
+                               "--set", "camera.depth_scale=1000", "--no-figures"])
+    assert res.exit_code == 2 and "only 0 features" in res.stderr
+    assert "camera.depth_scale = 1000" in res.stderr
+    assert not (tmp_path / "o").exists()

@@ -163,7 +163,9 @@ def test_damaged_images(tmp_path: Path, colour: bytes, depth: bytes) -> None:
 
 
 @pytest.mark.parametrize(("width", "height"), [(60000, 60000), (30000, 30000), (16384, 16384)])
-def test_huge_dimensions_are_refused_before_decoding(tmp_path: Path, width: int, height: int) -> None:
+def test_huge_dimensions_are_refused_before_decoding(
+    tmp_path: Path, width: int, height: int
+) -> None:
     folder = tmp_path / "t"
     _write_trial(folder, "1.0 c.png\n", "1.0 d.png\n", "")
     (folder / "c.png").write_bytes(_with_ihdr(COLOUR_PNG, width, height))

@@ -477,7 +477,8 @@ def test_imu_preset_gives_time_ordered_specific_force(tmp_path: Path) -> None:
         assert src.accelerometer() is None and src.selection.how["imu"] == "by type: none found"
 
 
-def test_imu_serialised_by_rosbags_decodes(tmp_path: Path) -> None:
+@pytest.mark.parametrize("little_endian", [True, False])  # in place / by the decoder
+def test_imu_serialised_by_rosbags_decodes(tmp_path: Path, little_endian: bool) -> None:
     stores = pytest.importorskip("rosbags.typesys")
     ts = stores.get_typestore(stores.Stores.ROS2_HUMBLE)
     t = ts.types
@@ -494,7 +495,7 @@ def test_imu_serialised_by_rosbags_decodes(tmp_path: Path) -> None:
         linear_acceleration=vec(x=0.5, y=-9.75, z=1.25),
         linear_acceleration_covariance=np.zeros(9),
     )
-    raw = bytes(ts.serialize_cdr(msg, IMU))
+    raw = bytes(ts.serialize_cdr(msg, IMU, little_endian=little_endian))
     encode = serialize_dynamic("sensor_msgs/msg/Image", SCHEMAS["sensor_msgs/msg/Image"])
     records: list[tuple[str, str, int, bytes]] = [("/imu", IMU, T0, raw)]
     for i in range(2):
@@ -520,6 +521,18 @@ def test_imu_serialised_by_rosbags_decodes(tmp_path: Path) -> None:
         acc = src.accelerometer()
     assert acc is not None
     np.testing.assert_array_equal(acc, [[T0 // 10**9 + 5e-9, 0.5, -9.75, 1.25]])
+
+
+def test_imu_fields_read_in_place_match_the_decoder() -> None:
+    from vo_eval.io.mcap_reader import _imu_fields
+
+    encode = serialize_dynamic(IMU, SCHEMAS[IMU])[IMU]
+    for n in range(10):  # every alignment of the float64s after frame_id
+        frame = "f" * n
+        raw = encode(imu_msg(T0 + n, (0.25 * n, -9.5, 1.5), frame, no_accel=n == 3))
+        assert _imu_fields(raw) == (T0 + n, frame, 0.25 * n, -9.5, 1.5, -1.0 if n == 3 else 0.0)
+    assert _imu_fields(b"\x00\x00" + raw[2:]) is None  # big-endian: left to the decoder
+    assert _imu_fields(raw[:40]) is None
 
 
 def test_imu_frame_must_be_the_camera_optical_frame(tmp_path: Path) -> None:

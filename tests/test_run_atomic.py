@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import SAMPLE
+
 from vo_eval.app.run import commit_out, prepare_out
 from vo_eval.errors import InputError
 

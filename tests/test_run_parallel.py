@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from conftest import SAMPLE
 from vo_eval.cli import main
 
@@ -91,7 +90,7 @@ def test_every_executor_gives_the_same_results_and_reports_the_broken_trial(
         "dask": ["--dask-scheduler", cluster],
     }.items():
         out = tmp_path / how
-        code, stdout, stderr = invoke("run", manifest, "--out", out, "--no-figures", *extra)
+        code, _, stderr = invoke("run", manifest, "--out", out, "--no-figures", *extra)
         assert code == 2, (how, stderr)
         assert f"vo-eval: error: trial corrupt: {manifest.parent / 'data' / 'broken'}" in stderr
         assert BROKEN_PNG in stderr and "Traceback" not in stderr
@@ -110,7 +109,9 @@ def test_every_executor_gives_the_same_results_and_reports_the_broken_trial(
     assert not any(k.startswith("corrupt/") for k in trees["jobs1"])
 
 
-def test_unreachable_scheduler_is_one_line(manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_unreachable_scheduler_is_one_line(
+    manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     pytest.importorskip("distributed")
     monkeypatch.setattr("vo_eval.app.executors.DASK_CONNECT_TIMEOUT_S", 1.0)
     code, _, stderr = invoke(
@@ -121,7 +122,9 @@ def test_unreachable_scheduler_is_one_line(manifest: Path, tmp_path: Path, monke
     assert not (tmp_path / "o").exists()
 
 
-def test_missing_dask_extra_is_a_clear_error(manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_missing_dask_extra_is_a_clear_error(
+    manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import sys
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # makes the import fail

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
-
 from test_run_parallel import invoke
+
 from vo_eval.app.run import split_sweep, sweep_combinations
 from vo_eval.errors import ConfigError
 
@@ -57,7 +57,7 @@ def test_bad_sweeps_are_config_errors(overrides: list[str], fragment: str) -> No
 
 def test_sweep_writes_labelled_rows_and_folders(sample_copy: Path, tmp_path: Path) -> None:
     out = tmp_path / "sweep"
-    code, stdout, stderr = invoke(
+    code, _, stderr = invoke(
         "run", sample_copy, "--out", out, "--no-figures",
         "--set", "matching.k_b=1.0,2.0", "--prior", "zero", "--set", "prior.seed=3",
     )
@@ -79,7 +79,9 @@ def test_sweep_writes_labelled_rows_and_folders(sample_copy: Path, tmp_path: Pat
     assert rows[0]["mean_matches"] != rows[3]["mean_matches"]
 
 
-def test_a_bad_value_in_a_sweep_fails_before_anything_runs(sample_copy: Path, tmp_path: Path) -> None:
+def test_a_bad_value_in_a_sweep_fails_before_anything_runs(
+    sample_copy: Path, tmp_path: Path
+) -> None:
     code, _, stderr = invoke(
         "run", sample_copy, "--out", tmp_path / "o", "--set", "matching.k_b=1.0,-1"
     )

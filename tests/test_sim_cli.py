@@ -89,6 +89,7 @@ def test_trial_folder_is_a_tum_dataset_with_its_run_config(tmp_path: Path) -> No
     assert np.all(np.abs(np.diff(stamps) - 1e9 / 30) <= 1000)
     rgb = cv2.imread(str(out / files[3]), cv2.IMREAD_UNCHANGED)
     depth = cv2.imread(str(out / "depth" / Path(files[3]).name), cv2.IMREAD_UNCHANGED)
+    assert rgb is not None and depth is not None
     assert rgb.shape == (72, 96, 3) and rgb.dtype == np.uint8
     assert depth.shape == (72, 96) and depth.dtype == np.uint16
     assert 0.5 * 5000 <= depth[depth > 0].min() and depth.max() <= 5.0 * 5000

@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import cv2
 import numpy as np
 import pytest
 
 from vo_eval.sim.config import SimConfig, sim_config_from_table
 from vo_eval.sim.noise import edge_mask, noisy_depth, rounded_gaussian_table
-from vo_eval.sim.render import Renderer, camera_in_world
+from vo_eval.sim.render import Renderer, camera_in_world, shade
 from vo_eval.sim.scene import build_scene
 
 
@@ -97,6 +98,41 @@ def test_every_pixel_samples_its_own_face_texture() -> None:
         # bilinear taps stay inside the face's block (its border is replicated)
         assert hit.map_x[sel].min() >= x0 and hit.map_x[sel].max() <= x0 + w - 1
         assert hit.map_y[sel].min() >= y0 and hit.map_y[sel].max() <= y0 + h - 1
+
+
+def test_image_motion_matches_the_geometry() -> None:
+    """Texture is glued to the surfaces: tracked corners move as depth + motion predict."""
+    cfg = small(
+        camera={
+            "width_px": 320,
+            "height_px": 240,
+            "fx": 295.0,
+            "fy": 291.0,
+            "cx": 160.2,
+            "cy": 118.7,
+        },
+        room={
+            "texel_m": 0.012,
+            "tile_px": 96,
+            "boxes": [{"center_xy_m": [6.0, 2.0], "size_m": [0.6, 0.6, 0.9]}],
+        },
+    )
+    cam = cfg.camera
+    r = renderer(cfg)
+    p0, p1 = np.array([3.0, 3.0, -0.2]), np.array([3.012, 2.998, -0.17])  # 1.2 cm, 0.03 rad
+    h0, h1 = r.cast(p0), r.cast(p1)
+    g0 = cv2.cvtColor(shade(h0, r.scene.atlas), cv2.COLOR_BGR2GRAY)
+    g1 = cv2.cvtColor(shade(h1, r.scene.atlas), cv2.COLOR_BGR2GRAY)
+    corners = cv2.goodFeaturesToTrack(g0, 200, 0.01, 5).reshape(-1, 2)
+    ij = np.rint(corners).astype(int)
+    z = h0.depth_m[ij[:, 1], ij[:, 0]].astype(np.float64)
+    ray = np.stack([(ij[:, 0] - cam.cx) / cam.fx, (ij[:, 1] - cam.cy) / cam.fy, np.ones(len(z))], 1)
+    r_wc, o = camera_in_world(cam, p0)
+    predicted = r.project(p1, (z[:, None] * ray) @ r_wc.T + o)[:, :2] + (corners - ij)
+    tracked, status, _ = cv2.calcOpticalFlowPyrLK(g0, g1, corners.astype(np.float32), None)
+    resid = np.linalg.norm(tracked.reshape(-1, 2) - predicted, axis=1)[status.ravel() == 1]
+    assert len(resid) > 50
+    assert np.median(resid) < 0.2  # px; outliers are occlusion T-junctions
 
 
 def test_depth_quantisation_step_grows_as_z_squared() -> None:

@@ -80,7 +80,7 @@ def e18(p_prev: np.ndarray, length: float, theta: float) -> np.ndarray:
         axis=1,
     )
     rot = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
-    return q @ rot.T
+    return np.asarray(q @ rot.T)
 
 
 def test_circular_motion_is_explained_exactly_by_the_1pt_model() -> None:

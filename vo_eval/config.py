@@ -225,7 +225,13 @@ _NON_NEGATIVE = {
     "evaluation.planar_max_tilt_deg",
     "camera.cx",
     "camera.cy",
+    "prior.seed",  # numpy's generators take no negative seed
 }
+
+
+_INT_MIN, _INT_MAX = -(2**31), 2**31 - 1
+# OpenCV's distortion models: none, or 4, 5, 8, 12 or 14 coefficients.
+_DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)
 
 
 def _coerce(value: Any, tp: Any, key: str, origin: str) -> Any:
@@ -248,6 +254,8 @@ def _coerce(value: Any, tp: Any, key: str, origin: str) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where} must be an integer, got {value!r}")
+        if not _INT_MIN <= value <= _INT_MAX:  # OpenCV takes C ints
+            raise ConfigError(f"{where} = {value!r} is out of range [{_INT_MIN}, {_INT_MAX}]")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -294,6 +302,10 @@ def _build(cls: type[Any], table: Mapping[str, Any], prefix: str, origin: str) -
             raise ConfigError(f"{origin}: {key} must be > 0, got {value!r}")
         if key in _NON_NEGATIVE and not kwargs[name] >= 0:
             raise ConfigError(f"{origin}: {key} must be >= 0, got {value!r}")
+        if key == "camera.distortion" and len(kwargs[name]) not in _DISTORTION_LENGTHS:
+            raise ConfigError(
+                f"{origin}: {key} must have 0, 4, 5, 8, 12 or 14 coefficients, got {value!r}"
+            )
     return cls(**kwargs)
 
 

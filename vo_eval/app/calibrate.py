@@ -375,6 +375,7 @@ def summary_info(outcome: CalibrationOutcome, cfg: Config, opts: CalibrationOpti
             "windows_dropped": [[w.start, w.stop, len(w)] for w in outcome.windows_dropped],
         },
         "tracks": len(r.tracks),
+        "pixel_jitter_fraction": float(np.mean(np.any(r.tracks.pixel_dev_px >= 0.5, axis=1))),
         "coverage": r.coverage,
         "fits": {
             "c_fit": _est(r.c_fit), "c_bound": _est(r.c_bound), "q_steps": _est(r.q_steps),
@@ -382,7 +383,7 @@ def summary_info(outcome: CalibrationOutcome, cfg: Config, opts: CalibrationOpti
         },
         "depth_coeff_configured": conf_c,
         "depth_coeff_calibrated": cal_c,
-        "tighter": "calibrated" if cal_c < conf_c else "configured" if conf_c < cal_c else "equal",
+        "tighter": _tighter(conf_c, cal_c, r.c_bound),
         "within_configured": vars(r.within_configured),
         "within_calibrated": vars(r.within_calibrated),
         "raw_depth": {
@@ -405,6 +406,14 @@ def summary_info(outcome: CalibrationOutcome, cfg: Config, opts: CalibrationOpti
         "options": {k: v for k, v in vars(opts).items()},
         "notes": list(r.notes),
     }
+
+
+def _tighter(configured: float, calibrated: float, bound: Estimate) -> str:
+    """Which E2 slope is smaller, or "neither" when the configured one lies inside the
+    bootstrap 95 % interval of the measured bound (the difference is not measured)."""
+    if math.isfinite(bound.low) and bound.low <= configured <= bound.high:
+        return "neither"
+    return "calibrated" if calibrated < configured else "configured"
 
 
 def _pm(e: dict[str, Any], scale: float = 1.0, digits: int = 3) -> str:
@@ -473,8 +482,10 @@ def summary_markdown(info: dict[str, Any]) -> str:
         f"{_pm(fits['q_steps'])} /m (configured {conf['quantization_coeff']:g}) |",
         f"| calibrated `depth_error_factor` = bound / q | {cal['depth_error_factor']:.3g} |",
         "",
-        f"The **{info['tighter']}** model is tighter: E2 slope "
-        f"{info['depth_coeff_calibrated']:.3g} /m calibrated vs "
+        (f"The **{info['tighter']}** model is tighter: " if info["tighter"] != "neither" else
+         "Neither model is tighter (the configured slope lies inside the 95 % interval of "
+         "the measured bound): ")
+        + f"E2 slope {info['depth_coeff_calibrated']:.3g} /m calibrated vs "
         f"{info['depth_coeff_configured']:.3g} /m configured "
         f"(at 2 m: {400 * info['depth_coeff_calibrated']:.2f} cm vs "
         f"{400 * info['depth_coeff_configured']:.2f} cm).",
@@ -491,8 +502,10 @@ def summary_markdown(info: dict[str, Any]) -> str:
         "## Pixel localisation (E5, E6)",
         "",
         f"du = dv from the lateral deviations left after removing the depth part "
-        f"(`Δx − x/z·Δz = z/fx·Δu`): typical {_pm(fits['du_fit'])} px, {cov:g} % bound "
-        f"{_pm(fits['du_bound'])} px; calibrated pixel_error_px = {cal['pixel_error_px']:.3g} "
+        f"(`Δx − x/z·Δz = z/fx·Δu`): {_pct(info['pixel_jitter_fraction'])} of the features "
+        f"moved by half a pixel or more; typical (robust) {_pm(fits['du_fit'])} px, "
+        f"{cov:g} % bound {_pm(fits['du_bound'])} px; calibrated pixel_error_px = "
+        f"{cal['pixel_error_px']:.3g} "
         f"(configured {conf['pixel_error_px']:g}). The calibration terms d_fx, d_u0, d_fy, "
         f"d_v0 are constant at rest and cannot be measured here; they are kept as configured.",
         "",

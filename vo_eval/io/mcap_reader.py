@@ -603,24 +603,70 @@ def seconds_from_ns(stamp_ns: NDArray[np.int64]) -> NDArray[np.float64]:
     return whole.astype(np.float64) + frac.astype(np.float64) / 1e9
 
 
+_IMU_TAIL = struct.Struct("<200x3d d")  # after the header: ... linear_acceleration, cov[0]
+
+
+def _imu_fields(data: bytes) -> tuple[int, str, float, float, float, float] | None:
+    """``header.stamp`` (ns), ``header.frame_id``, ``linear_acceleration`` and
+    ``linear_acceleration_covariance[0]`` of a little-endian CDR ``sensor_msgs/Imu``,
+    read in place (the generic decoder costs ~50 µs a message, too slow for a 400 Hz
+    IMU over an hour); ``None`` for any other layout, which the decoder then reads.
+
+    Offsets are from the end of the 4-byte encapsulation header: stamp at 0, frame_id
+    (uint32 length with its NUL, then the bytes) at 8, then float64s aligned to 8:
+    orientation (4) + covariance (9), angular_velocity (3) + covariance (9),
+    linear_acceleration (3), its covariance (9).
+    """
+    if len(data) < 16 or data[:2] != b"\x00\x01":
+        return None
+    sec, nsec, length = struct.unpack_from("<iII", data, 4)
+    start = 16 + length
+    if length == 0 or start > len(data) or data[start - 1] != 0:
+        return None
+    body = 4 + ((start - 4 + 7) & ~7)
+    if body + _IMU_TAIL.size > len(data):
+        return None
+    try:
+        frame = data[16 : start - 1].decode()
+    except UnicodeDecodeError:
+        return None
+    x, y, z, cov0 = _IMU_TAIL.unpack_from(data, body)
+    return sec * 1_000_000_000 + nsec, frame, x, y, z, cov0
+
+
 class _ImuCollector:
     """Gathers ``linear_acceleration`` of one ``sensor_msgs/Imu`` topic (compact arrays)."""
 
-    def __init__(self, topic: str, where: str, use_log_time: bool) -> None:
+    def __init__(
+        self, topic: str, where: str, use_log_time: bool, decode: Callable[[bytes], Any]
+    ) -> None:
         self.topic, self.where, self.use_log_time = topic, where, use_log_time
+        self.decode = decode
         self.stamps: array[int] = array("q")
         self.flat: array[float] = array("d")
         self.frames: set[str] = set()
         self.no_accel = 0  # messages flagged "no linear acceleration" (covariance[0] = -1)
 
-    def add(self, msg: Any, log_time: int) -> None:
-        if float(msg.linear_acceleration_covariance[0]) == -1.0:
+    def add(self, data: bytes, log_time: int) -> None:
+        fields = _imu_fields(data)
+        if fields is None:
+            msg = self.decode(data)
+            a = msg.linear_acceleration
+            fields = (
+                _stamp_ns(msg.header.stamp),
+                str(msg.header.frame_id),
+                a.x,
+                a.y,
+                a.z,
+                float(msg.linear_acceleration_covariance[0]),
+            )
+        stamp, frame, x, y, z, cov0 = fields
+        if cov0 == -1.0:
             self.no_accel += 1
             return
-        a = msg.linear_acceleration
-        self.stamps.append(log_time if self.use_log_time else _stamp_ns(msg.header.stamp))
-        self.flat.extend((a.x, a.y, a.z))
-        self.frames.add(str(msg.header.frame_id))
+        self.stamps.append(log_time if self.use_log_time else stamp)
+        self.flat.extend((x, y, z))
+        self.frames.add(frame)
 
     def accelerometer(self, colour_frame: str, notes: list[str]) -> NDArray[np.float64]:
         """(n, 4) ``t_s, fx, fy, fz`` in stamp order; checks the frame (see McapSource)."""
@@ -751,7 +797,9 @@ class McapSource:
                 self._imu_failed(str(exc))
             else:
                 wanted.append(imu)
-                accel = _ImuCollector(imu, f"{src}: topic {imu!r}", self.options.use_log_time)
+                accel = _ImuCollector(
+                    imu, f"{src}: topic {imu!r}", self.options.use_log_time, decode[imu]
+                )
         poses = {
             t: _PoseCollector(t, types[t], self.options, self.options.gt_child_frame)
             for t in (gt, odom)
@@ -778,7 +826,7 @@ class McapSource:
             elif topic == imu:
                 if accel is not None:
                     try:
-                        accel.add(decode[topic](message.data), message.log_time)
+                        accel.add(message.data, message.log_time)
                     except InputError as exc:
                         self._imu_failed(str(exc))
                         accel = None

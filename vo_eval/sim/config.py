@@ -146,7 +146,7 @@ class DepthNoiseConfig:
     fluctuation_raw_steps: float = 1.5  # per-pixel uniform offset ± this many steps
     depth_min_m: float = 0.5
     depth_max_m: float = 5.0
-    grazing_max_deg: float = 80.0  # no reading beyond this incidence angle (90 = off)
+    grazing_max_deg: float = 85.0  # no reading beyond this incidence angle (90 = off)
     edge_jump_rel: float = 0.05  # a depth jump > this fraction of z is an edge
     edge_dropout_px: int = 1  # dilation of edge pixels without reading (0 = off)
 

@@ -46,7 +46,7 @@ def noisy_depth(
             steps = np.rint(steps)
         with np.errstate(divide="ignore"):
             z = F32(1.0 / cfg.quantization_coeff) / steps
-    invalid = (z < cfg.depth_min_m) | (z > cfg.depth_max_m) | ~np.isfinite(z)
+    invalid = (z < cfg.depth_min_m) | (z > cfg.depth_max_m)  # also catches ±inf
     if cfg.grazing_max_deg < 90.0:
         invalid |= cos_incidence < F32(math.cos(math.radians(cfg.grazing_max_deg)))
     if cfg.edge_dropout_px > 0:

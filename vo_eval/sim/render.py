@@ -38,7 +38,7 @@ def extrinsic_of(cam: CameraSimConfig) -> ExtrinsicConfig:
     return ExtrinsicConfig(
         pitch_rad=cam.pitch_rad,
         roll_rad=cam.roll_rad,
-        offset_m=(-cam.left_m, -cam.height_m, cam.forward_m),
+        offset_m=(0.0 - cam.left_m, 0.0 - cam.height_m, cam.forward_m),  # no "-0.0" in files
     )
 
 

@@ -37,7 +37,14 @@ from numpy.typing import NDArray
 from vo_eval import __version__
 from vo_eval.errors import ConfigError, InputError
 from vo_eval.io.tum import format_stamp, write_tum_trajectory
-from vo_eval.sim.config import SimConfig, replace_in, sim_config_to_dict, to_toml
+from vo_eval.sim.config import (
+    CameraSimConfig,
+    RoomConfig,
+    SimConfig,
+    replace_in,
+    sim_config_to_dict,
+    to_toml,
+)
 from vo_eval.sim.noise import degrade_image, max_depth_error_factor, noisy_depth, to_raw
 from vo_eval.sim.render import Renderer, camera_in_world, extrinsic_of, shade
 from vo_eval.sim.scene import Scene, build_scene
@@ -46,6 +53,7 @@ from vo_eval.sim.trajectory import Motion, build_motion
 
 DEPTH_SCALE = 5000.0  # TUM RGB-D: raw units per metre
 _CHUNK = 40  # frames per task
+_ROBOT_RADIUS_M = 0.25  # clearance the base needs from walls and boxes
 # Fastest zlib level; measured on noisy renders: SUB + RLE suits colour (≈470 kB, the
 # encoder dominates the run time), no filter suits depth (≈180 kB).
 _PNG_RGB = [
@@ -141,9 +149,10 @@ def _check_free_space(cfg: SimConfig, scene: Scene) -> None:
     cams = np.array(
         [camera_in_world(cfg.camera, p)[1] for p in poses[:: max(1, len(poses) // 400)]]
     )
-    bases = np.column_stack([poses[:, :2], np.full(len(poses), 0.1)])
-    for what, pts in (("robot", bases), ("camera", cams)):
-        ok = scene.contains(pts, margin_m=0.05)
+    # The base as a point 0.3 m up with a clearance of the robot's radius in every direction.
+    bases = np.column_stack([poses[:, :2], np.full(len(poses), 0.3)])
+    for what, pts, margin in (("robot", bases, _ROBOT_RADIUS_M), ("camera", cams, 0.05)):
+        ok = scene.contains(pts, margin_m=margin)
         if not np.all(ok):
             p = pts[int(np.argmin(ok))]
             raise ConfigError(
@@ -268,13 +277,13 @@ def _prepare_trial(cfg: SimConfig, folder: Path) -> tuple[Motion, NDArray[np.int
 
 
 @functools.lru_cache(maxsize=4)
-def _scene(room: Any) -> Scene:
-    return build_scene(room)
+def _scene(room: RoomConfig) -> Scene:
+    return build_scene(room)  # once per process: loading photos and packing take ~0.5 s
 
 
 @functools.lru_cache(maxsize=4)
-def _renderer(cfg_room: Any, cfg_camera: Any) -> Renderer:
-    return Renderer(cfg_camera, _scene(cfg_room))
+def _renderer(room: RoomConfig, camera: CameraSimConfig) -> Renderer:
+    return Renderer(camera, _scene(room))
 
 
 def render_frame(
