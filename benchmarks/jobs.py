@@ -23,6 +23,8 @@ SAMPLE = ROOT / "datasets" / "tum_fr1_xyz_60"
 
 
 def timed(inputs: list[Path], out: Path, jobs: int, config: Path) -> float:
+    """Wall seconds of one run (worker CPU time is not ours to see: the workers are
+    children of the fork server)."""
     t = time.perf_counter()
     run(inputs, out, [config], jobs=jobs, figures=False, argv=["jobs.py"])
     return time.perf_counter() - t
@@ -38,13 +40,14 @@ def main() -> None:
     args = parser.parse_args()
     inputs = [args.trial] * args.copies
     with tempfile.TemporaryDirectory() as tmp:
+        load = os.getloadavg()[0]
         one = timed(inputs, Path(tmp) / "j1", 1, args.config)
         many = timed(inputs, Path(tmp) / f"j{args.jobs}", args.jobs, args.config)
         same = (Path(tmp) / "j1" / "summary.csv").read_bytes() == (
             Path(tmp) / f"j{args.jobs}" / "summary.csv"
         ).read_bytes()
-    print(f"{args.copies} trials of {args.trial.name} on {os.cpu_count()} CPUs, "
-          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{args.copies} trials of {args.trial.name} on {os.cpu_count()} CPUs; load average "
+          f"{load:.1f} before, {os.getloadavg()[0]:.1f} after (other work shares the cores)")
     print(f"--jobs 1: {one:6.1f} s   --jobs {args.jobs}: {many:6.1f} s   "
           f"speed-up {one / many:.2f}x   summaries identical: {same}")
 

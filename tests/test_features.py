@@ -77,3 +77,39 @@ def test_extrinsic_offset_and_pitch_applied() -> None:
     moved = FeatureExtractor(FeatureConfig(), CAM, SensorConfig(), ext)(img, depth)
     r = camera_to_base_rotation(ext)
     np.testing.assert_allclose(moved.xyz_m, plain.xyz_m @ r.T + [0.0, -0.3, 0.1], atol=1e-12)
+
+
+def test_depth_sampling_bilinear_on_surfaces_nearest_at_edges() -> None:
+    from vo_eval.features import sample_depth
+
+    v, u = np.mgrid[0:40, 0:60].astype(np.float32)
+    plane = (1.0 + 0.01 * u + 0.005 * v).astype(np.float32)  # a slanted surface
+    pts = np.array([[10.25, 20.5], [33.7, 5.1]])
+    np.testing.assert_allclose(
+        sample_depth(plane, pts, 0.02), 1.0 + 0.01 * pts[:, 0] + 0.005 * pts[:, 1], rtol=1e-6
+    )
+    step = plane.copy()
+    step[:, 11:] += 1.0  # an object edge between columns 10 and 11
+    np.testing.assert_allclose(sample_depth(step, np.array([[10.25, 20.5]]), 0.02), [step[20, 10]])
+    holes = plane.copy()
+    holes[21, 11] = 0.0
+    np.testing.assert_allclose(
+        sample_depth(holes, np.array([[10.25, 20.5]]), 0.02), [plane[20, 10]]
+    )
+    # Integer positions read exactly the pixel.
+    np.testing.assert_array_equal(sample_depth(step, np.array([[11.0, 3.0]]), 0.02), [step[3, 11]])
+
+
+def test_subpixel_refinement_finds_a_known_corner() -> None:
+    from vo_eval.features import refine_subpixel
+
+    img = np.zeros((60, 60), np.uint8)
+    # A corner at (30.4, 25.7), drawn with 16× supersampling.
+    big = np.zeros((960, 960), np.uint8)
+    big[int(25.7 * 16) :, int(30.4 * 16) :] = 255
+    img = cv2.resize(big, (60, 60), interpolation=cv2.INTER_AREA)
+    # OpenCV puts pixel centres at integers: the corner is at (29.9, 25.19) there.
+    truth = np.array([30.4 - 0.5, int(25.7 * 16) / 16 - 0.5])
+    start = np.array([[30.0, 26.0]])
+    out = refine_subpixel(img, start)
+    assert np.linalg.norm(out[0] - truth) < 0.3 < np.linalg.norm(start[0] - truth)

@@ -100,13 +100,24 @@ def test_stale_partial_folders_of_killed_runs_are_removed(tmp_path: Path) -> Non
     out = tmp_path / "res"
     dead = tmp_path / ".res.partial-999999999"  # no such pid
     (dead / "trials").mkdir(parents=True)
+    replaced = tmp_path / ".res.old-999999999"
+    replaced.mkdir()
     live = tmp_path / f".res.partial-{os.getppid()}"  # a live process: not ours to delete
     live.mkdir()
     tmp = prepare_out(out, force=False)
-    assert not dead.exists() and live.exists() and tmp.is_dir()
+    assert not dead.exists() and not replaced.exists() and live.exists() and tmp.is_dir()
     (tmp / "summary.csv").write_text("new\n")
     commit_out(tmp, out)
     assert (out / "summary.csv").read_text() == "new\n" and not tmp.exists()
+
+
+def test_results_displaced_by_a_killed_swap_are_restored(tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    files = _earlier_result(tmp_path / ".res.old-999999999")  # out itself is gone
+    with pytest.raises(InputError, match="pass --force"):
+        prepare_out(out, force=False)
+    got = {str(p.relative_to(out)): p.read_text() for p in out.rglob("*") if p.is_file()}
+    assert got == files
 
 
 def test_out_that_is_a_file_or_a_full_folder_is_refused(tmp_path: Path) -> None:

@@ -130,3 +130,26 @@ def test_missing_dask_extra_is_a_clear_error(
     monkeypatch.setitem(sys.modules, "distributed", None)  # makes the import fail
     code, _, stderr = invoke("run", manifest, "--out", tmp_path / "o", "--dask-scheduler", "tcp://x:1")
     assert code == 2 and "needs the dask extra" in stderr and "pip install" in stderr
+
+
+def test_a_bug_in_one_trial_keeps_the_others_and_shows_its_traceback(
+    manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vo_eval.app.run as app_run
+
+    real = app_run.evaluate_trial
+
+    def buggy(name: str, *args: object, **kwargs: object) -> object:
+        if name == "first":
+            raise ZeroDivisionError("injected")
+        return real(name, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(app_run, "evaluate_trial", buggy)
+    out = tmp_path / "o"
+    code, _, stderr = invoke("run", manifest, "--out", out, "--no-figures")
+    assert code == 2
+    assert "vo-eval: trial first hit a bug:" in stderr and "Traceback" in stderr
+    assert "ZeroDivisionError: injected" in stderr
+    rows = [ln.split(",")[:2] for ln in (out / "summary.csv").read_text().splitlines()[1:]]
+    assert rows[0] == ["first", "failed"] and rows[1] == ["corrupt", "failed"]
+    assert [r[0] for r in rows[2:]] == ["last"] * 3

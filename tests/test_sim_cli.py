@@ -14,7 +14,7 @@ from vo_eval.cli import main
 from vo_eval.config import load_config
 from vo_eval.io.tum import read_image_list, read_tum_trajectory
 from vo_eval.sim.config import load_sim_config
-from vo_eval.sim.simulate import simulate
+from vo_eval.sim.simulate import simulate, trial_seed
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = """
@@ -180,3 +180,8 @@ def test_shipped_benchmarks_load_and_start(tmp_path: Path, name: str) -> None:
     )
     assert code == 0, stderr
     assert (tmp_path / name / "trial_01" / "vo-eval.toml").is_file()
+
+
+def test_trial_seeds_fit_a_config_integer() -> None:
+    seeds = {trial_seed(s, i) for s in (0, 2014, 2**31 - 1) for i in range(100)}
+    assert len(seeds) == 300 and all(0 <= s < 2**31 for s in seeds)

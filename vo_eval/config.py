@@ -127,6 +127,12 @@ class FeatureConfig:
     min_distance_px: float = 7.0  # GFTT
     fast_threshold: int = 20
     undistort: bool = True
+    # cv2.cornerSubPix on the detected corners: doubles the VO-stage time and changed
+    # neither real recording's ATE (benchmarks/vo_speed.py, tum_fr1_*), so off by default.
+    subpixel: bool = False
+    # Bilinear depth between 4 pixels that agree within this fraction, else the nearest
+    # pixel; 0 = always the nearest pixel.
+    depth_edge_rel: float = 0.02
 
 
 @dataclass(frozen=True)

@@ -137,6 +137,57 @@ def level_from_gravity(gravity_cam: NDArray[np.float64]) -> ExtrinsicConfig:
     return ExtrinsicConfig(pitch_rad=pitch, roll_rad=roll)
 
 
+def refine_subpixel(gray: NDArray[np.uint8], uv_px: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Corner positions refined to sub-pixel accuracy (``cv2.cornerSubPix``, 5×5 window).
+
+    Integer corners put a 3-D point up to half a pixel off the textured point it stands
+    for; on a surface seen at a grazing angle (the floor) that is centimetres of depth.
+    """
+    pts = np.ascontiguousarray(uv_px, dtype=np.float32).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
+    refined = cv2.cornerSubPix(gray, pts, (2, 2), (-1, -1), criteria)
+    out = np.asarray(refined, dtype=np.float64).reshape(-1, 2)
+    # A refinement that wanders more than a pixel found a different corner: keep the
+    # detection there.
+    moved = np.linalg.norm(out - uv_px, axis=1) > 1.0
+    out[moved] = uv_px[moved]
+    return out
+
+
+def sample_depth(
+    depth_m: NDArray[np.float32], uv_px: NDArray[np.float64], edge_rel: float
+) -> NDArray[np.float64]:
+    """Depth at sub-pixel positions: bilinear between the 4 neighbouring pixels where
+    they are all valid and agree within ``edge_rel`` (relative), else the nearest pixel
+    (an object edge or a hole: interpolating across it would invent a surface).
+
+    Returns:
+        (N,) depth in m; 0 or NaN where the sensor has no reading.
+    """
+    h, w = depth_m.shape
+    u = np.clip(uv_px[:, 0], 0.0, w - 1.0)
+    v = np.clip(uv_px[:, 1], 0.0, h - 1.0)
+    near = depth_m[np.rint(v).astype(np.intp), np.rint(u).astype(np.intp)].astype(np.float64)
+    if edge_rel <= 0:
+        return near
+    c0 = np.minimum(np.floor(u).astype(np.intp), w - 2)
+    r0 = np.minimum(np.floor(v).astype(np.intp), h - 2)
+    fu, fv = u - c0, v - r0
+    quad = np.stack(
+        [depth_m[r0, c0], depth_m[r0, c0 + 1], depth_m[r0 + 1, c0], depth_m[r0 + 1, c0 + 1]],
+        axis=1,
+    ).astype(np.float64)
+    lo, hi = np.min(quad, axis=1), np.max(quad, axis=1)
+    smooth = np.all(np.isfinite(quad), axis=1) & (lo > 0) & (hi - lo <= edge_rel * lo)
+    bilinear = (
+        quad[:, 0] * (1 - fu) * (1 - fv)
+        + quad[:, 1] * fu * (1 - fv)
+        + quad[:, 2] * (1 - fu) * fv
+        + quad[:, 3] * fu * fv
+    )
+    return np.where(smooth, bilinear, near)
+
+
 class FeatureExtractor:
     """Turns one RGB-D frame into :class:`Features` (detector built once)."""
 
@@ -168,9 +219,9 @@ class FeatureExtractor:
         h, w = depth_m.shape
         # The depth image is registered to the (distorted) colour image: look depth up
         # at the detected pixel, back-project from the undistorted one.
-        col = np.clip(np.rint(uv[:, 0]).astype(np.intp), 0, w - 1)
-        row = np.clip(np.rint(uv[:, 1]).astype(np.intp), 0, h - 1)
-        z = depth_m[row, col].astype(np.float64)
+        if self.cfg.subpixel and uv.shape[0]:
+            uv = refine_subpixel(gray, uv)
+        z = sample_depth(depth_m, uv, self.cfg.depth_edge_rel)
         keep = np.isfinite(z) & (z >= self.sensor.depth_min_m) & (z <= self.sensor.depth_max_m)
         keep &= z > 0
         uv, z = uv[keep], z[keep]

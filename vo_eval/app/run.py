@@ -4,6 +4,12 @@ The folder is built next to ``--out`` under a hidden temporary name and moved in
 place only when every file is written, so a run killed half-way leaves no summary
 that looks complete and never touches an earlier result. An existing non-empty
 ``--out`` is replaced only with ``force``.
+
+Inputs are trial folders, MCAP files, folders of trials and TOML manifests
+(:mod:`vo_eval.app.manifest`); ``--set key=v1,v2`` sweeps (:func:`sweep_combinations`).
+The trials run in this process, in worker processes or on a dask cluster
+(:mod:`vo_eval.app.executors`); the rows are ordered by the plan, not by who finished
+first, so ``summary.csv`` is the same whichever ran them.
 """
 
 from __future__ import annotations
@@ -226,15 +232,25 @@ def _pid_alive(pid: int) -> bool:
 
 
 def _remove_stale(out: Path) -> None:
-    """Delete the partial folders of earlier runs onto ``out`` that were killed outright."""
-    for p in out.parent.glob(f".{out.name}.partial-*"):
-        pid = p.name.rsplit("-", 1)[-1]
-        if pid.isdigit() and not _pid_alive(int(pid)):
-            shutil.rmtree(p, ignore_errors=True)
+    """Delete what earlier runs onto ``out`` left when killed outright: their partial
+    folders, and replaced results they had not yet deleted."""
+    for kind in ("partial", "old"):
+        for p in sorted(out.parent.glob(f".{out.name}.{kind}-*")):
+            pid = p.name.rsplit("-", 1)[-1]
+            if not pid.isdigit() or _pid_alive(int(pid)):
+                continue
+            if kind == "old" and not out.exists():
+                os.replace(p, out)  # killed between the two renames: the earlier results
+            else:
+                shutil.rmtree(p, ignore_errors=True)
 
 
 def prepare_out(out: Path, force: bool) -> Path:
     """Check ``out`` may be written and return the temporary folder to build it in."""
+    try:
+        _remove_stale(out)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot tidy up after an earlier run: {exc}") from None
     if out.exists():
         if not out.is_dir():
             raise InputError(f"{out}: exists and is not a folder")
@@ -244,7 +260,6 @@ def prepare_out(out: Path, force: bool) -> Path:
             )
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        _remove_stale(out)
         tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
         if tmp.exists():
             shutil.rmtree(tmp)

@@ -22,6 +22,7 @@ is the one the source associated with it), so the log reproduces the source's fr
 from __future__ import annotations
 
 import heapq
+import math
 import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -164,12 +165,17 @@ def write_rgbd_mcap(
         )
         schema_topic = ((pose, GT_TOPIC), (imu, IMU_TOPIC))
         pending = next(side, None)
-        for frame in frames:
-            t = frame.stamp_ns
-            while pending is not None and pending[0] <= t:
+
+        def write_side(until_ns: float) -> None:
+            nonlocal pending
+            while pending is not None and pending[0] <= until_ns:
                 schema, topic = schema_topic[pending[1]]
                 writer.write_message(topic, schema, pending[2], pending[0], pending[0])
                 pending = next(side, None)
+
+        for frame in frames:
+            t = frame.stamp_ns
+            write_side(t)
             header = ros_header(t, OPTICAL_FRAME)
             if colour_format == "png":
                 data = _encode(".png", frame.bgr)
@@ -195,10 +201,7 @@ def write_rgbd_mcap(
                 writer.write_message(depth_topic, image, msg, t, t)
             writer.write_message(CAMERA_INFO_TOPIC, info, _camera_info(camera, t, w, h), t, t)
             n += 1
-        while pending is not None:
-            schema, topic = schema_topic[pending[1]]
-            writer.write_message(topic, schema, pending[2], pending[0], pending[0])
-            pending = next(side, None)
+        write_side(math.inf)
         writer.finish()  # type: ignore[no-untyped-call]
     if gt_rows:
         topics.append(GT_TOPIC)

@@ -637,11 +637,8 @@ def _imu_fields(data: bytes) -> tuple[int, str, float, float, float, float] | No
 class _ImuCollector:
     """Gathers ``linear_acceleration`` of one ``sensor_msgs/Imu`` topic (compact arrays)."""
 
-    def __init__(
-        self, topic: str, where: str, use_log_time: bool, decode: Callable[[bytes], Any]
-    ) -> None:
-        self.topic, self.where, self.use_log_time = topic, where, use_log_time
-        self.decode = decode
+    def __init__(self, where: str, use_log_time: bool, decode: Callable[[bytes], Any]) -> None:
+        self.where, self.use_log_time, self.decode = where, use_log_time, decode
         self.stamps: array[int] = array("q")
         self.flat: array[float] = array("d")
         self.frames: set[str] = set()
@@ -651,15 +648,18 @@ class _ImuCollector:
         fields = _imu_fields(data)
         if fields is None:
             msg = self.decode(data)
-            a = msg.linear_acceleration
-            fields = (
-                _stamp_ns(msg.header.stamp),
-                str(msg.header.frame_id),
-                a.x,
-                a.y,
-                a.z,
-                float(msg.linear_acceleration_covariance[0]),
-            )
+            try:
+                a = msg.linear_acceleration
+                fields = (
+                    _stamp_ns(msg.header.stamp),
+                    str(msg.header.frame_id),
+                    float(a.x),
+                    float(a.y),
+                    float(a.z),
+                    float(msg.linear_acceleration_covariance[0]),
+                )
+            except _DECODE_ERRORS as exc:  # a schema that is not really sensor_msgs/Imu
+                raise InputError(f"{self.where}: not a usable Imu message: {exc}") from None
         stamp, frame, x, y, z, cov0 = fields
         if cov0 == -1.0:
             self.no_accel += 1
@@ -798,7 +798,7 @@ class McapSource:
             else:
                 wanted.append(imu)
                 accel = _ImuCollector(
-                    imu, f"{src}: topic {imu!r}", self.options.use_log_time, decode[imu]
+                    f"{src}: topic {imu!r}", self.options.use_log_time, decode[imu]
                 )
         poses = {
             t: _PoseCollector(t, types[t], self.options, self.options.gt_child_frame)
@@ -856,7 +856,8 @@ class McapSource:
         self._odom = poses[odom].trajectory(where[odom], self.notes) if odom else None
         if accel is not None:
             try:
-                self._accel = accel.accelerometer(str(colour_msg.header.frame_id), self.notes)
+                colour_frame = str(getattr(getattr(colour_msg, "header", None), "frame_id", ""))
+                self._accel = accel.accelerometer(colour_frame, self.notes)
             except InputError as exc:
                 self._imu_failed(str(exc))
         rgb_ns = np.frombuffer(stamps[self._rgb], np.int64).copy()

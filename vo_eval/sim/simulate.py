@@ -103,8 +103,8 @@ class SimulationResult:
 
 
 def trial_seed(seed: int, index: int) -> int:
-    """Seed of trial ``index`` of a benchmark (a 32-bit int, so it fits any TOML reader)."""
-    return int(np.random.SeedSequence([seed, index]).generate_state(1, np.uint32)[0])
+    """Seed of trial ``index`` of a benchmark, in [0, 2³¹) (config integers are C ints)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1, np.uint32)[0] >> 1)
 
 
 def trial_configs(cfg: SimConfig) -> list[tuple[str, SimConfig]]:
@@ -213,7 +213,7 @@ def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
             "depth_max_m": dn.depth_max_m,
             "source": f"simulated: {cfg.simulation.name}",
         },
-        "prior": {"kind": vo.prior_kind.value, "seed": cfg.simulation.seed % 2**31},
+        "prior": {"kind": vo.prior_kind.value, "seed": cfg.simulation.seed},
         "evaluation": {"vertical": "z"},
     }
     if cfg.groundtruth.time_offset_s:

@@ -1,0 +1,121 @@
+"""vo_eval/timesync.py: the mocap–camera clock offset from the yaw rates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from vo_eval.timesync import estimate_time_offset
+
+T0 = 1_700_000_000_000_000_000
+Signals = tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]
+
+
+def turning_yaw(t_s: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.float64]:
+    """A robot's turns: yaw-rate pulses of ±0.3..1 rad/s lasting 0.8..2 s with 0.3 s
+    raised-cosine edges, 0.5..2 s apart; yaw integrated by the trapezoid rule."""
+    rate = np.zeros_like(t_s)
+    start = float(t_s[0]) + 0.5
+    while start < t_s[-1]:
+        length, ramp = rng.uniform(0.8, 2.0), 0.3
+        peak = rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 1.0)
+        u = t_s - start
+        edge = np.clip(np.minimum(u, length - u) / ramp, 0.0, 1.0)
+        rate += peak * 0.5 * (1.0 - np.cos(np.pi * edge))
+        start += length + rng.uniform(0.5, 2.0)
+    steps = 0.5 * (rate[1:] + rate[:-1]) * np.diff(t_s)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def signals(
+    offset_s: float,
+    seed: int,
+    duration_s: float = 60.0,
+    vo_step_noise_rad: float = 0.0005,
+    gt_noise_rad: float = 0.001,
+) -> Signals:
+    """A 30 Hz VO (jittered stamps, random-walk heading error per frame) and a 120 Hz
+    mocap (white yaw noise) of the same turns; the mocap stamps a pose taken at camera
+    time t as t - offset_s, so ``offset_s`` is what must be added to them."""
+    rng = np.random.default_rng(seed)
+    fine = np.arange(-2.0, duration_s + 2.0, 5e-4)
+    yaw = turning_yaw(fine, rng)
+    n = round(duration_s * 30)
+    t_vo = np.sort(np.arange(n) / 30 + rng.uniform(0, 1 / 30) + rng.normal(0, 5e-4, n))
+    heading = np.interp(t_vo, fine, yaw) + np.cumsum(rng.normal(0, vo_step_noise_rad, n))
+    t_cam = np.arange(-1.0, duration_s + 1.0, 1 / 120)
+    gt_yaw = np.interp(t_cam, fine, yaw) + rng.normal(0, gt_noise_rad, t_cam.shape)
+    t_mocap = t_cam - offset_s
+    return (
+        T0 + np.rint(t_vo * 1e9).astype(np.int64),
+        heading,
+        T0 + np.rint(t_mocap * 1e9).astype(np.int64),
+        gt_yaw,
+    )
+
+
+@pytest.mark.parametrize("offset_s", [0.137, -0.05])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_known_offset_is_recovered_within_2_ms(offset_s: float, seed: int) -> None:
+    est = estimate_time_offset(*signals(offset_s, seed))
+    assert est.reliable and est.reason == ""
+    assert est.offset_s == pytest.approx(offset_s, abs=0.002)
+    assert est.correlation > 0.95
+    assert est.n_samples == pytest.approx(60_000, rel=0.01)  # 60 s of 1 ms samples
+
+
+def test_sub_step_refinement_and_heading_origin() -> None:
+    vo_ns, heading, gt_ns, gt_yaw = signals(0.13745, 3, 30.0, 0.0, 0.0)
+    # headings are compared through their rates: constant origins do not matter
+    est = estimate_time_offset(vo_ns, heading - 1.0, gt_ns, gt_yaw + 4 * math.pi)
+    assert abs(est.offset_s - 0.13745) < 1e-4  # a tenth of the 1 ms grid step
+    assert est.correlation == pytest.approx(1.0, abs=1e-4)
+
+
+def test_mocap_dropout_is_not_interpolated_across() -> None:
+    vo_ns, heading, gt_ns, gt_yaw = signals(0.08, 4)
+    t = (gt_ns - T0) / 1e9
+    keep = (t < 20.0) | (t > 21.5)  # the body is lost for 1.5 s
+    gt_yaw = gt_yaw.copy()
+    gt_yaw[::50] = np.nan  # and a lost sample now and then, reported as NaN
+    est = estimate_time_offset(vo_ns, heading, gt_ns[keep], gt_yaw[keep])
+    assert est.reliable and est.offset_s == pytest.approx(0.08, abs=0.002)
+    assert est.n_samples < 59_000  # the gap is left out of the overlap
+
+
+def test_no_rotation_gives_nan_or_weak_correlation_and_a_flag() -> None:
+    vo_ns, heading, gt_ns, gt_yaw = signals(0.1, 5, 20.0)
+    still = estimate_time_offset(vo_ns, np.zeros_like(heading), gt_ns, np.full_like(gt_yaw, 0.3))
+    assert not still.reliable and math.isnan(still.correlation) and math.isnan(still.offset_s)
+    assert "no rotation in the VO heading" in still.reason
+    rng = np.random.default_rng(6)
+    noise_only = estimate_time_offset(
+        vo_ns,
+        np.cumsum(rng.normal(0, 0.002, heading.shape)),
+        gt_ns,
+        rng.normal(0, 0.002, gt_yaw.shape),
+    )
+    assert not noise_only.reliable and noise_only.correlation < 0.5
+    assert "weak yaw-rate correlation" in noise_only.reason
+
+
+def test_offset_beyond_the_search_range_is_flagged() -> None:
+    est = estimate_time_offset(*signals(0.7, 7, 30.0), max_offset_s=0.5)
+    assert not est.reliable and "widen max_offset_s" in est.reason
+    wide = estimate_time_offset(*signals(0.7, 7, 30.0), max_offset_s=1.0)
+    assert wide.reliable and wide.offset_s == pytest.approx(0.7, abs=0.002)
+
+
+def test_degenerate_input() -> None:
+    vo_ns, heading, gt_ns, gt_yaw = signals(0.0, 8, 10.0)
+    apart = estimate_time_offset(vo_ns, heading, gt_ns + 100 * 10**9, gt_yaw)
+    assert not apart.reliable and "does not overlap" in apart.reason
+    few = estimate_time_offset(vo_ns[:2], heading[:2], gt_ns, gt_yaw)
+    assert not few.reliable and "too few samples" in few.reason
+    with pytest.raises(ValueError, match="must both be"):
+        estimate_time_offset(vo_ns, heading[:-1], gt_ns, gt_yaw)
+    with pytest.raises(ValueError, match="step_s"):
+        estimate_time_offset(vo_ns, heading, gt_ns, gt_yaw, step_s=0.0)
