@@ -173,6 +173,9 @@ class EvaluationConfig:
     planar_max_out_of_plane_m: float = 0.05
     planar_max_tilt_deg: float = 5.0
     time_offset_s: float = 0.0  # added to ground-truth stamps
+    # Also add the offset estimated by aligning the VO and mocap yaw rates (it is always
+    # estimated and written to run.json; this applies it when it is reliable).
+    estimate_time_offset: bool = False
     # Body-frame axis of the ground-truth body that points forward (the VO heading):
     # (0, 0, 1) for a camera-optical-frame pose such as TUM's, (1, 0, 0) for a ROS
     # base_link. All zeros: the body axis most perpendicular to the vertical, which

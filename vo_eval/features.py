@@ -74,8 +74,10 @@ def detect_keypoints(
     kps = det.detect(gray, None)
     if not kps:
         return np.zeros((0, 2))
-    kps = sorted(kps, key=lambda k: -k.response)[: cfg.max_features]
-    return np.array([k.pt for k in kps], dtype=np.float64)
+    response = np.fromiter((k.response for k in kps), dtype=np.float64, count=len(kps))
+    best = np.argsort(-response, kind="stable")[: cfg.max_features]
+    pts = np.array([kps[i].pt for i in best.tolist()], dtype=np.float64)
+    return pts.reshape(-1, 2)
 
 
 def camera_matrix(camera: CameraConfig) -> NDArray[np.float64]:

@@ -41,6 +41,7 @@ from vo_eval.groundtruth import (
 )
 from vo_eval.kinematics import integrate_poses
 from vo_eval.odometry import OdometryResult, make_prior, run_odometry
+from vo_eval.timesync import estimate_time_offset
 from vo_eval.trajectory import Trajectory3D
 
 
@@ -104,6 +105,10 @@ def _step_function(
     return step
 
 
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
 def vo_pose_2d(poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """E15 poses ``[Θ, X, Z]`` as 2-D poses in the right-handed plane frame (x̂, ẑ):
     position (X, Z) and the heading of the forward axis, which points along ẑ at Θ = 0,
@@ -119,7 +124,7 @@ def evaluate_trial(
 ) -> TrialResult:
     """Run the VO over ``source`` and evaluate every configured method against its
     ground truth (SPEC: evaluation section)."""
-    notes: list[str] = []
+    notes: list[str] = list(getattr(source, "notes", []))  # e.g. a truncated log
     logged = source.camera()
     if logged is not None:
         cam = cfg.camera
@@ -196,6 +201,28 @@ def evaluate_trial(
     stamps = odo.stamps_ns
     if len(stamps) < 2:
         raise EvaluationError(f"{name}: needs at least 2 frames, got {len(stamps)}")
+
+    # Clock offset between mocap and camera from the yaw rates: always estimated and
+    # reported, applied only when asked (evaluation.estimate_time_offset).
+    first_len, first_theta = odo.steps(cfg.methods[0])
+    heading = integrate_poses(first_theta, first_len)[:, 0]
+    sync = estimate_time_offset(stamps, heading, gt_track.stamp_ns, gt_track.yaw_rad)
+    applied = ev.estimate_time_offset and sync.reliable
+    if applied:
+        gt_raw = _shift(gt_raw, sync.offset_s)
+        gt_track = smooth_track(
+            planar_track(gt_raw, vertical.up, forward), ev.smoothing_window_s, ev.smoothing
+        )
+    sync_text = (
+        f"clock offset estimate {sync.offset_s:+.4f} s (yaw-rate correlation "
+        f"{sync.correlation:.3f}), {'applied' if applied else 'not applied'}"
+        if sync.reliable
+        else f"no reliable clock offset estimate ({sync.reason})"
+    )
+    if applied or (ev.estimate_time_offset and not sync.reliable):
+        notes.append(sync_text)
+    if applied and cfg.prior.kind is PriorKind.GROUND_TRUTH:
+        notes.append("the ground-truth prior used the ground truth before the offset")
 
     gt_at, valid = interpolate_track(gt_track, stamps, ev.max_gap_s)
     idx = np.flatnonzero(valid)
@@ -317,6 +344,14 @@ def evaluate_trial(
         "planarity": planar_text,
         "fallback_frames": fallback_frames,
         "prior_gaps": getattr(prior, "gaps", 0),
+        "clock_offset": {
+            "estimate_s": _finite(sync.offset_s),
+            "correlation": _finite(sync.correlation),
+            "reliable": sync.reliable,
+            "applied": applied,
+            "total_offset_s": ev.time_offset_s + (sync.offset_s if applied else 0.0),
+            "text": sync_text,
+        },
     }
     return TrialResult(
         name=name,
