@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.config import load_config
 from vo_eval.report.bounds_map import BoundsMapParams, write_bounds_map
 from vo_eval.report.figures import FORMATS
+
+from ._common import handle_errors
 
 _DEFAULT = BoundsMapParams()
 

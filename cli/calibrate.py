@@ -8,11 +8,12 @@ import sys
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.app.calibrate import SENSOR_TOML, SUMMARY_JSON
 from vo_eval.app.calibrate import calibrate_noise as run_calibration
 from vo_eval.calibration import CalibrationOptions
+
+from ._common import handle_errors
 
 _DEFAULTS = CalibrationOptions()
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.report.check import check_results, console_lines, write_baseline, write_reports
+
+from ._common import handle_errors
 
 EXIT_WORSE = 1
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.report.compare import compare_runs, render_comparison, write_comparison
+
+from ._common import handle_errors
 
 
 @click.command("compare")

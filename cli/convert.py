@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.config import load_config
 from vo_eval.io.convert import COLOUR_FORMATS, DEPTH_FORMATS, tum_to_mcap
+
+from ._common import handle_errors
 
 
 @click.group("convert")

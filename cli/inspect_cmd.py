@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.io.mcap_reader import McapInspection, inspect_mcap
 from vo_eval.io.topics import ROLES, TopicOptions
+
+from ._common import handle_errors
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -38,6 +39,11 @@ _TOPIC_FLAGS = (
         "Ground-truth pose topic (PoseStamped, TransformStamped, TF, Odometry).",
     ),
     ("--odom-topic", "odom_topic", "Wheel odometry topic (nav_msgs/Odometry) for the prior."),
+    (
+        "--imu-topic",
+        "imu_topic",
+        "Imu topic (sensor_msgs/Imu) whose linear acceleration levels the camera.",
+    ),
     ("--gt-child-frame", "gt_child_frame", "TF frame of the tracked body."),
     ("--gt-parent-frame", "gt_parent_frame", "TF frame of the mocap world."),
 )

@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.report.figures import FORMATS
 from vo_eval.report.render import render_results
 from vo_eval.report.tables import SUMMARY_CSV, read_summary_csv, render_console
+
+from ._common import handle_errors
 
 
 @click.command("report")

@@ -12,11 +12,12 @@ from types import FrameType
 from typing import Any
 
 import click
-from vo_eval.cli._common import EXIT_ERROR, handle_errors
 
 from vo_eval.app.executors import TrialFailure
 from vo_eval.app.run import run as run_trials
 from vo_eval.report.tables import read_summary_csv, render_console
+
+from ._common import EXIT_ERROR, handle_errors
 
 
 def _progress(name: str, total: int) -> Callable[[int], None]:

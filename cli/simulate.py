@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from vo_eval.cli._common import handle_errors
 
 from vo_eval.sim.config import load_sim_config, replace_in
 from vo_eval.sim.simulate import simulate as run_simulation
+
+from ._common import handle_errors
 
 
 @click.command("simulate")

@@ -1,5 +1,9 @@
-"""Hostile MCAP logs: a small real log (written with the mcap library), truncated or with
-bytes flipped, inserted or deleted, is read or refused with a VoEvalError, quickly."""
+"""Hostile MCAP logs: a small real log (written with the mcap library, its chunks
+compressed with zstd or lz4 or not at all), truncated or with bytes flipped, inserted or
+deleted, is read or refused with a VoEvalError, quickly.
+
+The examples are the same on every run; ``--hypothesis-seed=N`` explores others.
+"""
 
 from __future__ import annotations
 
@@ -8,42 +12,54 @@ import functools
 import tempfile
 from pathlib import Path
 
-import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, core, given, settings
 from hypothesis import strategies as st
+from mcap.writer import CompressionType
+from mcap_ros2.writer import Writer
 from test_fuzz_tum import time_limit
-from test_mcap_reader import DT, INFO, T0, camera_info_msg, pose, rgbd_log
+from test_mcap_reader import DEPTH, DT, INFO, RGB, T0, camera_info_msg, image_msg, imu_msg, pose
+from test_mcap_reader import scene as scene_images
 
 from vo_eval.config import Config
 from vo_eval.errors import VoEvalError
 from vo_eval.io.mcap_reader import McapSource, inspect_mcap
+from vo_eval.io.ros_msgs import SCHEMAS
 
 FUZZ = settings(
-    max_examples=150, deadline=None, derandomize=True,
+    max_examples=400, deadline=None,
+    derandomize=getattr(core, "global_force_seed", None) is None,  # unless --hypothesis-seed
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
-
-
-# The MCAP reader still lets some damage escape as other exceptions (found by these
-# tests; reported to the reader's owner): schema parse errors of mcap_ros2
-# (InvalidResourceName, InvalidFieldDefinition, NameError, InvalidValue) at
-# mcap_reader.py:303, AttributeError on messages whose fields went missing (:336, :348,
-# :476), OverflowError from a huge record length (:158), OSError EINVAL on a seek (:233).
-KNOWN_ESCAPES = pytest.mark.xfail(
-    strict=False, reason="mcap_reader lets some damaged-data exceptions escape (see above)"
-)
+COMPRESSIONS = (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE)
 
 
 @functools.cache
-def _log_bytes() -> bytes:
-    """3 RGB-D frames, camera info and mocap poses, in small chunks (with indexes)."""
-    extra = [(INFO, "sensor_msgs/msg/CameraInfo", T0, camera_info_msg(T0))]
-    extra += [("/mocap/pose", "geometry_msgs/msg/PoseStamped", T0 + k * DT // 2,
-               pose(T0 + k * DT // 2, 0.01 * k)) for k in range(6)]
+def _log_bytes(compression: CompressionType = CompressionType.ZSTD) -> bytes:
+    """3 RGB-D frames, camera info, mocap poses and an Imu, in small chunks (with indexes);
+    uncompressed chunks let the damage reach the CDR payloads."""
+    msgs = []
+    for i in range(3):
+        bgr, mm = scene_images(i)
+        t = T0 + i * DT
+        msgs.append((RGB, "sensor_msgs/msg/Image", t + 10**6, image_msg(t, bgr, "bgr8")))
+        msgs.append((DEPTH, "sensor_msgs/msg/Image", t + 6 * 10**6, image_msg(t, mm, "16UC1")))
+    msgs.append((INFO, "sensor_msgs/msg/CameraInfo", T0, camera_info_msg(T0)))
+    msgs += [("/mocap/pose", "geometry_msgs/msg/PoseStamped", T0 + k * DT // 2,
+              pose(T0 + k * DT // 2, 0.01 * k)) for k in range(6)]
+    msgs += [("/camera/camera/imu", "sensor_msgs/msg/Imu", T0 + k * DT,
+              imu_msg(T0 + k * DT, (0.0, -9.8, 0.1), "cam")) for k in range(3)]
+    msgs.sort(key=lambda m: m[2])
     with tempfile.TemporaryDirectory() as tmp:
-        path = rgbd_log(Path(tmp) / "log.mcap", extra=extra, chunk_size=2048)
+        path = Path(tmp) / "log.mcap"
+        with open(path, "wb") as fh:
+            writer = Writer(fh, chunk_size=2048, compression=compression)
+            schemas = {t: writer.register_msgdef(t, SCHEMAS[t]) for t in {m[1] for m in msgs}}
+            for topic, type_name, log_time, msg in msgs:
+                writer.write_message(topic, schemas[type_name], msg, log_time, log_time)
+            writer.finish()  # type: ignore[no-untyped-call]
         with McapSource(path, Config()) as src:  # the undamaged log reads
             assert len(list(src.frames())) == 3 and src.ground_truth() is not None
+            assert src.accelerometer() is not None
         return path.read_bytes()
 
 
@@ -84,11 +100,10 @@ def _apply(data: bytes, edits: list[tuple[str, int, bytes]]) -> bytes:
     return bytes(buf)
 
 
-@KNOWN_ESCAPES
 @FUZZ
 @given(data=st.data())
 def test_damaged_logs(tmp_path: Path, data: st.DataObject) -> None:
-    log_bytes = _log_bytes()
+    log_bytes = _log_bytes(data.draw(st.sampled_from(COMPRESSIONS)))
     edits = data.draw(damage(len(log_bytes)))
     path = tmp_path / "log.mcap"
     path.write_bytes(_apply(log_bytes, edits))

@@ -80,12 +80,11 @@ def test_no_match_falls_back_to_the_prior_and_is_counted() -> None:
     far = _features(_scene(rng) + [0.0, 0.0, 20.0])
     stamps = [0, 33_000_000, 66_000_000]
     res = run_odometry(zip(stamps, [prev, far, far], strict=True), CFG, ZeroPrior())
-    rec = res.records[1]
-    assert rec.fallback and rec.n_matches == 0
-    assert rec.L_m[Weighting.ERROR_WEIGHTED] == 0.0
+    assert res.column("fallback").tolist() == [False, True, False]  # identical frames match
+    assert res.column("n_matches")[1] == 0
+    assert res.column("L_m_error_weighted")[1] == 0.0
     # A fallback frame's bound is the prior box.
-    assert rec.dL_m[Weighting.UNWEIGHTED] == CFG.matching.delta_max_m
-    assert not res.records[2].fallback  # identical frames match
+    assert res.column("dL_m_unweighted")[1] == CFG.matching.delta_max_m
 
 
 def test_constant_velocity_prior_tracks_a_steady_arc() -> None:
@@ -100,7 +99,7 @@ def test_constant_velocity_prior_tracks_a_steady_arc() -> None:
     # The first step starts from a zero prior: 1 cm and 0.02 rad are inside the box.
     np.testing.assert_allclose(length, 0.01, atol=1e-9)
     np.testing.assert_allclose(theta, 0.02, atol=1e-9)
-    assert all(not r.fallback for r in res.records[1:])
+    assert not res.column("fallback").any()
 
 
 def test_ground_truth_prior_is_perturbed_inside_the_box_and_seeded() -> None:

@@ -76,8 +76,8 @@ def detect_keypoints(
         return np.zeros((0, 2))
     response = np.fromiter((k.response for k in kps), dtype=np.float64, count=len(kps))
     best = np.argsort(-response, kind="stable")[: cfg.max_features]
-    pts = np.array([kps[i].pt for i in best.tolist()], dtype=np.float64)
-    return pts.reshape(-1, 2)
+    chosen: NDArray[np.float64] = np.array([kps[i].pt for i in best.tolist()], dtype=np.float64)
+    return chosen.reshape(-1, 2)
 
 
 def camera_matrix(camera: CameraConfig) -> NDArray[np.float64]:
@@ -218,7 +218,6 @@ class FeatureExtractor:
         gray = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr, np.uint8)
         uv = detect_keypoints(gray, self.cfg, self.detector)
         n_detected = uv.shape[0]
-        h, w = depth_m.shape
         # The depth image is registered to the (distorted) colour image: look depth up
         # at the detected pixel, back-project from the undistorted one.
         if self.cfg.subpixel and uv.shape[0]:

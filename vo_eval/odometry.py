@@ -8,8 +8,10 @@ All methods share the matches: the paper re-weights the same matched features.
 
 from __future__ import annotations
 
+import array
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,33 +119,82 @@ class FrameRecord:
     weight_fallback: dict[Weighting, bool] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class OdometryResult:
-    """Per-frame records of a whole trial, and the prior that ran."""
+# frames.csv columns shared by all methods, with their array.array type codes.
+_COMMON = (
+    ("stamp_ns", "q"),
+    ("n_features", "q"),
+    ("n_matches", "q"),
+    ("fallback", "b"),
+    ("prior_L_m", "d"),
+    ("prior_theta_rad", "d"),
+    ("eL_max_m", "d"),
+    ("etheta_max_rad", "d"),
+)
+# Per-method columns: FrameRecord attribute → type code.
+_PER_METHOD = (
+    ("L_m", "d"),
+    ("theta12_rad", "d"),
+    ("dL_m", "d"),
+    ("dtheta12_rad", "d"),
+    ("weight_fallback", "b"),
+)
 
-    records: list[FrameRecord]
-    prior_label: str
-    methods: tuple[Weighting, ...]
+
+class OdometryResult:
+    """Per-frame results of a whole trial, stored column-wise in compact arrays (about
+    150 bytes a frame), and the prior that ran.
+
+    Columns: the :data:`_COMMON` fields of :class:`FrameRecord`, and per method
+    ``<field>_<method>`` for each :data:`_PER_METHOD` field. Frame 0 has no step: its
+    step columns are NaN / 0.
+    """
+
+    def __init__(self, prior_label: str, methods: tuple[Weighting, ...]) -> None:
+        self.prior_label = prior_label
+        self.methods = methods
+        self._cols: dict[str, array.array[Any]] = {
+            name: array.array(code) for name, code in _COMMON
+        }
+        for m in methods:
+            for name, code in _PER_METHOD:
+                self._cols[f"{name}_{m.value}"] = array.array(code)
+
+    def append(self, rec: FrameRecord) -> None:
+        """Store one frame's record (the record itself is not kept)."""
+        for name, _ in _COMMON:
+            self._cols[name].append(getattr(rec, name))
+        nan = float("nan")
+        for m in self.methods:
+            for name, code in _PER_METHOD:
+                value = getattr(rec, name).get(m, False if code == "b" else nan)
+                self._cols[f"{name}_{m.value}"].append(value)
+
+    def __len__(self) -> int:
+        return len(self._cols["stamp_ns"])
+
+    def column(self, name: str) -> NDArray[Any]:
+        """One column as a numpy array: int64, bool or float64."""
+        col = self._cols[name]
+        dtype = {"q": np.int64, "b": np.bool_, "d": np.float64}[col.typecode]
+        return np.frombuffer(col, dtype=np.int8 if dtype is np.bool_ else dtype).astype(dtype)
+
+    @property
+    def column_names(self) -> list[str]:
+        return list(self._cols)
 
     def steps(self, method: Weighting) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(n−1,) per-step L (m) and θ12 (rad) of ``method`` for frames 1…n−1."""
-        recs = self.records[1:]
-        return (
-            np.array([r.L_m[method] for r in recs], dtype=np.float64),
-            np.array([r.theta12_rad[method] for r in recs], dtype=np.float64),
-        )
+        m = method.value
+        return self.column(f"L_m_{m}")[1:], self.column(f"theta12_rad_{m}")[1:]
 
     def step_bounds(self, method: Weighting) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(n−1,) per-frame bounds dL_k (m) and dθ12,k (rad) (E26/E27 inputs)."""
-        recs = self.records[1:]
-        return (
-            np.array([r.dL_m[method] for r in recs], dtype=np.float64),
-            np.array([r.dtheta12_rad[method] for r in recs], dtype=np.float64),
-        )
+        m = method.value
+        return self.column(f"dL_m_{m}")[1:], self.column(f"dtheta12_rad_{m}")[1:]
 
     @property
     def stamps_ns(self) -> NDArray[np.int64]:
-        return np.array([r.stamp_ns for r in self.records], dtype=np.int64)
+        return self.column("stamp_ns")
 
 
 def odometry_step(
@@ -198,7 +249,7 @@ def run_odometry(
     progress: Callable[[int], None] | None = None,
 ) -> OdometryResult:
     """Run the VO over ``(stamp_ns, features)`` pairs in time order."""
-    records: list[FrameRecord] = []
+    result = OdometryResult(prior.label, cfg.methods)
     prev: Features | None = None
     prev_t = 0
     primary = cfg.methods[0]
@@ -208,11 +259,11 @@ def run_odometry(
             guess = prior.predict(prev_t, stamp)
             odometry_step(prev, feats, guess, cfg, rec)
             prior.observe(prev_t, stamp, rec.L_m[primary], rec.theta12_rad[primary])
-        records.append(rec)
+        result.append(rec)
         prev, prev_t = feats, stamp
         if progress is not None:
             progress(i + 1)
-    return OdometryResult(records=records, prior_label=prior.label, methods=cfg.methods)
+    return result
 
 
 def make_prior(cfg: Config, step: StepFn | None, label_source: str = "") -> MotionPrior:

@@ -256,8 +256,8 @@ def evaluate_trial(
     if not planar_ok:
         notes.append(planar_text)
 
-    fallback_frames = sum(r.fallback for r in odo.records[1:])
-    mean_matches = float(np.mean([r.n_matches for r in odo.records[1:]]))
+    fallback_frames = int(np.count_nonzero(odo.column("fallback")[1:]))
+    mean_matches = float(np.mean(odo.column("n_matches")[1:]))
     series: dict[str, NDArray[np.float64]] = {
         "stamp_ns": gt_v.stamp_ns.astype(np.float64),
     }
@@ -282,7 +282,7 @@ def evaluate_trial(
         drift = drift_pct(
             est_xy, gt_v.xy_m, float(ser.S_gt_m[-1]), est_yaw, gt_v.yaw_rad, ev.min_distance_m
         )
-        weight_fb = sum(r.weight_fallback.get(method, False) for r in odo.records[1:])
+        weight_fb = int(np.count_nonzero(odo.column(f"weight_fallback_{method.value}")[1:]))
         m = method.value
         series.update(
             {

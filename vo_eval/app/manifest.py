@@ -36,6 +36,7 @@ _TOPIC_KEYS: dict[str, str] = {
     "camera_info": "camera_info_topic",
     "gt": "gt_topic",
     "odom": "odom_topic",
+    "imu": "imu_topic",
     "gt_child_frame": "gt_child_frame",
     "gt_parent_frame": "gt_parent_frame",
     "use_log_time": "use_log_time",

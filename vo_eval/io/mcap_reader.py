@@ -13,24 +13,33 @@ Times are int ns: ``header.stamp`` by default, the MCAP log time with
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import heapq
+import io
 import math
+import os
+import reprlib
 import struct
-import zlib
 from array import array
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import Any
 
 import cv2
+import lz4.frame
 import numpy as np
-from mcap.exceptions import McapError
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError, UnsupportedCompressionError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, MessageIndex, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, McapRecord, Message, MessageIndex, Schema
 from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
+from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification, InvalidValue
 from mcap_ros2.decoder import DecoderFactory
 from numpy.typing import NDArray
 
@@ -43,29 +52,45 @@ from vo_eval.io.tum import associate
 from vo_eval.trajectory import Trajectory3D
 
 MAGIC = b"\x89MCAP0\r\n"
-_RECORD_LIMIT = 1 << 30  # a record longer than 1 GiB in a camera log is a corrupt length field
+# A record or decompressed chunk longer than 1 GiB in a camera log is a corrupt length
+# field; refused before anything that large is allocated.
+_RECORD_LIMIT = 1 << 30
 
-try:  # the decompressors mcap uses raise their own exception types
-    from zstandard import ZstdError as _ZstdError
-except ImportError:  # pragma: no cover - zstandard is a dependency of mcap
-    _ZstdError = McapError  # type: ignore[assignment,misc]
 
-# What the mcap library raises on damaged or cut data (besides McapError).
-_DATA_ERRORS: tuple[type[BaseException], ...] = (
+class _Implausible(McapError):
+    """A length, size or offset field that cannot be true: past the end of the file, or
+    over ``_RECORD_LIMIT``."""
+
+
+# What the mcap library and the decompressors raise on damaged or cut data: McapError
+# (EndOfFile, InvalidMagic, RecordLengthLimitExceeded, _Implausible, ...), struct.error
+# from short fields, ValueError from names that are not UTF-8, ZstdError, and
+# RuntimeError from lz4.frame.
+_DATA_ERRORS: tuple[type[Exception], ...] = (
     McapError,
-    _ZstdError,
+    zstandard.ZstdError,
     struct.error,
-    zlib.error,
-    EOFError,
     ValueError,
-    KeyError,
-    IndexError,
-    UnicodeDecodeError,
-    RuntimeError,  # lz4.frame
-    MemoryError,
+    RuntimeError,
 )
-_INDEX_ERRORS: tuple[type[BaseException], ...] = (*_DATA_ERRORS, StopIteration)
-_DECODE_ERRORS: tuple[type[BaseException], ...] = (*_DATA_ERRORS, TypeError, AttributeError)
+_INDEX_ERRORS: tuple[type[Exception], ...] = (*_DATA_ERRORS, StopIteration)
+# What mcap_ros2 raises on a schema text it cannot parse: its vendored rosidl parser
+# reports bad definitions as InvalidSpecification, InvalidValue, and also as NameError,
+# TypeError, ValueError and IndexError; NotImplementedError for types it cannot decode.
+_SCHEMA_ERRORS: tuple[type[Exception], ...] = (
+    McapError,
+    InvalidSpecification,
+    InvalidValue,
+    NameError,
+    TypeError,
+    ValueError,
+    IndexError,
+    NotImplementedError,
+)
+# What decoding CDR bytes with a parsed schema raises on a payload that does not fit it:
+# struct.error past the end, ValueError (short payload, bad UTF-8), RuntimeError from
+# CdrReader, RecursionError (a RuntimeError) from a schema that contains itself.
+_CDR_ERRORS: tuple[type[Exception], ...] = (struct.error, ValueError, RuntimeError)
 
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC1", "8UC3")
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
@@ -105,32 +130,122 @@ class TopicStats:
         return (self.count - 1) * 1e9 / (self.last_ns - self.first_ns)
 
 
+class _LogFile(io.BufferedReader):
+    """A log opened for the mcap library, which trusts the lengths and offsets it reads.
+
+    Reads are clamped to the bytes the file has, so a length field claiming terabytes
+    costs nothing and gives a short read (as at the end of any file, which the library
+    reports as damage); a seek outside the file raises :class:`_Implausible`.
+    """
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(io.FileIO(path, "rb"))
+        self.size = os.fstat(self.fileno()).st_size
+
+    def read(self, size: int | None = -1) -> bytes:
+        left = max(self.size - self.tell(), 0)
+        return super().read(left if size is None or size < 0 else min(size, left))
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        base = {io.SEEK_SET: 0, io.SEEK_CUR: self.tell(), io.SEEK_END: self.size}[whence]
+        if not 0 <= base + offset <= self.size:
+            raise _Implausible(f"offset {base + offset} is outside the file ({self.size} bytes)")
+        return super().seek(offset, whence)
+
+
+def _open_log(path: Path) -> _LogFile:
+    try:
+        return _LogFile(path)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read MCAP file: {exc.strerror or exc}") from None
+
+
+def _record_limit(fh: _LogFile) -> int:
+    return min(fh.size, _RECORD_LIMIT)
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord]:
+    """The schemas, channels and messages of a chunk, as mcap's ``breakup_chunk`` reads
+    them, but decompressed and framed here so that a damaged size or length field is
+    refused before a buffer of that size is allocated."""
+    if chunk.compression == "zstd":
+        # zstd allocates the frame's content size when the frame has one, else the size
+        # it is given
+        claimed = zstandard.get_frame_parameters(chunk.data).content_size
+        if claimed == zstandard.CONTENTSIZE_UNKNOWN:
+            claimed = chunk.uncompressed_size
+        if claimed > _RECORD_LIMIT:
+            raise _Implausible(f"zstd chunk claims {claimed} uncompressed bytes")
+        data = zstandard.decompress(chunk.data, claimed)
+    elif chunk.compression == "lz4":
+        lz4_frame = lz4.frame.LZ4FrameDecompressor()
+        data = lz4_frame.decompress(chunk.data, max_length=_RECORD_LIMIT)
+        if not lz4_frame.eof:
+            raise _Implausible(f"lz4 chunk is cut or holds more than {_RECORD_LIMIT} bytes")
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise UnsupportedCompressionError(chunk.compression)
+    stream = ReadDataStream(io.BytesIO(data))
+    records: list[McapRecord] = []
+    while stream.count < len(data):
+        opcode, length = stream.read1(), stream.read8()
+        if length > len(data) - stream.count:
+            raise _Implausible(
+                f"a record in a chunk claims {length} bytes, {len(data) - stream.count} are left"
+            )
+        if opcode == Opcode.CHANNEL:
+            records.append(Channel.read(stream))
+        elif opcode == Opcode.MESSAGE:
+            records.append(Message.read(stream, length))
+        elif opcode == Opcode.SCHEMA:
+            records.append(Schema.read(stream))
+        else:
+            stream.read(length)
+    return records
+
+
+def _summary_damage(summary: Summary, size: int) -> str:
+    """Why the summary of a ``size``-byte file cannot be used ("" if it can): a chunk
+    index that points outside the file."""
+    for chunk in summary.chunk_indexes:
+        ends = [chunk.chunk_start_offset + chunk.chunk_length]
+        ends += chunk.message_index_offsets.values()
+        bad = [end for end in ends if not 0 < end <= size]
+        if bad:
+            return f" (a chunk index points to byte {bad[0]} of {size})"
+    return ""
+
+
 class _Log:
     """An MCAP file opened for reading: its channels, and raw messages by topic."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self.notes: list[str] = []
-        try:
-            size = path.stat().st_size
-            with open(path, "rb") as fh:
-                head = fh.read(len(MAGIC))
-                fh.seek(max(size - len(MAGIC), 0))
-                tail = fh.read(len(MAGIC))
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read MCAP file: {exc.strerror or exc}") from None
-        if size == 0:
-            raise InputError(f"{path}: empty file, not an MCAP log")
-        if head != MAGIC:
-            raise InputError(f"{path}: not an MCAP file (starts with {head!r})")
-        self.size = size
-        self._summary: Summary | None = None
-        if tail == MAGIC and size > 2 * len(MAGIC):
-            with open(path, "rb") as fh:
+        with _open_log(path) as fh:
+            size = fh.size
+            head = fh.read(len(MAGIC))
+            fh.seek(max(size - len(MAGIC), 0))
+            tail = fh.read(len(MAGIC))
+            if size == 0:
+                raise InputError(f"{path}: empty file, not an MCAP log")
+            if head != MAGIC:
+                raise InputError(f"{path}: not an MCAP file (starts with {head!r})")
+            self.size = size
+            self._summary: Summary | None = None
+            damage = ""
+            if tail == MAGIC and size > 2 * len(MAGIC):
                 try:
-                    self._summary = SeekingReader(fh, record_size_limit=_RECORD_LIMIT).get_summary()
-                except _DATA_ERRORS:
-                    self._summary = None
+                    fh.seek(0)
+                    reader = SeekingReader(fh, record_size_limit=_record_limit(fh))
+                    self._summary = reader.get_summary()
+                except _DATA_ERRORS as exc:
+                    damage = f" ({_reason(exc)})"
+                if self._summary is not None:
+                    damage = _summary_damage(self._summary, size)
+                    if damage:
+                        self._summary = None
         if self._summary is not None and self._summary.chunk_indexes:
             self.indexed = True
             self.channels = dict(self._summary.channels)
@@ -138,7 +253,10 @@ class _Log:
             self._stats: dict[int, list[int]] | None = None
         else:
             self.indexed = False
-            why = "has no summary" if tail == MAGIC else "does not end with the MCAP magic"
+            if damage:
+                why = f"has a damaged summary{damage}"
+            else:
+                why = "has no summary" if tail == MAGIC else "does not end with the MCAP magic"
             self.channels, self.schemas, self._stats, end = self._scan_channels()
             if end is not None:
                 self.notes.append(
@@ -150,19 +268,23 @@ class _Log:
 
     # -- channels ----------------------------------------------------------
 
-    def _scan(self, fh: IO[bytes]) -> Iterator[Schema | Channel | Message | int]:
+    def _scan(self, fh: _LogFile) -> Iterator[Schema | Channel | Message | int]:
         """Records in file order; on damage, yield the byte offset reached and stop."""
-        records = StreamReader(fh, skip_magic=False, record_size_limit=_RECORD_LIMIT).records
+        records = StreamReader(
+            fh, skip_magic=False, emit_chunks=True, record_size_limit=_record_limit(fh)
+        ).records
         while True:
             try:
                 record = next(records)
+                found = _chunk_records(record) if isinstance(record, Chunk) else [record]
             except StopIteration:
                 return
             except _DATA_ERRORS:
                 yield fh.tell()
                 return
-            if isinstance(record, Schema | Channel | Message):
-                yield record
+            for r in found:
+                if isinstance(r, Schema | Channel | Message):
+                    yield r
 
     def _scan_channels(
         self,
@@ -171,7 +293,7 @@ class _Log:
         schemas: dict[int, Schema] = {}
         stats: dict[int, list[int]] = {}
         end: int | None = None
-        with open(self.path, "rb") as fh:
+        with _open_log(self.path) as fh:
             for record in self._scan(fh):
                 if isinstance(record, int):
                     end = record
@@ -224,7 +346,7 @@ class _Log:
     def _index_stats(self) -> dict[int, list[int]]:
         assert self._summary is not None
         stats: dict[int, list[int]] = {}
-        with open(self.path, "rb") as fh:
+        with _open_log(self.path) as fh:
             for chunk in self._summary.chunk_indexes:
                 if not chunk.message_index_offsets:
                     return self._scan_channels()[2]  # no per-chunk indexes: count by reading
@@ -233,11 +355,13 @@ class _Log:
                         fh.seek(offset)
                         record = next(
                             StreamReader(
-                                fh, skip_magic=True, record_size_limit=_RECORD_LIMIT
+                                fh, skip_magic=True, record_size_limit=_record_limit(fh)
                             ).records
                         )
                     except _INDEX_ERRORS as exc:
-                        raise InputError(f"{self.path}: damaged message index: {exc}") from None
+                        raise InputError(
+                            f"{self.path}: damaged message index at byte {offset}: {_reason(exc)}"
+                        ) from None
                     if not isinstance(record, MessageIndex) or not record.records:
                         continue
                     times = [t for t, _ in record.records]
@@ -252,18 +376,9 @@ class _Log:
     def messages(self, topics: Iterable[str]) -> Iterator[tuple[Channel, Message]]:
         """Raw messages of ``topics``: log-time order when indexed, else file order."""
         wanted = set(topics)
-        with open(self.path, "rb") as fh:
+        with _open_log(self.path) as fh:
             if self.indexed:
-                reader = SeekingReader(fh, record_size_limit=_RECORD_LIMIT)
-                it = reader.iter_messages(topics=sorted(wanted), log_time_order=True)
-                while True:
-                    try:
-                        _, channel, message = next(it)
-                    except StopIteration:
-                        return
-                    except _DATA_ERRORS as exc:
-                        raise InputError(f"{self.path}: damaged MCAP data: {exc}") from None
-                    yield channel, message
+                yield from self._indexed_messages(fh, wanted)
             else:
                 channels: dict[int, Channel] = {}
                 for record in self._scan(fh):
@@ -273,6 +388,51 @@ class _Log:
                         ch = channels.get(record.channel_id)
                         if ch is not None and ch.topic in wanted:
                             yield ch, record
+
+    def _indexed_messages(
+        self, fh: _LogFile, wanted: set[str]
+    ) -> Iterator[tuple[Channel, Message]]:
+        """Through the chunk indexes, in mcap's ``log_time_order``: by log time, then by
+        chunk offset and position in the chunk."""
+        assert self._summary is not None
+        ids = {cid for cid, ch in self.channels.items() if ch.topic in wanted}
+        chunks = sorted(
+            (
+                c
+                for c in self._summary.chunk_indexes
+                if not c.message_index_offsets or ids.intersection(c.message_index_offsets)
+            ),
+            key=lambda c: (c.message_start_time, c.chunk_start_offset),
+        )
+        # (log time, chunk offset, position in chunk, message): read a chunk only once
+        # every message queued before its start has been yielded
+        queue: list[tuple[int, int, int, Message]] = []
+        for index in chunks:
+            while queue and queue[0][:2] < (index.message_start_time, index.chunk_start_offset):
+                message = heapq.heappop(queue)[3]
+                yield self.channels[message.channel_id], message
+            for k, record in enumerate(self._chunk(fh, index)):
+                if isinstance(record, Message) and record.channel_id in ids:
+                    heapq.heappush(queue, (record.log_time, index.chunk_start_offset, k, record))
+        while queue:
+            message = heapq.heappop(queue)[3]
+            yield self.channels[message.channel_id], message
+
+    def _chunk(self, fh: _LogFile, index: ChunkIndex) -> list[McapRecord]:
+        offset = index.chunk_start_offset
+        where = f"{self.path}: damaged chunk at byte {offset}"
+        try:
+            fh.seek(offset)
+            reader = StreamReader(
+                fh, skip_magic=True, emit_chunks=True, record_size_limit=_record_limit(fh)
+            )
+            record = next(reader.records)
+            records = _chunk_records(record) if isinstance(record, Chunk) else None
+        except _INDEX_ERRORS as exc:
+            raise InputError(f"{where}: {_reason(exc)}") from None
+        if records is None:
+            raise InputError(f"{where}: the chunk index points to a {type(record).__name__}")
+        return records
 
 
 # ---------------------------------------------------------------------------
@@ -300,19 +460,29 @@ def _decoder(log: _Log, topic: str) -> Callable[[bytes], Any]:
             id=schema.id, data=SCHEMAS[name].encode(), encoding="ros2msg", name=schema.name
         )
     try:
-        decoder = DecoderFactory().decoder_for("cdr", schema)
-    except _DECODE_ERRORS as exc:
-        raise InputError(f"{where}: cannot parse schema {schema.name!r}: {exc}") from None
+        # the vendored rosidl parser also prints each error to stderr; the InputError says it
+        with contextlib.redirect_stderr(io.StringIO()):
+            decoder = DecoderFactory().decoder_for("cdr", schema)
+    except _SCHEMA_ERRORS as exc:
+        raise InputError(f"{where}: cannot parse schema {schema.name!r}: {_reason(exc)}") from None
     if decoder is None:
         raise InputError(f"{where}: no decoder for schema {schema.name!r}")
 
     def decode(data: bytes) -> Any:
         try:
             return decoder(data)
-        except _DECODE_ERRORS as exc:
-            raise InputError(f"{where}: cannot decode a {name!r} message: {exc}") from None
+        except _CDR_ERRORS as exc:
+            raise InputError(
+                f"{where}: cannot decode a {name!r} message ({len(data)} bytes): {_reason(exc)}"
+            ) from None
 
     return decode
+
+
+def _reason(exc: BaseException) -> str:
+    """An exception raised on damaged data, as text for a one-line message."""
+    text = str(exc) or type(exc).__name__
+    return text if text.isprintable() else repr(text)
 
 
 def _header_stamp_ns(data: bytes) -> int | None:
@@ -327,13 +497,79 @@ def _header_stamp_ns(data: bytes) -> int | None:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def _stamp_ns(stamp: Any) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+# ---------------------------------------------------------------------------
+# Fields of decoded messages. The log's own schema decides which fields a message has
+# and of what type, so a missing or mistyped field is damage in the log: an InputError
+# naming the field, never an AttributeError or TypeError from deep in the code below.
+
+
+def _field(msg: Any, path: str, where: str) -> Any:
+    """``msg.<path>`` for a dotted ``path`` such as ``"header.stamp.sec"``."""
+    value = msg
+    for name in path.split("."):
+        try:
+            value = getattr(value, name)
+        except AttributeError:
+            raise InputError(
+                f"{where}: message has no field {path!r} (its schema is not the standard one)"
+            ) from None
+    return value
+
+
+def _mistyped(path: str, value: Any, what: str, where: str) -> InputError:
+    return InputError(f"{where}: field {path!r} is {reprlib.repr(value)}, not {what}")
+
+
+def _int(msg: Any, path: str, where: str) -> int:
+    value = _field(msg, path, where)
+    if not isinstance(value, int):  # bool is an int: ROS 2 bool and uint8 flags
+        raise _mistyped(path, value, "an integer", where)
+    return int(value)
+
+
+def _float(msg: Any, path: str, where: str) -> float:
+    value = _field(msg, path, where)
+    if not isinstance(value, int | float):
+        raise _mistyped(path, value, "a number", where)
+    return float(value)
+
+
+def _floats(msg: Any, path: str, where: str) -> list[float]:
+    value = _field(msg, path, where)
+    if not isinstance(value, list | tuple) or not all(isinstance(v, int | float) for v in value):
+        raise _mistyped(path, value, "an array of numbers", where)
+    return [float(v) for v in value]
+
+
+def _str(msg: Any, path: str, where: str) -> str:
+    value = _field(msg, path, where)
+    if not isinstance(value, str):
+        raise _mistyped(path, value, "a string", where)
+    return value
+
+
+def _bytes(msg: Any, path: str, where: str) -> bytes:
+    value = _field(msg, path, where)
+    if not isinstance(value, bytes | bytearray | memoryview):
+        raise _mistyped(path, value, "a byte array", where)
+    return bytes(value)
+
+
+def _items(msg: Any, path: str, where: str) -> list[Any]:
+    value = _field(msg, path, where)
+    if not isinstance(value, list):
+        raise _mistyped(path, value, "an array of messages", where)
+    return value
+
+
+def _stamp_ns(msg: Any, path: str, where: str) -> int:
+    """A ``builtin_interfaces/Time`` field as int ns."""
+    return _int(msg, f"{path}.sec", where) * 1_000_000_000 + _int(msg, f"{path}.nanosec", where)
 
 
 def _raw_image(msg: Any, where: str, allowed: tuple[str, ...]) -> NDArray[Any]:
     """A ``sensor_msgs/Image`` as an (H, W[, C]) array in native byte order, padding removed."""
-    enc = str(msg.encoding)
+    enc = _str(msg, "encoding", where)
     layout = {
         "rgb8": ("u1", 3), "bgr8": ("u1", 3), "8UC3": ("u1", 3), "rgba8": ("u1", 4),
         "bgra8": ("u1", 4), "mono8": ("u1", 1), "8UC1": ("u1", 1), "16UC1": ("u2", 1),
@@ -344,17 +580,20 @@ def _raw_image(msg: Any, where: str, allowed: tuple[str, ...]) -> NDArray[Any]:
             f"{where}: unsupported image encoding {enc!r} (supported: {', '.join(allowed)})"
         )
     kind, channels = layout[enc]
-    dtype = np.dtype((">" if msg.is_bigendian else "<") + kind)
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    dtype = np.dtype((">" if _int(msg, "is_bigendian", where) else "<") + kind)
+    h, w = _int(msg, "height", where), _int(msg, "width", where)
+    step = _int(msg, "step", where)
     row = w * channels * dtype.itemsize
-    data = msg.data if isinstance(msg.data, bytes | bytearray) else bytes(msg.data)
+    data = _bytes(msg, "data", where)
     if h <= 0 or w <= 0 or step < row or len(data) < step * (h - 1) + row:
         raise InputError(
             f"{where}: {enc} image {w}x{h} with step {step} does not fit its {len(data)} data bytes"
         )
-    if len(data) < step * h:  # last row without its padding
-        data = bytes(data) + bytes(step * h - len(data))
-    rows = np.frombuffer(data, np.uint8, count=step * h).reshape(h, step)[:, :row]
+    # Rows in place (the check above keeps them inside the data, the last one may lack
+    # its padding): padding the data to step * h would allocate whatever step claims.
+    rows = np.lib.stride_tricks.as_strided(
+        np.frombuffer(data, np.uint8), shape=(h, row), strides=(step, 1), writeable=False
+    )
     out = np.ascontiguousarray(rows).view(dtype).reshape(h, w, channels)
     out = out.astype(dtype.newbyteorder("="), copy=False)
     return out[:, :, 0] if channels == 1 else out
@@ -371,12 +610,14 @@ def _imdecode(data: bytes, flags: int, where: str, what: str) -> NDArray[Any]:
 def decode_colour(msg: Any, type_name: str, where: str) -> NDArray[np.uint8]:
     """A colour ``Image`` or ``CompressedImage`` (jpeg, png) → (H, W, 3) uint8 BGR."""
     if canonical_type(type_name) == tp.COMPRESSED_IMAGE:
-        fmt = str(msg.format).lower()
-        if "compresseddepth" in fmt or not any(k in fmt for k in ("jpeg", "jpg", "png")):
-            raise InputError(f"{where}: unsupported colour image format {msg.format!r} (jpeg, png)")
-        return _imdecode(bytes(msg.data), cv2.IMREAD_COLOR, where, str(msg.format)).astype(np.uint8)
+        fmt = _str(msg, "format", where)
+        low = fmt.lower()
+        if "compresseddepth" in low or not any(k in low for k in ("jpeg", "jpg", "png")):
+            raise InputError(f"{where}: unsupported colour image format {fmt!r} (jpeg, png)")
+        data = _bytes(msg, "data", where)
+        return _imdecode(data, cv2.IMREAD_COLOR, where, fmt).astype(np.uint8)
     img = _raw_image(msg, where, COLOUR_ENCODINGS)
-    enc = str(msg.encoding)
+    enc = _str(msg, "encoding", where)
     if img.ndim == 2:
         return np.asarray(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), np.uint8)
     code = {"rgb8": cv2.COLOR_RGB2BGR, "rgba8": cv2.COLOR_RGBA2BGR, "bgra8": cv2.COLOR_BGRA2BGR}
@@ -391,11 +632,11 @@ def _decode_compressed_depth(msg: Any, where: str) -> NDArray[np.float32]:
     16UC1 carries millimetres; 32FC1 carries quantised inverse depth ``q = A / d + B``,
     so ``d = A / (q - B)`` with ``q = 0`` meaning no reading.
     """
-    fmt = str(msg.format)
+    fmt = _str(msg, "format", where)
     encoding, _, codec = (s.strip() for s in fmt.partition(";"))
     if codec and codec not in ("compressedDepth", "compressedDepth png"):
         raise InputError(f"{where}: unsupported depth format {fmt!r} (compressedDepth png only)")
-    data = bytes(msg.data)
+    data = _bytes(msg, "data", where)
     a = b = 0.0
     if not data.startswith(_PNG):  # no header: some re-encoders drop it
         if len(data) <= _DEPTH_HEADER.size or not data[_DEPTH_HEADER.size :].startswith(_PNG):
@@ -418,12 +659,12 @@ def _decode_compressed_depth(msg: Any, where: str) -> NDArray[np.float32]:
 def decode_depth(msg: Any, type_name: str, where: str) -> NDArray[np.float32]:
     """A depth ``Image`` (16UC1 mm, 32FC1 m), ``compressedDepth`` or 16-bit PNG → (H, W) m."""
     if canonical_type(type_name) == tp.COMPRESSED_IMAGE:
-        fmt = str(msg.format)
+        fmt = _str(msg, "format", where)
         if "compresseddepth" in fmt.lower():
             return _decode_compressed_depth(msg, where)
         if fmt.strip().lower() != "png" and not fmt.lower().endswith("png"):
             raise InputError(f"{where}: unsupported depth image format {fmt!r}")
-        raw = _imdecode(bytes(msg.data), cv2.IMREAD_UNCHANGED, where, fmt)
+        raw = _imdecode(_bytes(msg, "data", where), cv2.IMREAD_UNCHANGED, where, fmt)
         if raw.dtype != np.uint16 or raw.ndim != 2:
             raise InputError(f"{where}: depth PNG is {raw.dtype} {raw.shape}, not 16-bit")
         return (raw.astype(np.float32) / np.float32(MM_PER_M)).astype(np.float32)
@@ -435,15 +676,17 @@ def decode_depth(msg: Any, type_name: str, where: str) -> NDArray[np.float32]:
 
 def camera_from_info(msg: Any, base: CameraConfig, where: str) -> CameraConfig:
     """``sensor_msgs/CameraInfo`` K and D → :class:`CameraConfig` (extrinsic kept from ``base``)."""
-    k = [float(v) for v in msg.k]
+    k = _floats(msg, "k", where)
+    if len(k) != 9:
+        raise InputError(f"{where}: CameraInfo K has {len(k)} values, not 9: {reprlib.repr(k)}")
     fx, fy, cx, cy = k[0], k[4], k[2], k[5]
     if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
         raise InputError(
             f"{where}: CameraInfo K has fx = {fx!r}, fy = {fy!r}: the camera is uncalibrated; "
             f"calibrate it or name another topic with --camera-info-topic"
         )
-    model = str(msg.distortion_model)
-    d = tuple(float(v) for v in msg.d)
+    model = _str(msg, "distortion_model", where)
+    d = tuple(_floats(msg, "d", where))
     if model not in ("", "plumb_bob", "rational_polynomial") and any(d):
         raise InputError(
             f"{where}: unsupported distortion model {model!r} (plumb_bob, rational_polynomial)"
@@ -460,49 +703,32 @@ def camera_from_info(msg: Any, base: CameraConfig, where: str) -> CameraConfig:
 
 
 def _pose_samples(
-    msg: Any, type_name: str, log_time: int, opts: tp.TopicOptions
+    msg: Any, type_name: str, log_time: int, opts: tp.TopicOptions, where: str
 ) -> Iterator[tuple[int, str, str, tuple[float, ...]]]:
     """(stamp_ns, parent, child, (x, y, z, qx, qy, qz, qw)) of one pose-carrying message."""
 
-    def pick(stamp: Any) -> int:
-        return log_time if opts.use_log_time else _stamp_ns(stamp)
-
-    def vec(p: Any, q: Any) -> tuple[float, ...]:
-        return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+    def sample(
+        m: Any, child: str, position: str, rotation: str
+    ) -> tuple[int, str, str, tuple[float, ...]]:
+        stamp = log_time if opts.use_log_time else _stamp_ns(m, "header.stamp", where)
+        values = tuple(_float(m, f"{position}.{c}", where) for c in "xyz") + tuple(
+            _float(m, f"{rotation}.{c}", where) for c in "xyzw"
+        )
+        return stamp, _str(m, "header.frame_id", where), child, values
 
     name = canonical_type(type_name)
     if name == tp.POSE_STAMPED:
-        yield (
-            pick(msg.header.stamp),
-            msg.header.frame_id,
-            "",
-            vec(msg.pose.position, msg.pose.orientation),
-        )
+        yield sample(msg, "", "pose.position", "pose.orientation")
     elif name == tp.ODOMETRY:
-        p = msg.pose.pose
-        yield (
-            pick(msg.header.stamp),
-            msg.header.frame_id,
-            msg.child_frame_id,
-            vec(p.position, p.orientation),
-        )
+        child = _str(msg, "child_frame_id", where)
+        yield sample(msg, child, "pose.pose.position", "pose.pose.orientation")
     elif name == tp.TRANSFORM_STAMPED:
-        t = msg.transform
-        yield (
-            pick(msg.header.stamp),
-            msg.header.frame_id,
-            msg.child_frame_id,
-            vec(t.translation, t.rotation),
-        )
+        child = _str(msg, "child_frame_id", where)
+        yield sample(msg, child, "transform.translation", "transform.rotation")
     elif name == tp.TF_MESSAGE:
-        for tr in msg.transforms:
-            t = tr.transform
-            yield (
-                pick(tr.header.stamp),
-                tr.header.frame_id,
-                tr.child_frame_id,
-                vec(t.translation, t.rotation),
-            )
+        for tr in _items(msg, "transforms", where):
+            child = _str(tr, "child_frame_id", where)
+            yield sample(tr, child, "transform.translation", "transform.rotation")
 
 
 def _frame(name: str) -> str:
@@ -523,8 +749,9 @@ class _PoseCollector:
         # a long mocap topic costs 64 bytes a sample while the log is indexed
         self.samples: dict[tuple[str, str], tuple[array[int], array[float]]] = {}
 
-    def add(self, msg: Any, log_time: int) -> None:
-        for stamp, parent, child, values in _pose_samples(msg, self.type_name, log_time, self.opts):
+    def add(self, msg: Any, log_time: int, where: str) -> None:
+        samples = _pose_samples(msg, self.type_name, log_time, self.opts, where)
+        for stamp, parent, child, values in samples:
             key = (_frame(parent), _frame(child)) if self.is_tf else ("", "")
             if self.is_tf and self.child is not None and key[1] != self.child:
                 continue
@@ -647,19 +874,18 @@ class _ImuCollector:
     def add(self, data: bytes, log_time: int) -> None:
         fields = _imu_fields(data)
         if fields is None:
-            msg = self.decode(data)
-            try:
-                a = msg.linear_acceleration
-                fields = (
-                    _stamp_ns(msg.header.stamp),
-                    str(msg.header.frame_id),
-                    float(a.x),
-                    float(a.y),
-                    float(a.z),
-                    float(msg.linear_acceleration_covariance[0]),
-                )
-            except _DECODE_ERRORS as exc:  # a schema that is not really sensor_msgs/Imu
-                raise InputError(f"{self.where}: not a usable Imu message: {exc}") from None
+            msg, where = self.decode(data), self.where
+            cov = _floats(msg, "linear_acceleration_covariance", where)
+            if not cov:
+                raise InputError(f"{where}: Imu linear_acceleration_covariance is empty")
+            fields = (
+                _stamp_ns(msg, "header.stamp", where),
+                _str(msg, "header.frame_id", where),
+                _float(msg, "linear_acceleration.x", where),
+                _float(msg, "linear_acceleration.y", where),
+                _float(msg, "linear_acceleration.z", where),
+                cov[0],
+            )
         stamp, frame, x, y, z, cov0 = fields
         if cov0 == -1.0:
             self.no_accel += 1
@@ -785,6 +1011,7 @@ class McapSource:
             odom = None
         types = sel.types
         wanted = [t for t in (self._rgb, self._depth, info, gt, odom) if t]
+        where = {t: f"{src}: topic {t!r}" for t in wanted}
         decode = {t: _decoder(log, t) for t in wanted}
         self._accel: NDArray[np.float64] | None = None
         self._accel_error: str | None = None
@@ -797,9 +1024,8 @@ class McapSource:
                 self._imu_failed(str(exc))
             else:
                 wanted.append(imu)
-                accel = _ImuCollector(
-                    f"{src}: topic {imu!r}", self.options.use_log_time, decode[imu]
-                )
+                where[imu] = f"{src}: topic {imu!r}"
+                accel = _ImuCollector(where[imu], self.options.use_log_time, decode[imu])
         poses = {
             t: _PoseCollector(t, types[t], self.options, self.options.gt_child_frame)
             for t in (gt, odom)
@@ -817,7 +1043,7 @@ class McapSource:
                     else _header_stamp_ns(message.data)
                 )
                 if stamp is None:
-                    stamp = _stamp_ns(decode[topic](message.data).header.stamp)
+                    stamp = _stamp_ns(decode[topic](message.data), "header.stamp", where[topic])
                 stamps[topic].append(stamp)
                 first.setdefault(topic, message.data)
             elif topic == info:
@@ -831,11 +1057,10 @@ class McapSource:
                         self._imu_failed(str(exc))
                         accel = None
             else:
-                poses[topic].add(decode[topic](message.data), message.log_time)
+                poses[topic].add(decode[topic](message.data), message.log_time, where[topic])
         for topic in (self._rgb, self._depth):
             if not stamps[topic]:
                 raise InputError(f"{src}: topic {topic!r} has no messages")
-        where = {t: f"{src}: topic {t!r}" for t in wanted}
         colour_msg = decode[self._rgb](first[self._rgb])
         colour0 = decode_colour(colour_msg, types[self._rgb], where[self._rgb])
         decode_depth(
@@ -846,7 +1071,7 @@ class McapSource:
             if info_msg is None:
                 raise InputError(f"{where[info]}: no CameraInfo messages")
             self._camera = camera_from_info(info_msg, self.cfg.camera, where[info])
-            w, h = int(info_msg.width), int(info_msg.height)
+            w, h = _int(info_msg, "width", where[info]), _int(info_msg, "height", where[info])
             if (w, h) != (0, 0) and (w, h) != (colour0.shape[1], colour0.shape[0]):
                 raise InputError(
                     f"{where[info]}: CameraInfo is for {w}x{h} images but {self._rgb!r} "

@@ -8,64 +8,60 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vo_eval.io.tum import write_tum_trajectory
-from vo_eval.report._files import atomic_write_text
+from vo_eval.report._files import atomic_write
 from vo_eval.report.tables import format_cell
 from vo_eval.runner import TrialResult, vo_pose_2d
 
 
-def table_csv_text(columns: Mapping[str, Sequence[Any] | np.ndarray[Any, Any]]) -> str:
-    """CSV text of equal-length columns, header first."""
+def write_table_csv(path: Path, columns: Mapping[str, Any]) -> None:
+    """Write equal-length columns as CSV, header first, row by row into a temp file that
+    replaces ``path`` when complete (no whole-table string in memory)."""
     names = list(columns)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(names)
-    n = len(next(iter(columns.values()))) if names else 0
-    cols = [list(np.asarray(columns[c]).tolist()) for c in names]
-    for i in range(n):
-        writer.writerow([format_cell(col[i]) for col in cols])
-    return buf.getvalue()
+    cols = [np.asarray(columns[c]) for c in names]
+    n = len(cols[0]) if cols else 0
+
+    def write(fh: BinaryIO) -> None:
+        text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
+        writer = csv.writer(text, lineterminator="\n")
+        writer.writerow(names)
+        for start in range(0, n, 4096):  # convert in blocks: bounded extra memory
+            block = [col[start : start + 4096].tolist() for col in cols]
+            for row in zip(*block, strict=True):
+                writer.writerow([format_cell(v) for v in row])
+        text.flush()
+        text.detach()
+
+    atomic_write(path, write)
 
 
-def frames_columns(result: TrialResult) -> dict[str, list[Any]]:
+def frames_columns(result: TrialResult) -> dict[str, Any]:
     """The ``frames.csv`` columns of a trial (docs/ARCHITECTURE.md)."""
-    recs = result.odometry.records
-    stamps = [r.stamp_ns for r in recs]
-    t0 = stamps[0]
-    cols: dict[str, list[Any]] = {
-        "stamp_ns": stamps,
-        "t_s": [(s - t0) * 1e-9 for s in stamps],
-        "n_features": [r.n_features for r in recs],
-        "n_matches": [r.n_matches for r in recs],
-        "fallback": [r.fallback for r in recs],
-        "evaluated": [bool(v) for v in result.valid],
-        "prior_L_m": [r.prior_L_m for r in recs],
-        "prior_theta_rad": [r.prior_theta_rad for r in recs],
-        "eL_max_m": [r.eL_max_m for r in recs],
-        "etheta_max_rad": [r.etheta_max_rad for r in recs],
-    }
-    nan = float("nan")
-    for m in result.odometry.methods:
-        v = m.value
-        cols[f"L_m_{v}"] = [r.L_m.get(m, nan) for r in recs]
-        cols[f"theta12_rad_{v}"] = [r.theta12_rad.get(m, nan) for r in recs]
-        cols[f"dL_m_{v}"] = [r.dL_m.get(m, nan) for r in recs]
-        cols[f"dtheta12_rad_{v}"] = [r.dtheta12_rad.get(m, nan) for r in recs]
-        cols[f"weight_fallback_{v}"] = [r.weight_fallback.get(m, False) for r in recs]
+    odo = result.odometry
+    stamps = odo.stamps_ns
+    cols: dict[str, Any] = {"stamp_ns": stamps, "t_s": (stamps - stamps[0]) * 1e-9}
+    for name in ("n_features", "n_matches", "fallback"):
+        cols[name] = odo.column(name)
+    cols["evaluated"] = result.valid
+    for name in ("prior_L_m", "prior_theta_rad", "eL_max_m", "etheta_max_rad"):
+        cols[name] = odo.column(name)
+    for m in odo.methods:
+        for field in ("L_m", "theta12_rad", "dL_m", "dtheta12_rad", "weight_fallback"):
+            cols[f"{field}_{m.value}"] = odo.column(f"{field}_{m.value}")
     return cols
 
 
 def series_columns(result: TrialResult) -> dict[str, Any]:
     """The ``series.csv`` columns: stamps as int ns, a relative time, then the series."""
     stamps = result.series["stamp_ns"].astype(np.int64)
-    t0 = int(result.odometry.records[0].stamp_ns)
+    t0 = int(result.odometry.stamps_ns[0])
     cols: dict[str, Any] = {"stamp_ns": stamps, "t_s": (stamps - t0) * 1e-9}
     cols.update({k: v for k, v in result.series.items() if k != "stamp_ns"})
     return cols
@@ -85,7 +81,7 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
         ("frames.csv", frames_columns(result)),
         ("series.csv", series_columns(result)),
     ):
-        atomic_write_text(trial_dir / name, table_csv_text(cols))
+        write_table_csv(trial_dir / name, cols)
         written.append(trial_dir / name)
     stamps = result.odometry.stamps_ns
     for m in result.methods:
