@@ -117,7 +117,7 @@ def test_ground_truth_prior_is_perturbed_inside_the_box_and_seeded() -> None:
     assert np.all(np.abs(arr[:, 0] - 0.01) <= cfg.matching.delta_max_m)
     assert np.all(np.abs(arr[:, 1] - 0.02) <= cfg.matching.alpha_max_rad)
     assert np.std(arr[:, 0]) > 0.5 * cfg.matching.delta_max_m / np.sqrt(3)  # really perturbed
-    assert "ground_truth" in prior.label and "seed 5" in prior.label
+    assert prior.label == "ground_truth_perturbed(seed=5)"
 
 
 def test_step_prior_gap_uses_constant_velocity() -> None:

@@ -266,7 +266,7 @@ def run_odometry(
     return result
 
 
-def make_prior(cfg: Config, step: StepFn | None, label_source: str = "") -> MotionPrior:
+def make_prior(cfg: Config, step: StepFn | None) -> MotionPrior:
     """Build the configured prior; ``step`` supplies truth / wheel-odometry steps."""
     kind = cfg.prior.kind
     if kind is PriorKind.ZERO:
@@ -276,6 +276,7 @@ def make_prior(cfg: Config, step: StepFn | None, label_source: str = "") -> Moti
     assert step is not None
     if kind is PriorKind.GROUND_TRUTH:
         box = (cfg.matching.delta_max_m, cfg.matching.alpha_max_rad)
-        label = f"ground_truth perturbed in ±({box[0]} m, {box[1]} rad), seed {cfg.prior.seed}"
+        # The box is in run.json's config; the label stays short for the tables.
+        label = f"ground_truth_perturbed(seed={cfg.prior.seed})"
         return StepPrior(label, step, box=box, seed=cfg.prior.seed)
-    return StepPrior(f"wheel_odometry{label_source}", step)
+    return StepPrior("wheel_odometry", step)

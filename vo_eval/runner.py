@@ -156,9 +156,10 @@ def evaluate_trial(
 
     # The prior.
     step_fn = None
-    odom_label = ""
+    prior_source = ""
     if cfg.prior.kind is PriorKind.GROUND_TRUTH:
         step_fn = _step_function(gt_track, ev.max_gap_s)
+        prior_source = gt_raw.source
     elif cfg.prior.kind is PriorKind.WHEEL_ODOMETRY:
         odom = source.odometry()
         if odom is None:
@@ -167,8 +168,8 @@ def evaluate_trial(
             )
         odom_vertical = choose_vertical(odom, ev.vertical)
         step_fn = _step_function(planar_track(odom, odom_vertical.up), ev.max_gap_s)
-        odom_label = f" ({odom.source})"
-    prior = make_prior(cfg, step_fn, odom_label)
+        prior_source = odom.source
+    prior = make_prior(cfg, step_fn)
 
     # Levelling from the accelerometer: gravity is minus the mean specific force over the
     # first 200 samples (the trial's first second or so, before the robot accelerates).
@@ -340,6 +341,7 @@ def evaluate_trial(
     )
     info = {
         "prior": odo.prior_label,
+        "prior_source": prior_source,
         "vertical": vertical.label,
         "planarity": planar_text,
         "fallback_frames": fallback_frames,
