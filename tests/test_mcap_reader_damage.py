@@ -229,9 +229,12 @@ def test_huge_lengths_are_refused_before_allocating(tmp_path: Path, claim: int) 
             assert str(path) in str(error) and "\n" not in str(error), (what, error)
 
 
-def _zstd_log_without_content_size(path: Path, uncompressed_size: int | None) -> Path:
+def _zstd_log_without_content_size(
+    path: Path, uncompressed_size: int | None, summary_start: int = 0
+) -> Path:
     """An unindexed log of one chunk whose zstd frame does not record its size, so the
-    chunk's ``uncompressed_size`` is what a decompressor would allocate."""
+    chunk's ``uncompressed_size`` is what a decompressor would allocate; the footer's
+    ``summary_start`` may be damaged to point into the data."""
     inner = RecordBuilder()
     Schema(id=1, name=IMAGE, encoding="ros2msg", data=SCHEMAS[IMAGE].encode()).write(inner)
     encode = serialize_dynamic(IMAGE, SCHEMAS[IMAGE])[IMAGE]
@@ -255,7 +258,7 @@ def _zstd_log_without_content_size(path: Path, uncompressed_size: int | None) ->
         uncompressed_size=len(plain) if uncompressed_size is None else uncompressed_size,
     ).write(out)
     DataEnd(data_section_crc=0).write(out)
-    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(out)
+    Footer(summary_start=summary_start, summary_offset_start=0, summary_crc=0).write(out)
     out.write(MAGIC)
     path.write_bytes(out.end())  # type: ignore[no-untyped-call]
     return path
@@ -270,6 +273,10 @@ def test_zstd_chunk_claiming_terabytes_is_refused(tmp_path: Path) -> None:
         error = _within_memory(bad)
         assert error is not None
         assert str(bad) in str(error) and "stops being readable at byte" in str(error)
+    # a footer whose summary starts at the header: the summary reader meets the chunk too
+    at_header = _zstd_log_without_content_size(tmp_path / "summary.mcap", 16 << 30, len(MAGIC))
+    error = _within_memory(at_header)
+    assert error is not None and str(at_header) in str(error)
 
 
 # -- record framing: offsets and seeks ------------------------------------------------

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import queue
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -105,6 +107,50 @@ def _step_function(
     return step
 
 
+_T = TypeVar("_T")
+_DONE = object()
+
+
+def prefetch(items: Iterator[_T], depth: int = 3) -> Iterator[_T]:
+    """Iterate ``items`` in a background thread, at most ``depth`` ahead.
+
+    Image decoding (OpenCV, zlib) releases the GIL, so the next frames decode on the
+    other core while this one runs the VO; memory stays bounded by ``depth`` frames.
+    An exception raised by ``items`` is re-raised here, in order.
+    """
+    slots: queue.Queue[Any] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        slots.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            slots.put(_DONE)
+        except BaseException as exc:  # handed to the consumer, who re-raises it
+            slots.put(exc)
+
+    worker = threading.Thread(target=produce, name="vo-eval-prefetch", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = slots.get()
+            if item is _DONE:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join(timeout=5.0)
+
+
 def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
@@ -195,7 +241,7 @@ def evaluate_trial(
     extract = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor, extrinsic)
 
     def features() -> Iterator[tuple[int, Features]]:
-        for frame in source.frames():
+        for frame in prefetch(source.frames()):
             yield frame.stamp_ns, extract(frame.bgr, frame.depth_m)
 
     odo = run_odometry(features(), cfg, prior, progress)

@@ -5,7 +5,9 @@ Messages are read lazily, topic by topic, through the MCAP index when the file h
 one; a file without a usable summary (a recorder that died, a cut copy) is read by
 scanning its records up to the first one that is incomplete, with a note saying
 where the data stops. Every problem with the file is an :class:`InputError` naming
-the file and the topic; nothing from the mcap library escapes raw.
+the file and the topic; nothing from the mcap library escapes raw. Lengths, sizes and
+offsets read from the file are checked against it before anything of that size is
+allocated, and a decoded message's fields are checked against what its type should hold.
 
 Times are int ns: ``header.stamp`` by default, the MCAP log time with
 ``TopicOptions.use_log_time``.
@@ -35,8 +37,16 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError, UnsupportedCompressionError
 from mcap.opcode import Opcode
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, ChunkIndex, McapRecord, Message, MessageIndex, Schema
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Footer,
+    McapRecord,
+    Message,
+    MessageIndex,
+    Schema,
+)
 from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification, InvalidValue
@@ -55,6 +65,7 @@ MAGIC = b"\x89MCAP0\r\n"
 # A record or decompressed chunk longer than 1 GiB in a camera log is a corrupt length
 # field; refused before anything that large is allocated.
 _RECORD_LIMIT = 1 << 30
+_FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offset start, crc
 
 
 class _Implausible(McapError):
@@ -205,6 +216,33 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
     return records
 
 
+def _read_summary(fh: _LogFile) -> Summary | None:
+    """The summary section, as mcap's ``SeekingReader.get_summary`` reads it, except that
+    chunks (which a summary never holds, but a damaged ``summary_start`` can point at)
+    are skipped instead of decompressed."""
+    fh.seek(fh.size - len(MAGIC) - _FOOTER_SIZE)
+    limit = _record_limit(fh)
+    footer = next(StreamReader(fh, skip_magic=True, record_size_limit=limit).records)
+    if not isinstance(footer, Footer):
+        raise _Implausible(f"the file ends with a {type(footer).__name__}, not a footer")
+    if footer.summary_start == 0:
+        return None
+    fh.seek(footer.summary_start)
+    summary = Summary()
+    for record in StreamReader(
+        fh, skip_magic=True, emit_chunks=True, record_size_limit=limit
+    ).records:
+        if isinstance(record, Schema):
+            summary.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            summary.channels[record.id] = record
+        elif isinstance(record, ChunkIndex):
+            summary.chunk_indexes.append(record)
+        elif isinstance(record, Footer):
+            break
+    return summary
+
+
 def _summary_damage(summary: Summary, size: int) -> str:
     """Why the summary of a ``size``-byte file cannot be used ("" if it can): a chunk
     index that points outside the file."""
@@ -237,10 +275,8 @@ class _Log:
             damage = ""
             if tail == MAGIC and size > 2 * len(MAGIC):
                 try:
-                    fh.seek(0)
-                    reader = SeekingReader(fh, record_size_limit=_record_limit(fh))
-                    self._summary = reader.get_summary()
-                except _DATA_ERRORS as exc:
+                    self._summary = _read_summary(fh)
+                except _INDEX_ERRORS as exc:
                     damage = f" ({_reason(exc)})"
                 if self._summary is not None:
                     damage = _summary_damage(self._summary, size)

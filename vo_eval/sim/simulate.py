@@ -221,11 +221,23 @@ def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
     return tables
 
 
+def trial_motion(cfg: SimConfig) -> Motion:
+    """The exact motion of a trial (the one :func:`simulate` renders)."""
+    return build_motion(cfg, _rng(cfg.simulation.seed, _RIPPLE))
+
+
+def trial_wheel_odometry(cfg: SimConfig, motion: Motion) -> PlanarSeries:
+    """The trial's wheel-odometry stream (``odometry.txt``) at the frame times."""
+    return wheel_odometry(
+        motion, cfg.odometry, cfg.trajectory.wheel_base_m, _rng(cfg.simulation.seed, _ODOM)
+    )
+
+
 def _prepare_trial(cfg: SimConfig, folder: Path) -> tuple[Motion, NDArray[np.int64]]:
     """Write the text files of one trial; returns its motion and frame stamps."""
     seed = cfg.simulation.seed
     _check_free_space(cfg, _scene(cfg.room))
-    motion = build_motion(cfg, _rng(seed, _RIPPLE))
+    motion = trial_motion(cfg)
     stamps = frame_stamps_ns(cfg, motion)
     (folder / "rgb").mkdir(parents=True, exist_ok=True)
     (folder / "depth").mkdir(exist_ok=True)
@@ -255,7 +267,7 @@ def _prepare_trial(cfg: SimConfig, folder: Path) -> tuple[Motion, NDArray[np.int
         f"{title}\nmocap of base_link (world z-up), {cfg.groundtruth.rate_hz:g} Hz, mocap clock = "
         f"camera clock + {cfg.groundtruth.time_offset_s:g} s",
     )
-    odo = wheel_odometry(motion, cfg.odometry, cfg.trajectory.wheel_base_m, _rng(seed, _ODOM))
+    odo = trial_wheel_odometry(cfg, motion)
     _write_series(
         folder / "odometry.txt", stamps, odo, f"{title}\nwheel odometry of base_link (odom frame)"
     )
