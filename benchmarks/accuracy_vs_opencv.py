@@ -39,7 +39,14 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from vo_eval.config import CameraConfig, Config, ExtrinsicConfig, Weighting, load_config
+from vo_eval.config import (
+    CameraConfig,
+    Config,
+    ExtrinsicConfig,
+    SensorConfig,
+    Weighting,
+    load_config,
+)
 from vo_eval.evaluation import (
     ate_rmse_m,
     cumulative_series,
@@ -126,9 +133,10 @@ def run_ours(name: str, source: DecodedSource, cfg: Config) -> tuple[TrialResult
 
 
 def cv2_relative_motions(
-    frames: list[RGBDFrame], camera: CameraConfig, kind: int
+    frames: list[RGBDFrame], camera: CameraConfig, sensor: SensorConfig, kind: int
 ) -> tuple[NDArray[np.float64], int, float]:
-    """Frame-to-frame ``cv2.Odometry`` transforms.
+    """Frame-to-frame ``cv2.Odometry`` transforms, with our depth range (``sensor``)
+    instead of OpenCV's default 0–4 m (the simulated rooms reach 5 m).
 
     Returns:
         (n − 1, 4, 4) Rt with Rt · p_prev = p_cur (OpenCV: "Rt * src = dst", points in the
@@ -140,6 +148,8 @@ def cv2_relative_motions(
     )
     settings = cv2.OdometrySettings()
     settings.setCameraMatrix(k)
+    settings.setMinDepth(sensor.depth_min_m)
+    settings.setMaxDepth(sensor.depth_max_m)
     odo = cv2.Odometry(kind, settings, cv2.OdometryAlgoType_COMMON)
     depths = [np.nan_to_num(f.depth_m, nan=0.0).astype(np.float32) for f in frames]
     out = np.tile(np.eye(4), (len(frames) - 1, 1, 1))
@@ -240,7 +250,7 @@ def benchmark_trial(path: Path, frames: int) -> tuple[list[Row], list[str]]:
     notes = [f"{name}: {n}" for n in ours.notes]
     camera = src.camera() or cfg.camera
     for label, kind in CV2_KINDS:
-        rel, failed, sec = cv2_relative_motions(decoded, camera, kind)
+        rel, failed, sec = cv2_relative_motions(decoded, camera, cfg.sensor, kind)
         poses = planar_poses(rel, extrinsic)
         ate, rpe_t, rpe_r, dist, head = evaluate_poses(poses, ours, cfg)
         rows.append(Row(name, label, ate, rpe_t, rpe_r, dist, head, sec, failed))

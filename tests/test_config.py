@@ -83,3 +83,9 @@ def test_override_parsing() -> None:
 def test_set_error_names_the_override() -> None:
     with pytest.raises(ConfigError, match=r"--set matching\.k_b=0"):
         load_config(overrides=["matching.k_b=0"])
+
+
+def test_default_toml_matches_the_builtin_defaults() -> None:
+    from vo_eval.config import Config
+
+    assert load_config([ROOT / "configs" / "default.toml"]) == Config()

@@ -27,7 +27,8 @@ from vo_eval.io.ros_msgs import SCHEMAS
 
 FUZZ = settings(
     max_examples=400, deadline=None,
-    derandomize=getattr(core, "global_force_seed", None) is None,  # unless --hypothesis-seed
+    # fixed examples, unless --hypothesis-seed is given (derandomize would ignore it)
+    derandomize=getattr(core, "global_force_seed", None) is None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 COMPRESSIONS = (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE)
@@ -53,7 +54,8 @@ def _log_bytes(compression: CompressionType = CompressionType.ZSTD) -> bytes:
         path = Path(tmp) / "log.mcap"
         with open(path, "wb") as fh:
             writer = Writer(fh, chunk_size=2048, compression=compression)
-            schemas = {t: writer.register_msgdef(t, SCHEMAS[t]) for t in {m[1] for m in msgs}}
+            types = sorted({m[1] for m in msgs})  # same bytes on every run
+            schemas = {t: writer.register_msgdef(t, SCHEMAS[t]) for t in types}
             for topic, type_name, log_time, msg in msgs:
                 writer.write_message(topic, schemas[type_name], msg, log_time, log_time)
             writer.finish()  # type: ignore[no-untyped-call]

@@ -214,7 +214,9 @@ def vo_eval_toml(cfg: SimConfig) -> dict[str, Any]:
             "source": f"simulated: {cfg.simulation.name}",
         },
         "prior": {"kind": vo.prior_kind.value, "seed": cfg.simulation.seed},
-        "evaluation": {"vertical": "z"},
+        # The ground truth is base_link: x forward is the VO heading (not auto, which may
+        # pick y and turn every absolute heading by 90°).
+        "evaluation": {"vertical": "z", "gt_forward_axis": [1.0, 0.0, 0.0]},
     }
     if cfg.groundtruth.time_offset_s:
         tables["evaluation"]["time_offset_s"] = -cfg.groundtruth.time_offset_s
