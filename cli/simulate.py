@@ -40,14 +40,32 @@ from ._common import handle_errors
     help="Keep only the first N frames of each trial (quick runs).",
 )
 @click.option("--force", is_flag=True, help="Replace an existing, non-empty --out.")
+@click.option(
+    "--format",
+    "output_format",
+    type=click.Choice(["tum", "mcap", "both"]),
+    default="tum",
+    show_default=True,
+    help="TUM RGB-D folders, ROS 2 bags (trial_XX.mcap + sidecar files), or both.",
+)
 @handle_errors
 def simulate(
-    config: Path, out: Path, jobs: int, trials: int | None, frames: int | None, force: bool
+    config: Path,
+    out: Path,
+    jobs: int,
+    trials: int | None,
+    frames: int | None,
+    force: bool,
+    output_format: str,
 ) -> None:
     """Simulate trials of a differential-drive robot with an RGB-D camera in a room.
 
     Writes TUM RGB-D folders (colour, depth, mocap ground truth, wheel odometry,
-    exact truth, simulation.toml, vo-eval.toml) that `vo-eval run` reads.
+    exact truth, simulation.toml, vo-eval.toml) that `vo-eval run` reads. With
+    --format mcap each trial is a bag trial_XX.mcap (32FC1 depth, CameraInfo,
+    /groundtruth) with trial_XX.vo-eval.toml, .simulation.toml, .truth.txt and
+    .odometry.txt beside it; run it with `vo-eval run trial_XX.mcap --config
+    trial_XX.vo-eval.toml --prior ground_truth` (the bag has no wheel odometry).
     """
     cfg = load_sim_config(config)
     if trials is not None:
@@ -55,7 +73,12 @@ def simulate(
     if frames is not None:
         cfg = replace_in(cfg, "simulation", max_frames=frames)
     result = run_simulation(
-        cfg, out, jobs=jobs, force=force, progress=lambda m: click.echo(m, err=True)
+        cfg,
+        out,
+        jobs=jobs,
+        force=force,
+        progress=lambda m: click.echo(m, err=True),
+        output_format=output_format,
     )
     click.echo(
         f"wrote {len(result.trials)} trial(s), {result.frames} frames to {result.out} in "

@@ -106,6 +106,7 @@ def test_trial_folder_is_a_tum_dataset_with_its_run_config(tmp_path: Path) -> No
     assert cfg.sensor.depth_error_factor == 2.0  # ±1.5 steps + half a step of rounding
     assert cfg.prior.kind.value == "wheel_odometry"
     assert cfg.evaluation.time_offset_s == -0.02
+    assert cfg.evaluation.gt_forward_axis == (1.0, 0.0, 0.0)  # base_link x is forward
     assert cfg.sensor.source == "simulated: tiny"
 
 

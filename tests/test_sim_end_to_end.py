@@ -67,6 +67,11 @@ def test_noise_free_circle_heading_and_unweighted_distance(
         assert np.sqrt(np.mean((theta - theta_true) ** 2)) < 1e-3  # rad per frame
         if method.method.value == "unweighted":
             assert abs(length.sum() - length_true.sum()) < 0.04 * length_true.sum()
+            # The run config names base_link's x as the forward axis; with y (what "auto"
+            # may pick for a base_link body) every absolute heading is off by 90° and the
+            # RPE is about √2 × the speed, ≈ 0.4 m/s here.
+            print(f"\nRPE translation {method.row['rpe_trans_m_s']:.4f} m/s")
+            assert method.row["rpe_trans_m_s"] < 0.02
 
 
 @pytest.mark.xfail(

@@ -9,6 +9,16 @@ trial's fully resolved config: simulating it again gives the same bytes) and
 model matching the injected noise, prior). A benchmark of several trials writes
 ``trial_00/ …`` subfolders with seeds derived from the config's seed and the index.
 
+``output_format = "mcap"`` (or ``"both"``) also writes each trial as a ROS 2 bag
+``trial_XX.mcap`` (``trial.mcap`` for a single trial) next to the folders, converted
+from the rendered TUM folder by :func:`vo_eval.io.convert.tum_to_mcap` with 32FC1 depth
+(the PNG's metres exactly), the run config's intrinsics as CameraInfo and the mocap as
+``/groundtruth``. What the bag cannot carry sits beside it: ``trial_XX.vo-eval.toml``
+(pass it to ``vo-eval run --config``), ``trial_XX.simulation.toml``, ``trial_XX.truth.txt``
+and ``trial_XX.odometry.txt``. The bag has no wheel-odometry topic (the converter writes
+none), so a bag run needs another prior (``--prior ground_truth`` or
+``constant_velocity``); ``"mcap"`` removes the TUM folders afterwards.
+
 Randomness is split into independent, seeded streams (trajectory ripple, mocap,
 odometry, calibration error, and one per frame), so the output does not depend on
 ``jobs`` or on how frames are distributed over processes.
@@ -35,7 +45,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval import __version__
+from vo_eval.config import load_config
 from vo_eval.errors import ConfigError, InputError
+from vo_eval.io.convert import tum_to_mcap
 from vo_eval.io.tum import format_stamp, write_tum_trajectory
 from vo_eval.sim.config import (
     CameraSimConfig,
@@ -52,6 +64,10 @@ from vo_eval.sim.streams import PlanarSeries, mocap, wheel_odometry
 from vo_eval.sim.trajectory import Motion, build_motion
 
 DEPTH_SCALE = 5000.0  # TUM RGB-D: raw units per metre
+OUTPUT_FORMATS = ("tum", "mcap", "both")
+# Written beside a trial's .mcap as <stem>.<name>: what the bag does not carry.
+SIDECAR_FILES = ("vo-eval.toml", "simulation.toml", "truth.txt", "odometry.txt")
+_TUM_TMP = ".tum"  # a single trial's TUM folder while its .mcap is written
 _CHUNK = 40  # frames per task
 _ROBOT_RADIUS_M = 0.25  # clearance the base needs from walls and boxes
 # Fastest zlib level; measured on noisy renders: SUB + RLE suits colour (≈470 kB, the
@@ -355,6 +371,7 @@ def simulate(
     jobs: int = 1,
     force: bool = False,
     progress: Progress | None = None,
+    output_format: str = "tum",
 ) -> SimulationResult:
     """Simulate every trial of ``cfg`` into ``out`` (written to a temporary folder, then renamed).
 
@@ -363,9 +380,14 @@ def simulate(
         out: output folder; refused if it exists and is not empty, unless ``force``.
         jobs: worker processes for rendering (frames of all trials are shared out).
         progress: called with one-line status messages.
+        output_format: ``tum`` (folders), ``mcap`` (bags + sidecar files) or ``both``.
     """
     if jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {jobs!r}")
+    if output_format not in OUTPUT_FORMATS:
+        raise ConfigError(
+            f"--format must be one of {', '.join(OUTPUT_FORMATS)}, got {output_format!r}"
+        )
     say = progress or (lambda _msg: None)
     _check_out(out, force)
     t_start = time.perf_counter()
@@ -375,8 +397,11 @@ def simulate(
     try:
         trials = trial_configs(cfg)
         tasks: list[tuple[str, SimConfig, str, int, NDArray[np.float64], list[str]]] = []
+        single_mcap = output_format == "mcap" and len(trials) == 1
+        folders: list[tuple[str, Path]] = []
         for name, tcfg in trials:
-            folder = tmp / name if name else tmp
+            folder = tmp / name if name else (tmp / _TUM_TMP if single_mcap else tmp)
+            folders.append((name, folder))
             motion, stamps = _prepare_trial(tcfg, folder)
             poses = motion.frame_pose
             names = [format_stamp(int(s)) for s in stamps]
@@ -397,6 +422,10 @@ def simulate(
                 elapsed = time.perf_counter() - t_start
                 say(f"  {done}/{total} frames ({100 * done / total:.0f} %, {elapsed:.0f} s)")
                 next_report = math.floor(10 * done / total + 1) / 10
+        if output_format != "tum":
+            for name, folder in folders:
+                _write_mcap(folder, tmp, name or "trial", remove=output_format == "mcap")
+            say(f"wrote {len(folders)} MCAP file(s)")
         _publish(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -408,6 +437,16 @@ def simulate(
         for name, s in stats.items()
     )
     return SimulationResult(out=out, trials=results, elapsed_s=time.perf_counter() - t_start)
+
+
+def _write_mcap(folder: Path, dest: Path, stem: str, remove: bool) -> None:
+    """``dest/<stem>.mcap`` from the TUM trial ``folder`` plus its sidecar files."""
+    cfg = load_config(dataset_dir=folder)
+    tum_to_mcap(folder, dest / f"{stem}.mcap", cfg, depth_format="32FC1")
+    for file in SIDECAR_FILES:
+        shutil.copyfile(folder / file, dest / f"{stem}.{file}")
+    if remove:
+        shutil.rmtree(folder)
 
 
 def _run_tasks(
