@@ -116,7 +116,9 @@ def simulate(config: Path, out: Path, frames: int) -> Path:
     """One simulated trial of ``config`` with ``frames`` frames, written into ``out``."""
     exe = Path(sys.executable).with_name("vo-eval")
     cmd = [str(exe), "simulate", str(config), "--out", str(out), "--trials", "1"]
-    subprocess.run([*cmd, "--frames", str(frames)], check=True, stdout=subprocess.DEVNULL)
+    done = subprocess.run([*cmd, "--frames", str(frames)], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.strip()}")
     return out
 
 

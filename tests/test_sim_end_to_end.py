@@ -69,7 +69,7 @@ def test_noise_free_circle_heading_and_unweighted_distance(
             assert abs(length.sum() - length_true.sum()) < 0.04 * length_true.sum()
             # The run config names base_link's x as the forward axis; with y (what "auto"
             # may pick for a base_link body) every absolute heading is off by 90° and the
-            # RPE is about √2 × the speed, ≈ 0.4 m/s here.
+            # RPE is about √2 × the speed (measured 0.34 m/s, against 0.0045 m/s).
             print(f"\nRPE translation {method.row['rpe_trans_m_s']:.4f} m/s")
             assert method.row["rpe_trans_m_s"] < 0.02
 

@@ -17,7 +17,10 @@ from the rendered TUM folder by :func:`vo_eval.io.convert.tum_to_mcap` with 32FC
 (pass it to ``vo-eval run --config``), ``trial_XX.simulation.toml``, ``trial_XX.truth.txt``
 and ``trial_XX.odometry.txt``. The bag has no wheel-odometry topic (the converter writes
 none), so a bag run needs another prior (``--prior ground_truth`` or
-``constant_velocity``); ``"mcap"`` removes the TUM folders afterwards.
+``constant_velocity``). ``trials.toml`` is a ``vo-eval run`` manifest of the bags, each
+with its ``vo-eval.toml`` and the ground-truth prior: ``vo-eval run DIR/trials.toml``
+(``vo-eval run DIR`` would find the bags but not their configs). ``"mcap"`` removes the
+TUM folders afterwards.
 
 Randomness is split into independent, seeded streams (trajectory ripple, mocap,
 odometry, calibration error, and one per frame), so the output does not depend on
@@ -68,6 +71,7 @@ OUTPUT_FORMATS = ("tum", "mcap", "both")
 # Written beside a trial's .mcap as <stem>.<name>: what the bag does not carry.
 SIDECAR_FILES = ("vo-eval.toml", "simulation.toml", "truth.txt", "odometry.txt")
 _TUM_TMP = ".tum"  # a single trial's TUM folder while its .mcap is written
+MANIFEST = "trials.toml"  # the bags as a `vo-eval run` manifest
 _CHUNK = 40  # frames per task
 _ROBOT_RADIUS_M = 0.25  # clearance the base needs from walls and boxes
 # Fastest zlib level; measured on noisy renders: SUB + RLE suits colour (≈470 kB, the
@@ -423,9 +427,11 @@ def simulate(
                 say(f"  {done}/{total} frames ({100 * done / total:.0f} %, {elapsed:.0f} s)")
                 next_report = math.floor(10 * done / total + 1) / 10
         if output_format != "tum":
-            for name, folder in folders:
-                _write_mcap(folder, tmp, name or "trial", remove=output_format == "mcap")
-            say(f"wrote {len(folders)} MCAP file(s)")
+            stems = [name or "trial" for name, _ in folders]
+            for stem, (_, folder) in zip(stems, folders, strict=True):
+                _write_mcap(folder, tmp, stem, remove=output_format == "mcap")
+            _write_manifest(tmp / MANIFEST, stems, cfg.simulation.name)
+            say(f"wrote {len(folders)} MCAP file(s) and {MANIFEST}")
         _publish(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -442,11 +448,27 @@ def simulate(
 def _write_mcap(folder: Path, dest: Path, stem: str, remove: bool) -> None:
     """``dest/<stem>.mcap`` from the TUM trial ``folder`` plus its sidecar files."""
     cfg = load_config(dataset_dir=folder)
-    tum_to_mcap(folder, dest / f"{stem}.mcap", cfg, depth_format="32FC1")
+    bag = tum_to_mcap(folder, dest / f"{stem}.mcap", cfg, depth_format="32FC1").path
+    bag.chmod(0o644)  # written through a private temporary file, published like the rest
     for file in SIDECAR_FILES:
         shutil.copyfile(folder / file, dest / f"{stem}.{file}")
     if remove:
         shutil.rmtree(folder)
+
+
+def _write_manifest(path: Path, stems: list[str], name: str) -> None:
+    """A ``vo-eval run`` manifest: each bag with its run config and the ground-truth prior."""
+    trials = [
+        {"path": f"{s}.mcap", "name": s, "config": [f"{s}.vo-eval.toml"], "prior": "ground_truth"}
+        for s in stems
+    ]
+    header = (
+        f"vo-eval {__version__} simulation {name!r}: the trials as MCAP\n"
+        "run: vo-eval run trials.toml --out RESULTS\n"
+        "The bags carry no wheel odometry, so the prior is the ground truth perturbed\n"
+        "inside the prior box (the paper's setting) instead of the simulated odometry."
+    )
+    path.write_text(to_toml({"trial": trials}, header), encoding="utf-8")
 
 
 def _run_tasks(
