@@ -3,6 +3,8 @@ model, the real (moving) TUM fr1_xyz, captures without ground truth, the CLI."""
 
 from __future__ import annotations
 
+import re
+
 import json
 import shutil
 from pathlib import Path
@@ -204,9 +206,9 @@ def test_cli_refuses_bad_input(still: Path, tmp_path: Path) -> None:
                                "--set", "sensor.depth_error_factor=-1"])
     assert res.exit_code == 2 and "depth_error_factor" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
-    # A wrong depth scale puts every feature out of range: the message says so.
+    # A wrong depth scale puts (nearly) every feature out of range: the message says so.
     res = runner.invoke(main, ["calibrate-noise", str(still), "-o", str(tmp_path / "o"),
                                "--set", "camera.depth_scale=1000", "--no-figures"])
-    assert res.exit_code == 2 and "only 0 features" in res.stderr
+    assert res.exit_code == 2 and re.search(r"only [0-9] features", res.stderr)
     assert "camera.depth_scale = 1000" in res.stderr
     assert not (tmp_path / "o").exists()

@@ -116,12 +116,13 @@ class SensorConfig:
 class FeatureConfig:
     """Feature detection on the colour image.
 
-    FAST is the default, chosen by ``benchmarks/detectors.py`` on the real TUM fr1
-    recordings: it ties ORB on ATE/RPE and beats GFTT and SIFT, at the lowest VO-stage
-    time, and its single-scale corners fit the paper's 1 px localisation error.
+    GFTT is the default, chosen by measurement (README, "Default detector"): on the
+    simulated planar trials (oval, slalom, straight) it gives the lowest ATE and RPE of
+    the error-weighted VO; on the real handheld recordings FAST and ORB do better, but
+    those trials break the planar model and test robustness, which GFTT also passes.
     """
 
-    detector: Detector = Detector.FAST
+    detector: Detector = Detector.GFTT
     max_features: int = 400
     quality_level: float = 0.01  # GFTT
     min_distance_px: float = 7.0  # GFTT
