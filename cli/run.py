@@ -18,6 +18,7 @@ from vo_eval.app.run import run as run_trials
 from vo_eval.report.tables import read_summary_csv, render_console
 
 from ._common import EXIT_ERROR, handle_errors
+from .inspect_cmd import topic_options, topics_from_options
 
 
 def _progress(name: str, total: int) -> Callable[[int], None]:
@@ -101,6 +102,9 @@ Examples:
                    "needs the dask extra and the trial files at the same paths on the workers.")
 @click.option("--force", is_flag=True, help="Replace an existing non-empty results folder.")
 @click.option("--no-figures", is_flag=True, help="Write tables only.")
+@click.option("--mcap-out", type=click.Path(path_type=Path),
+              help="Also write the ground truth and VO trajectories as an MCAP for Foxglove.")
+@topic_options
 @handle_errors
 def run(
     inputs: tuple[Path, ...],
@@ -114,6 +118,8 @@ def run(
     dask_scheduler: str | None,
     force: bool,
     no_figures: bool,
+    mcap_out: Path | None,
+    **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
 
@@ -124,6 +130,7 @@ def run(
     OUT/trials/<trial>@<label>/) and OUT/figures/. A trial that fails is a "failed"
     row in the summary; the others complete and the exit code is 2.
     """
+    topics = topics_from_options(topic_flags)
     sets = list(overrides)
     if prior:
         sets.append(f"prior.kind={prior}")
@@ -137,9 +144,12 @@ def run(
             progress=_progress if tty else None,
             figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
             on_trial=_TrialBar() if parallel and tty else None,
+            topics=topics, mcap_out=mcap_out,
         )
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     click.echo(f"results: {outcome.out}")
+    if mcap_out is not None:
+        click.echo(f"trajectories for Foxglove: {mcap_out}")
     for name, text in outcome.tracebacks:
         click.echo(f"vo-eval: trial {name} hit a bug:\n{text}", err=True)
     for name, message in outcome.failures:

@@ -39,7 +39,7 @@ from vo_eval.app.executors import DaskExecutor, SerialExecutor, TrialFailure, ma
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import Config, config_to_dict, load_config
 from vo_eval.errors import ConfigError, InputError
-from vo_eval.io.results import write_trial
+from vo_eval.io.results import write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
 from vo_eval.report._files import atomic_write_text
 from vo_eval.report.tables import FAILED, write_derived_tables, write_summary_csv
@@ -352,6 +352,7 @@ def run(
     argv: Sequence[str] = (),
     dask_scheduler: str | None = None,
     on_trial: TrialCallback | None = None,
+    mcap_out: Path | None = None,
 ) -> RunOutcome:
     """Run every trial (and every sweep combination) and write the results folder
     ``out`` (docs/ARCHITECTURE.md).
@@ -361,10 +362,14 @@ def run(
         dask_scheduler: address of a dask.distributed scheduler; overrides ``jobs``.
         on_trial: called in this process as each trial finishes, with its name, its
             failure (None on success), the number finished so far and the total.
+        mcap_out: also write the trajectories as an MCAP for Foxglove (replaced only
+            with ``force``).
 
     A trial that fails is a ``failed`` row in the summary and an entry of
     ``RunOutcome.failures``; the run fails only when every trial does.
     """
+    if mcap_out is not None and Path(mcap_out).exists() and not force:
+        raise InputError(f"{mcap_out}: exists; pass --force to replace it")
     specs = plan_trials(inputs, config_paths, overrides, sensor, topics)
     sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
     executor = make_executor(jobs if len(specs) > 1 else 1, dask_scheduler)
@@ -420,6 +425,8 @@ def run(
             from vo_eval.report.figures import write_figures
 
             write_figures(tmp)
+        if mcap_out is not None:
+            write_results_mcap(tmp, Path(mcap_out), overwrite=force)
         commit_out(tmp, Path(out))
     finally:
         if tmp.exists():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -67,7 +68,8 @@ def series_columns(result: TrialResult) -> dict[str, Any]:
     return cols
 
 
-def _yaw_quat(yaw: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+def yaw_quat(yaw: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """(n,) yaw about +z → (n, 4) quaternions xyzw."""
     return np.asarray(
         Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_quat(), dtype=np.float64
     )  # xyzw
@@ -93,7 +95,7 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
             path,
             stamps,
             xyz,
-            _yaw_quat(yaw),
+            yaw_quat(yaw),
             header=f"vo-eval {m.method.value} trajectory of {result.name} (planar, start frame)",
         )
         written.append(path)
@@ -105,8 +107,39 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
         path,
         gt.stamp_ns[ok],
         xyz,
-        _yaw_quat(gt.yaw_rad[ok]),
+        yaw_quat(gt.yaw_rad[ok]),
         header=f"planar ground truth of {result.name} at the evaluated frame times",
     )
     written.append(path)
     return written
+
+
+def write_results_mcap(results_dir: Path, path: Path, overwrite: bool) -> Path:
+    """Every trial's ground truth and VO trajectories (aligned to it by SE(2), as in the
+    figures) from ``results_dir/trials/*/series.csv`` as an MCAP for Foxglove: topics
+    ``/vo_eval/<trial>_groundtruth/pose`` and ``/vo_eval/<trial>_<method>/pose``."""
+    from vo_eval.io.mcap_writer import write_trajectories_mcap  # optional back end
+
+    tracks: dict[str, tuple[Any, Any, Any]] = {}
+    for series_path in sorted(Path(results_dir).glob("trials/*/series.csv")):
+        key = re.sub(r"[^A-Za-z0-9_]", "_", series_path.parent.name)
+        with open(series_path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            continue
+
+        def col(name: str, rows: list[dict[str, str]] = rows) -> np.ndarray[Any, Any]:
+            return np.array([float(r[name]) if r[name] else np.nan for r in rows])
+
+        stamps = np.array([int(r["stamp_ns"]) for r in rows], dtype=np.int64)
+        zeros = np.zeros(len(rows))
+        tracks[f"{key}_groundtruth"] = (
+            stamps, np.column_stack([col("gt_x_m"), col("gt_y_m"), zeros]),
+            yaw_quat(col("gt_yaw_rad")),
+        )
+        for name in rows[0]:
+            if name.startswith("vo_x_m_"):
+                m = name.removeprefix("vo_x_m_")
+                xyz = np.column_stack([col(f"vo_x_m_{m}"), col(f"vo_y_m_{m}"), zeros])
+                tracks[f"{key}_{m}"] = (stamps, xyz, yaw_quat(col(f"vo_yaw_rad_{m}")))
+    return write_trajectories_mcap(path, tracks, overwrite=overwrite)
