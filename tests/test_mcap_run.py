@@ -6,7 +6,6 @@ from pathlib import Path
 
 from click.testing import CliRunner
 from mcap.reader import make_reader
-
 from vo_eval.cli import main
 
 
