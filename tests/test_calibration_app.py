@@ -3,9 +3,8 @@ model, the real (moving) TUM fr1_xyz, captures without ground truth, the CLI."""
 
 from __future__ import annotations
 
-import re
-
 import json
+import re
 import shutil
 from pathlib import Path
 
