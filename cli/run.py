@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import signal
 import sys
 import threading
@@ -102,6 +103,10 @@ Examples:
                    "needs the dask extra and the trial files at the same paths on the workers.")
 @click.option("--force", is_flag=True, help="Replace an existing non-empty results folder.")
 @click.option("--no-figures", is_flag=True, help="Write tables only.")
+@click.option("--gt-file", type=click.Path(path_type=Path),
+              help="Ground truth from a TUM trajectory (.txt) or a mocap CSV (generic or "
+                   "OptiTrack Motive) instead of the log's (sets evaluation.gt_file).")
+@click.option("--gt-body", help="Rigid body of a Motive CSV (sets evaluation.gt_body).")
 @click.option("--mcap-out", type=click.Path(path_type=Path),
               help="Also write the ground truth and VO trajectories as an MCAP for Foxglove.")
 @topic_options
@@ -119,6 +124,8 @@ def run(
     force: bool,
     no_figures: bool,
     mcap_out: Path | None,
+    gt_file: Path | None,
+    gt_body: str | None,
     **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
@@ -136,6 +143,10 @@ def run(
         sets.append(f"prior.kind={prior}")
     if detector:
         sets.append(f"features.detector={detector}")
+    if gt_file is not None:
+        sets.append(f"evaluation.gt_file={json.dumps(str(gt_file.absolute()))}")
+    if gt_body:
+        sets.append(f"evaluation.gt_body={json.dumps(gt_body)}")
     parallel = jobs > 1 or dask_scheduler is not None
     tty = sys.stderr.isatty()
     with _sigterm_unwinds():

@@ -176,3 +176,25 @@ def test_heading_sign_matches_ground_truth_on_real_rotation(tmp_path: Path) -> N
     assert np.abs(gt).sum() > 2.0  # the trial really turns (about 4 rad in total)
     assert np.corrcoef(gt, vo)[0, 1] > 0.9
     assert 0.7 < float(np.sum(gt * vo) / np.sum(gt * gt)) < 1.3
+
+
+def test_ground_truth_from_a_mocap_csv_gives_the_same_result(
+    sample_copy: Path, tmp_path: Path
+) -> None:
+    gt_txt = sample_copy / "groundtruth.txt"
+    rows = [ln.split() for ln in gt_txt.read_text().splitlines() if not ln.startswith("#")]
+    csv_path = tmp_path / "mocap.csv"
+    csv_path.write_text("time,x,y,z,qx,qy,qz,qw\n" + "".join(",".join(r) + "\n" for r in rows))
+    assert _invoke("run", sample_copy, "--out", tmp_path / "a", "--no-figures")[0] == 0
+    gt_txt.unlink()  # the folder's own ground truth is gone: only the CSV can serve
+    code, _, stderr = _invoke(
+        "run", sample_copy, "--out", tmp_path / "b", "--no-figures", "--gt-file", csv_path
+    )
+    assert code == 0, stderr
+    a, b = _rows(tmp_path / "a"), _rows(tmp_path / "b")
+    assert [r["distance_error_pct"] for r in a] == [r["distance_error_pct"] for r in b]
+    assert [r["ate_rmse_m"] for r in a] == [r["ate_rmse_m"] for r in b]
+    code, _, stderr = _invoke(
+        "run", sample_copy, "--out", tmp_path / "c", "--gt-file", tmp_path / "none.csv"
+    )
+    assert code == 2 and "none.csv: file not found" in stderr

@@ -182,6 +182,11 @@ class EvaluationConfig:
     # base_link. All zeros: the body axis most perpendicular to the vertical, which
     # gives the right heading *changes* but may offset absolute-heading metrics (RPE).
     gt_forward_axis: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Ground truth from a separate file instead of the log's: a TUM trajectory (.txt)
+    # or a mocap CSV (generic time,x,y,z,qx,qy,qz,qw or an OptiTrack Motive export,
+    # whose rigid body is gt_body). Empty: the log's own ground truth.
+    gt_file: str = ""
+    gt_body: str = ""
 
 
 @dataclass(frozen=True)

@@ -39,11 +39,14 @@ from vo_eval.app.executors import DaskExecutor, SerialExecutor, TrialFailure, ma
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import Config, config_to_dict, load_config
 from vo_eval.errors import ConfigError, InputError
+from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
+from vo_eval.io.tum import read_tum_trajectory
 from vo_eval.report._files import atomic_write_text
 from vo_eval.report.tables import FAILED, write_derived_tables, write_summary_csv
 from vo_eval.runner import TrialResult, evaluate_trial
+from vo_eval.trajectory import Trajectory3D
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
 TrialCallback = Callable[[str, TrialFailure | None, int, int], None]
@@ -214,9 +217,34 @@ def plan_trials(
     return specs
 
 
+class _ExternalGroundTruth:
+    """A frame source whose ground truth comes from ``evaluation.gt_file`` instead."""
+
+    def __init__(self, source: Any, path: Path, body: str) -> None:
+        self._source = source
+        suffix = path.suffix.lower()
+        self._gt = (
+            read_mocap_csv(path, body=body or None)
+            if suffix == ".csv"
+            else read_tum_trajectory(path)
+        )
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._source, name)
+
+    def __len__(self) -> int:
+        return len(self._source)
+
+    def ground_truth(self) -> Trajectory3D:
+        return self._gt
+
+
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
     """Open, run and evaluate one trial."""
     with open_source(spec.path, spec.cfg, spec.topics) as source:
+        ev = spec.cfg.evaluation
+        if ev.gt_file:
+            source = _ExternalGroundTruth(source, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
         return evaluate_trial(spec.name, source, spec.cfg, bar)
 
@@ -310,7 +338,9 @@ def run_info(
     trials = []
     for s in specs:
         entry: dict[str, Any] = {
-            "name": s.name, "path": str(s.path), "config": config_to_dict(s.cfg)
+            "name": s.name,
+            "path": str(s.path),
+            "config": config_to_dict(s.cfg),
         }
         if s.run_label:
             entry["run_label"] = s.run_label
