@@ -164,7 +164,7 @@ class GroundTruthConfig:
     """Motion capture of the base frame."""
 
     rate_hz: float = 100.0
-    position_noise_m: float = 0.00093  # Gaussian σ per axis: the paper's ±0.28 cm maximum read as 3σ
+    position_noise_m: float = 0.00093  # Gaussian σ per axis: ±0.28 cm maximum read as 3σ
     heading_noise_rad: float = 0.002  # Gaussian σ on yaw
     time_offset_s: float = 0.0  # mocap clock = camera clock + this
     margin_s: float = 0.5  # samples before the first and after the last frame
