@@ -27,14 +27,12 @@ def shared_dataset(name: str) -> Path:
     return path
 
 
-@pytest.fixture
-def sample_copy(tmp_path: Path) -> Path:
-    """A writable copy of the first 12 frames of the shipped sample."""
-    dst = tmp_path / "sample"
-    dst.mkdir()
-    rgb = [ln for ln in (SAMPLE / "rgb.txt").read_text().splitlines() if not ln.startswith("#")][
-        :12
-    ]
+def cut_sample(dst: Path, frames: int) -> Path:
+    """A TUM folder at ``dst`` with the first ``frames`` colour frames of the shipped sample
+    (their depth frames, ground truth, accelerometer and vo-eval.toml)."""
+    dst.mkdir(parents=True)
+    lines = (SAMPLE / "rgb.txt").read_text().splitlines()
+    rgb = [ln for ln in lines if not ln.startswith("#")][:frames]
     t_last = float(rgb[-1].split()[0])
     depth = [
         ln
@@ -48,7 +46,12 @@ def sample_copy(tmp_path: Path) -> Path:
         shutil.copy(SAMPLE / rel, dst / rel)
     (dst / "rgb.txt").write_text("\n".join(rgb) + "\n")
     (dst / "depth.txt").write_text("\n".join(depth) + "\n")
-    shutil.copy(SAMPLE / "groundtruth.txt", dst / "groundtruth.txt")
-    shutil.copy(SAMPLE / "accelerometer.txt", dst / "accelerometer.txt")
-    shutil.copy(SAMPLE / "vo-eval.toml", dst / "vo-eval.toml")
+    for name in ("groundtruth.txt", "accelerometer.txt", "vo-eval.toml"):
+        shutil.copy(SAMPLE / name, dst / name)
     return dst
+
+
+@pytest.fixture
+def sample_copy(tmp_path: Path) -> Path:
+    """A writable copy of the first 12 frames of the shipped sample."""
+    return cut_sample(tmp_path / "sample", 12)

@@ -3,38 +3,15 @@ results as one process, and one broken trial does not stop the others."""
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from conftest import SAMPLE
+from conftest import cut_sample
 from vo_eval.cli import main
 
 BROKEN_PNG = "1305031102.226738.png"  # the 4th depth image of the sample
-
-
-def cut_sample(dst: Path, frames: int) -> Path:
-    """A TUM folder of the first ``frames`` colour frames of the shipped sample."""
-    dst.mkdir(parents=True)
-    rgb = [ln for ln in (SAMPLE / "rgb.txt").read_text().splitlines() if not ln.startswith("#")]
-    rgb = rgb[:frames]
-    t_last = float(rgb[-1].split()[0])
-    depth = [
-        ln for ln in (SAMPLE / "depth.txt").read_text().splitlines()
-        if not ln.startswith("#") and float(ln.split()[0]) <= t_last + 0.02
-    ]
-    (dst / "rgb").mkdir()
-    (dst / "depth").mkdir()
-    for line in rgb + depth:
-        rel = line.split()[1]
-        shutil.copy(SAMPLE / rel, dst / rel)
-    (dst / "rgb.txt").write_text("\n".join(rgb) + "\n")
-    (dst / "depth.txt").write_text("\n".join(depth) + "\n")
-    for name in ("groundtruth.txt", "vo-eval.toml", "accelerometer.txt"):
-        shutil.copy(SAMPLE / name, dst / name)
-    return dst
 
 
 def invoke(*args: str | Path) -> tuple[int, str, str]:
