@@ -226,8 +226,9 @@ class TumSource:
     def __init__(self, path: Path, cfg: Config) -> None:
         self.path = Path(path)
         self.cfg = cfg
-        self._rgb: list[Path] = []
-        self._depth: list[Path] = []
+        # Relative names as listed (plain strings: a Path per frame costs ~5x the memory).
+        self._rgb: list[str] = []
+        self._depth: list[str] = []
         self._stamps = np.zeros(0, dtype=np.int64)
 
     def __enter__(self) -> TumSource:
@@ -256,12 +257,14 @@ class TumSource:
                 f"{self.cfg.association.max_dt_s} s (association.max_dt_s)"
             )
         self._stamps = rgb_ns[ri]
-        self._rgb = [self.path / rgb_files[i] for i in ri.tolist()]
-        self._depth = [self.path / depth_files[i] for i in di.tolist()]
+        self._rgb = [rgb_files[i] for i in ri.tolist()]
+        self._depth = [depth_files[i] for i in di.tolist()]
         for listed, name in ((self._rgb, "rgb.txt"), (self._depth, "depth.txt")):
-            for p in listed:
-                if not os.path.isfile(p):
-                    raise InputError(f"{self.path / name}: listed image {str(p)!r} is missing")
+            for rel in listed:
+                if not os.path.isfile(self.path / rel):
+                    raise InputError(
+                        f"{self.path / name}: listed image {str(self.path / rel)!r} is missing"
+                    )
 
     def __len__(self) -> int:
         return len(self._rgb)
@@ -274,9 +277,10 @@ class TumSource:
     def frames(self) -> Iterator[RGBDFrame]:
         """Decode the associated frames one at a time, in time order."""
         scale = self.cfg.camera.depth_scale
-        for stamp, rgb_path, depth_path in zip(
+        for stamp, rgb_rel, depth_rel in zip(
             self._stamps.tolist(), self._rgb, self._depth, strict=True
         ):
+            rgb_path, depth_path = self.path / rgb_rel, self.path / depth_rel
             bgr = _imread(rgb_path, cv2.IMREAD_COLOR)
             depth = read_depth_png(depth_path, scale)
             if depth.shape != bgr.shape[:2]:
