@@ -178,10 +178,6 @@ class OdometryResult:
         dtype = {"q": np.int64, "b": np.bool_, "d": np.float64}[col.typecode]
         return np.frombuffer(col, dtype=np.int8 if dtype is np.bool_ else dtype).astype(dtype)
 
-    @property
-    def column_names(self) -> list[str]:
-        return list(self._cols)
-
     def steps(self, method: Weighting) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(n−1,) per-step L (m) and θ12 (rad) of ``method`` for frames 1…n−1."""
         m = method.value

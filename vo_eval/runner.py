@@ -196,9 +196,13 @@ def evaluate_trial(
     gt_raw = _shift(gt_raw, ev.time_offset_s)
     vertical = choose_vertical(gt_raw, ev.vertical)
     forward = ev.gt_forward_axis if any(ev.gt_forward_axis) else None
-    gt_track = smooth_track(
-        planar_track(gt_raw, vertical.up, forward), ev.smoothing_window_s, ev.smoothing
-    )
+
+    def ground_plane(traj: Trajectory3D) -> PlanarTrack:
+        """Ground truth projected on the floor and smoothed before differencing."""
+        track = planar_track(traj, vertical.up, forward)
+        return smooth_track(track, ev.smoothing_window_s, ev.smoothing)
+
+    gt_track = ground_plane(gt_raw)
 
     # The prior.
     step_fn = None
@@ -251,15 +255,16 @@ def evaluate_trial(
 
     # Clock offset between mocap and camera from the yaw rates: always estimated and
     # reported, applied only when asked (evaluation.estimate_time_offset).
-    first_len, first_theta = odo.steps(cfg.methods[0])
-    heading = integrate_poses(first_theta, first_len)[:, 0]
+    poses_of: dict[Weighting, NDArray[np.float64]] = {}
+    for weighting in cfg.methods:
+        length_m, theta_rad = odo.steps(weighting)
+        poses_of[weighting] = integrate_poses(theta_rad, length_m)  # E15
+    heading = poses_of[cfg.methods[0]][:, 0]
     sync = estimate_time_offset(stamps, heading, gt_track.stamp_ns, gt_track.yaw_rad)
     applied = ev.estimate_time_offset and sync.reliable
     if applied:
         gt_raw = _shift(gt_raw, sync.offset_s)
-        gt_track = smooth_track(
-            planar_track(gt_raw, vertical.up, forward), ev.smoothing_window_s, ev.smoothing
-        )
+        gt_track = ground_plane(gt_raw)
     sync_text = (
         f"clock offset estimate {sync.offset_s:+.4f} s (yaw-rate correlation "
         f"{sync.correlation:.3f}), {'applied' if applied else 'not applied'}"
@@ -312,7 +317,7 @@ def evaluate_trial(
     for method in cfg.methods:
         length, theta = odo.steps(method)
         d_len, d_theta = odo.step_bounds(method)
-        poses = integrate_poses(theta, length)  # E15
+        poses = poses_of[method]
         # VO steps between consecutive evaluated frames (excluded frames are summed over).
         ser = cumulative_series(
             gt_v, sum_steps_between_valid(theta, valid), sum_steps_between_valid(length, valid)
