@@ -59,15 +59,29 @@ def test_shipped_sample_end_to_end(tmp_path: Path) -> None:
     assert "levelled from the accelerometer" in (out / "run.json").read_text()
 
 
+_REAL_RUNS: dict[str, Path] = {}
+
+
+def _real_run(name: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`vo-eval run` on a real recording with configs/tum_fr1.toml, once per module."""
+    if name not in _REAL_RUNS:
+        data = shared_dataset(name)
+        root = Path(__file__).resolve().parents[1]
+        out = tmp_path_factory.mktemp("real") / name
+        code, _, stderr = _invoke(
+            "run", data, "--config", root / "configs" / "tum_fr1.toml", "--out", out,
+            "--no-figures",
+        )  # fmt: skip
+        assert code == 0, stderr
+        _REAL_RUNS[name] = out
+    return _REAL_RUNS[name]
+
+
 @pytest.mark.parametrize("name", ["tum_fr1_xyz", "tum_fr1_rpy"])
-def test_real_recordings_complete_match_and_are_flagged(tmp_path: Path, name: str) -> None:
-    data = shared_dataset(name)
-    root = Path(__file__).resolve().parents[1]
-    out = tmp_path / name
-    code, _, stderr = _invoke(
-        "run", data, "--config", root / "configs" / "tum_fr1.toml", "--out", out, "--no-figures"
-    )
-    assert code == 0, stderr
+def test_real_recordings_complete_match_and_are_flagged(
+    tmp_path_factory: pytest.TempPathFactory, name: str
+) -> None:
+    out = _real_run(name, tmp_path_factory)
     frames = _frames(out, name)[1:]
     with_match = sum(int(f["n_matches"]) >= 1 for f in frames)
     assert with_match >= 0.9 * len(frames)
@@ -157,19 +171,15 @@ def test_bad_config_value_names_the_key(sample_copy: Path, tmp_path: Path) -> No
     assert code == 2 and "matching.k_b must be > 0" in stderr
 
 
-def test_heading_sign_matches_ground_truth_on_real_rotation(tmp_path: Path) -> None:
+def test_heading_sign_matches_ground_truth_on_real_rotation(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
     """fr1_rpy turns the camera about all axes; its yaw about the vertical must come out
     with the ground truth's sign, frame by frame (SPEC: pin the sign on real data)."""
     import numpy as np
     import pandas as pd
 
-    data = shared_dataset("tum_fr1_rpy")
-    root = Path(__file__).resolve().parents[1]
-    out = tmp_path / "rpy"
-    code, _, stderr = _invoke(
-        "run", data, "--config", root / "configs" / "tum_fr1.toml", "--out", out, "--no-figures"
-    )
-    assert code == 0, stderr
+    out = _real_run("tum_fr1_rpy", tmp_path_factory)
     s = pd.read_csv(out / "trials" / "tum_fr1_rpy" / "series.csv")
     gt = np.diff(s["Theta_gt_rad"].to_numpy())
     vo = np.diff(s["Theta_vo_rad_error_weighted"].to_numpy())

@@ -57,8 +57,8 @@ from vo_eval.calibration import (
 from vo_eval.config import Config, ExtrinsicConfig, SensorConfig, config_to_dict, load_config
 from vo_eval.errors import EvaluationError, InputError
 from vo_eval.features import FeatureExtractor
+from vo_eval.io.files import atomic_write_text
 from vo_eval.io.source import is_trial, open_source
-from vo_eval.report._files import atomic_write_text
 
 Progress = Callable[[str], None]
 

@@ -39,11 +39,11 @@ from vo_eval.app.executors import DaskExecutor, SerialExecutor, TrialFailure, ma
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import Config, config_to_dict, load_config
 from vo_eval.errors import ConfigError, InputError
+from vo_eval.io.files import atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
 from vo_eval.io.tum import read_tum_trajectory
-from vo_eval.report._files import atomic_write_text
 from vo_eval.report.tables import FAILED, write_derived_tables, write_summary_csv
 from vo_eval.runner import TrialResult, evaluate_trial
 from vo_eval.trajectory import Trajectory3D

@@ -1,4 +1,5 @@
-"""Atomic file writes for the report layer: a temp file in the target folder, then ``os.replace``.
+"""Atomic file writes (a temp file in the target folder, then ``os.replace``) and the one
+fixed cell format of every CSV vo-eval writes.
 
 A reader (another command, CI) never sees a half-written table or figure, and a
 failed write leaves the previous file in place.
@@ -7,11 +8,15 @@ failed write leaves the previous file in place.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
+
+import numpy as np
+import pandas as pd
 
 from vo_eval.errors import ReportError
 
@@ -51,3 +56,25 @@ def atomic_write_text(path: Path, text: str) -> None:
         fh.write(data)
 
     atomic_write(path, write)
+
+
+def is_missing(value: object) -> bool:
+    """None, pandas NA/NaT or a float NaN: written as an empty CSV cell."""
+    if value is None or value is pd.NA or value is pd.NaT:
+        return True
+    return isinstance(value, float | np.floating) and math.isnan(value)
+
+
+def format_cell(value: object) -> str:
+    """One CSV cell: missing → empty, booleans ``true``/``false``, integers in decimal,
+    floats as ``repr`` (the shortest string that reads back to the same double), so a
+    file read and written again is byte-identical."""
+    if is_missing(value):
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        return repr(float(value))
+    return str(value)

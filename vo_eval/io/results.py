@@ -16,9 +16,8 @@ from typing import Any, BinaryIO
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vo_eval.io.files import atomic_write, format_cell
 from vo_eval.io.tum import write_tum_trajectory
-from vo_eval.report._files import atomic_write
-from vo_eval.report.tables import format_cell
 from vo_eval.runner import TrialResult, vo_pose_2d
 
 

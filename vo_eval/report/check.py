@@ -53,7 +53,7 @@ from typing import Any
 import pandas as pd
 
 from vo_eval.errors import ReportError
-from vo_eval.report._files import atomic_write_text
+from vo_eval.io.files import atomic_write_text
 from vo_eval.report.metrics import METRIC_BY_NAME, METRICS, Metric, same_value
 from vo_eval.report.tables import FAILED, SUMMARY_CSV, read_run_json, read_summary_csv
 

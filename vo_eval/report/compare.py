@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from vo_eval.errors import ReportError
-from vo_eval.report._files import atomic_write_text
+from vo_eval.io.files import atomic_write_text
 from vo_eval.report.metrics import METRICS, Metric, same_value
 from vo_eval.report.tables import FAILED, SUMMARY_CSV, fixed_width, read_summary_csv
 

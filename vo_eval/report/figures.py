@@ -34,7 +34,7 @@ from matplotlib.lines import Line2D
 
 from vo_eval.errors import ReportError
 from vo_eval.evaluation import zero_intercept_fit
-from vo_eval.report._files import atomic_write
+from vo_eval.io.files import atomic_write
 from vo_eval.report.tables import FAILED, SUMMARY_CSV, ordered_methods, read_summary_csv
 
 FORMATS = ("png", "svg", "pdf")

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from vo_eval.errors import ReportError
-from vo_eval.report._files import atomic_write_text
+from vo_eval.io.files import atomic_write_text, format_cell, is_missing
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "trial",
@@ -86,28 +86,9 @@ RUN_JSON = "run.json"
 # --------------------------------------------------------------------------- cells
 
 
-def _is_missing(value: object) -> bool:
-    if value is None or value is pd.NA or value is pd.NaT:
-        return True
-    return isinstance(value, float | np.floating) and math.isnan(value)
-
-
-def format_cell(value: object) -> str:
-    """One CSV cell in the fixed format of the module docstring."""
-    if _is_missing(value):
-        return ""
-    if isinstance(value, bool | np.bool_):
-        return "true" if value else "false"
-    if isinstance(value, int | np.integer):
-        return str(int(value))
-    if isinstance(value, float | np.floating):
-        return repr(float(value))
-    return str(value)
-
-
 def _native(value: object) -> object:
     """A JSON-ready Python scalar: None for missing, plain bool/int/float/str."""
-    if _is_missing(value):
+    if is_missing(value):
         return None
     if isinstance(value, bool | np.bool_):
         return bool(value)
@@ -326,7 +307,7 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _fmt(value: object, digits: int, missing: str = "n/a") -> str:
-    if _is_missing(value):
+    if is_missing(value):
         return missing
     x = float(value)  # type: ignore[arg-type]
     if math.isinf(x):
@@ -335,7 +316,7 @@ def _fmt(value: object, digits: int, missing: str = "n/a") -> str:
 
 
 def _flag(value: object, yes: str, no: str, missing: str) -> str:
-    if _is_missing(value):
+    if is_missing(value):
         return missing
     return yes if bool(value) else no
 
@@ -352,7 +333,7 @@ def _cfg(run: Mapping[str, Any], *keys: str) -> Any:
 def _distinct(df: pd.DataFrame, column: str) -> str | None:
     if column not in df.columns:
         return None
-    values = [str(v) for v in dict.fromkeys(df[column]) if not _is_missing(v) and str(v) != ""]
+    values = [str(v) for v in dict.fromkeys(df[column]) if not is_missing(v) and str(v) != ""]
     return ", ".join(values) if values else None
 
 
@@ -411,7 +392,7 @@ def _row_notes(df: pd.DataFrame) -> list[str]:
         by_method = {
             str(m): str(n).strip()
             for m, n in zip(sub["method"], sub["notes"], strict=True)
-            if not _is_missing(n) and str(n).strip()
+            if not is_missing(n) and str(n).strip()
         }
         shared = set(by_method.values())
         if len(shared) == 1 and len(by_method) == len(sub):
@@ -531,7 +512,7 @@ def tex_escape(text: str) -> str:
 
 def _tex_pct(value: object, within: object) -> str:
     cell = _fmt(value, 2, "--")
-    if cell != "--" and not _is_missing(within) and not bool(within):
+    if cell != "--" and not is_missing(within) and not bool(within):
         return rf"\textbf{{{cell}}}"
     return cell
 
