@@ -36,12 +36,13 @@ def signals(
     duration_s: float = 60.0,
     vo_step_noise_rad: float = 0.0005,
     gt_noise_rad: float = 0.001,
+    fine_step_s: float = 5e-4,
 ) -> Signals:
     """A 30 Hz VO (jittered stamps, random-walk heading error per frame) and a 120 Hz
     mocap (white yaw noise) of the same turns; the mocap stamps a pose taken at camera
     time t as t - offset_s, so ``offset_s`` is what must be added to them."""
     rng = np.random.default_rng(seed)
-    fine = np.arange(-2.0, duration_s + 2.0, 5e-4)
+    fine = np.arange(-2.0, duration_s + 2.0, fine_step_s)
     yaw = turning_yaw(fine, rng)
     n = round(duration_s * 30)
     t_vo = np.sort(np.arange(n) / 30 + rng.uniform(0, 1 / 30) + rng.normal(0, 5e-4, n))
@@ -119,3 +120,40 @@ def test_degenerate_input() -> None:
         estimate_time_offset(vo_ns, heading[:-1], gt_ns, gt_yaw)
     with pytest.raises(ValueError, match="step_s"):
         estimate_time_offset(vo_ns, heading, gt_ns, gt_yaw, step_s=0.0)
+
+
+@pytest.mark.parametrize("block", [997, 1 << 20])
+def test_block_size_does_not_change_the_estimate(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The correlation is summed block by block: a tiny odd block (61 blocks, each
+    meeting the ground truth over ±k_max around it) and one block over the whole grid
+    must give the same sums, so the same estimate, as the default blocks."""
+    import vo_eval.timesync as ts
+
+    sig = signals(0.061, 5)
+    default = estimate_time_offset(*sig)
+    monkeypatch.setattr(ts, "_BLOCK", block)
+    other = estimate_time_offset(*sig)
+    assert other.reliable and default.reliable
+    assert other.offset_s == pytest.approx(default.offset_s, abs=1e-9)
+    assert other.correlation == pytest.approx(default.correlation, abs=1e-12)
+    assert other.n_samples == default.n_samples
+
+
+def test_memory_is_bounded_for_a_long_trial() -> None:
+    """A 10-minute trial is 600 k grid samples; correlating whole-grid arrays allocated
+    74 MB at the peak (a dozen float arrays, complex FFTs of 1.2 M points; measured
+    2026-12-13 before the blocks). Blocks keep the peak near 7 MB, and it no longer
+    grows with the trial."""
+    import tracemalloc
+
+    sig = signals(-0.083, 9, duration_s=600.0, fine_step_s=5e-3)
+    tracemalloc.start()
+    try:
+        est = estimate_time_offset(*sig)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert est.reliable and est.offset_s == pytest.approx(-0.083, abs=0.002)
+    assert peak < 16 * 2**20, f"peak {peak / 2**20:.1f} MB"

@@ -15,6 +15,7 @@ from vo_eval.io.tum import (
     associate,
     format_stamp,
     parse_stamp_ns,
+    read_image_list,
     read_tum_trajectory,
     write_tum_trajectory,
 )
@@ -37,6 +38,28 @@ def test_association_nearest_one_to_one_within_tolerance() -> None:
     # 0↔-10, 33↔30 (40 is farther), 66 has nothing within 20 ms (40 is 26 ms), 100↔101.
     assert ri.tolist() == [0, 1, 3]
     assert di.tolist() == [0, 1, 3]
+
+
+def test_association_contested_depth_goes_to_the_nearer_colour_frame() -> None:
+    ms = 1_000_000
+    rgb = np.array([0, 12, 50], dtype=np.int64) * ms
+    depth = np.array([10, 60], dtype=np.int64) * ms
+    ri, di = associate(rgb, depth, 20 * ms)
+    # depth 10 is 2 ms from colour 12 and 10 ms from colour 0: colour 12 gets it and
+    # colour 0 is left without a partner; 50↔60.
+    assert ri.tolist() == [1, 2]
+    assert di.tolist() == [0, 1]
+
+
+def test_image_list_is_sorted_by_time_with_its_names(tmp_path: Path) -> None:
+    path = tmp_path / "rgb.txt"
+    path.write_text("# rgb\n2.5 rgb/c.png\n1.0 rgb/a.png\n\n2.0 rgb/b.png\n")
+    stamps, files = read_image_list(path)
+    assert stamps.tolist() == [1_000_000_000, 2_000_000_000, 2_500_000_000]
+    assert files == ["rgb/a.png", "rgb/b.png", "rgb/c.png"]
+    path.write_text("1.0 rgb/a.png\n1.0 rgb/b.png\n")
+    with pytest.raises(InputError, match=r"rgb\.txt: duplicate timestamp 'rgb/a\.png'"):
+        read_image_list(path)
 
 
 def test_sample_reads_lazily_with_depth_in_metres() -> None:

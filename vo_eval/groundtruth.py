@@ -254,9 +254,11 @@ def planar_track(
         return PlanarTrack(traj.stamp_ns, xy, np.zeros(0), height)
     rot = Rotation.from_quat(traj.quat_xyzw)
     if forward_axis is None:
-        axes = rot.as_matrix()  # (n, 3, 3), columns = body axes in the world
-        up_in_body = np.einsum("nij,i->nj", axes, basis[2])  # (n, 3) body axis · up
-        v = axes[:, :, int(np.argmin(np.mean(np.abs(up_in_body), axis=0)))]
+        # (n, 3): up in body coordinates, i.e. each body axis · up (no (n, 3, 3) matrices)
+        up_in_body = rot.apply(basis[2], inverse=True)
+        axis = np.eye(3)[int(np.argmin(np.mean(np.abs(up_in_body), axis=0)))]
+        del up_in_body
+        v = rot.apply(axis)
     else:
         v = rot.apply(_unit(forward_axis, "forward_axis"))
     yaw = np.unwrap(np.arctan2(v @ basis[1], v @ basis[0]))

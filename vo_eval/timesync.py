@@ -30,6 +30,10 @@ MIN_RATE_STD_RAD_S = 1e-4
 # share at best are not scored: a short overlap at the ends of the search range can
 # correlate by chance.
 _MIN_OVERLAP_FRACTION = 0.5
+# Grid samples per block of the correlation (memory ~ a few MB whatever the trial length).
+_BLOCK = 1 << 15
+
+_Rate = tuple[NDArray[np.float64], NDArray[np.bool_]]
 
 
 @dataclass(frozen=True)
@@ -149,37 +153,60 @@ def estimate_time_offset(
     w = window_s if window_s is not None else 2.0 * max(dt_vo, dt_gt, step_s)
 
     # One grid for both: the VO span, widened by the search range for the ground truth.
+    # It is walked in blocks so that memory stays bounded however long the trial is.
     k_max = round(max_offset_s / step_s)
     margin = k_max + math.ceil(w / step_s)
-    grid = vt[0] + step_s * np.arange(-margin, math.floor((vt[-1] - vt[0]) / step_s) + margin + 1)
-    x, mx = _rate(vt, vh, grid, w, max(4.0 * dt_vo, w))
-    y, my = _rate(gt, gy, grid, w, max(4.0 * dt_gt, w))
-    if not mx.any():
+    n_grid = math.floor((vt[-1] - vt[0]) / step_s) + 2 * margin + 1
+
+    signals = ((vt, vh, max(4.0 * dt_vo, w)), (gt, gy, max(4.0 * dt_gt, w)))
+
+    def rate(which: int, j0: int, j1: int) -> _Rate:
+        """One signal's rate on grid samples j0 ≤ j < j1 (zero outside the grid)."""
+        lo, hi = max(j0, 0), min(j1, n_grid)
+        t, a, max_gap = signals[which]
+        grid = vt[0] + step_s * np.arange(lo - margin, hi - margin)
+        values, ok = _rate(t, a, grid, w, max_gap)
+        pad = (lo - j0, j1 - hi)
+        return np.pad(values, pad), np.pad(ok, pad)
+
+    # Pass 1: where each rate is defined, its mean and its spread.
+    moments = np.zeros((2, 3))  # per signal: count, sum, sum of squares
+    for j0 in range(0, n_grid, _BLOCK):
+        for which, row in enumerate(moments):
+            values, ok = rate(which, j0, min(j0 + _BLOCK, n_grid))
+            row += (np.count_nonzero(ok), values[ok].sum(), np.square(values[ok]).sum())
+    if moments[0, 0] == 0:
         return _unreliable(f"the VO is shorter than the {w:.3f} s rate window")
-    if not my.any():
+    if moments[1, 0] == 0:
         return _unreliable("the ground truth does not overlap the VO within ±max_offset_s")
-    for rate, ok, what in ((x, mx, "VO heading"), (y, my, "ground-truth yaw")):
-        if float(np.std(rate[ok])) < MIN_RATE_STD_RAD_S:
+    mean = moments[:, 1] / moments[:, 0]
+    spread = np.sqrt(np.maximum(moments[:, 2] / moments[:, 0] - mean**2, 0.0))
+    for std, what in zip(spread, ("VO heading", "ground-truth yaw"), strict=True):
+        if std < MIN_RATE_STD_RAD_S:
             return _unreliable(f"no rotation in the {what}: its rate is constant")
-    x = np.where(mx, x - x[mx].mean(), 0.0)  # centred: less cancellation in the sums below
-    y = np.where(my, y - y[my].mean(), 0.0)
-    fx, fy = mx.astype(np.float64), my.astype(np.float64)
 
-    # Sums over the overlap at every shift k (pairs x[i], y[i - k], i.e. the ground
-    # truth moved later by k steps), as cross-correlations of the masked signals.
-    lags = signal.correlation_lags(grid.shape[0], grid.shape[0])
-    sel = np.abs(lags) <= k_max
-    lags = lags[sel]
-
-    def corr(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.asarray(signal.correlate(a, b, method="fft")[sel], np.float64)
-
-    n = np.rint(corr(fx, fy))
-    sx, sy = corr(x, fy), corr(fx, y)
+    # Pass 2: sums over the overlap at every shift k in [-k_max, k_max] (pairs x[i],
+    # y[i - k], i.e. the ground truth moved later by k steps), block by block: the
+    # VO's samples of a block meet the ground truth's over the block widened by k_max.
+    lags = np.arange(-k_max, k_max + 1)
+    sums = np.zeros((6, lags.shape[0]))
+    for j0 in range(0, n_grid, _BLOCK):
+        j1 = min(j0 + _BLOCK, n_grid)
+        x, mx = rate(0, j0, j1)
+        y, my = rate(1, j0 - k_max, j1 + k_max)
+        x = np.where(mx, x - mean[0], 0.0)  # centred: less cancellation in the sums below
+        y = np.where(my, y - mean[1], 0.0)
+        fx, fy = mx.astype(np.float64), my.astype(np.float64)
+        pairs = ((fx, fy), (x, fy), (fx, y), (x, y), (x * x, fy), (fx, y * y))
+        for total, (a, b) in zip(sums, pairs, strict=True):
+            # correlate(b, a, "valid")[j] = Σ_i a[i] b[i + j]: lag k = k_max − j
+            total += signal.correlate(b, a, mode="valid", method="fft")[::-1]
+    n = np.rint(sums[0])
+    sx, sy, sxy, sxx, syy = sums[1:]
     with np.errstate(divide="ignore", invalid="ignore"):
-        cov = corr(x, y) - sx * sy / n
-        var_x = corr(x * x, fy) - sx * sx / n
-        var_y = corr(fx, y * y) - sy * sy / n
+        cov = sxy - sx * sy / n
+        var_x = sxx - sx * sx / n
+        var_y = syy - sy * sy / n
         r = cov / np.sqrt(var_x * var_y)
     floor = n * MIN_RATE_STD_RAD_S**2
     scored = (n >= _MIN_OVERLAP_FRACTION * n.max()) & (var_x > floor) & (var_y > floor)

@@ -20,6 +20,8 @@ from vo_eval.io.files import atomic_write, format_cell
 from vo_eval.io.tum import write_tum_trajectory
 from vo_eval.runner import TrialResult, vo_pose_2d
 
+_ROWS = 512  # rows converted to text at a time
+
 
 def write_table_csv(path: Path, columns: Mapping[str, Any]) -> None:
     """Write equal-length columns as CSV, header first, row by row into a temp file that
@@ -32,8 +34,8 @@ def write_table_csv(path: Path, columns: Mapping[str, Any]) -> None:
         text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
         writer = csv.writer(text, lineterminator="\n")
         writer.writerow(names)
-        for start in range(0, n, 4096):  # convert in blocks: bounded extra memory
-            block = [col[start : start + 4096].tolist() for col in cols]
+        for start in range(0, n, _ROWS):  # convert in blocks: bounded extra memory
+            block = [col[start : start + _ROWS].tolist() for col in cols]
             for row in zip(*block, strict=True):
                 writer.writerow([format_cell(v) for v in row])
         text.flush()

@@ -8,9 +8,11 @@ Layout (Sturm et al. 2012): colour PNGs, 16-bit depth PNGs with ``value / 5000``
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import struct
+from array import array
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -66,7 +68,7 @@ def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
 
 def read_image_list(path: Path) -> tuple[NDArray[np.int64], list[str]]:
     """Read ``rgb.txt`` / ``depth.txt``: stamps (ns) and relative paths, sorted by time."""
-    stamps: list[int] = []
+    stamps = array("q")  # compact: no Python int kept per line
     files: list[str] = []
     for lineno, parts in _data_lines(path):
         if len(parts) < 2:
@@ -75,19 +77,21 @@ def read_image_list(path: Path) -> tuple[NDArray[np.int64], list[str]]:
         files.append(parts[1])
     if not stamps:
         raise InputError(f"{path}: no entries")
-    arr = np.asarray(stamps, dtype=np.int64)
+    arr = np.frombuffer(stamps, dtype=np.int64)
     order = np.argsort(arr, kind="stable")
     if np.any(np.diff(arr[order]) == 0):
         i = int(np.argmax(np.diff(arr[order]) == 0))
         raise InputError(f"{path}: duplicate timestamp {files[order[i]]!r}")
-    return arr[order], [files[i] for i in order]
+    if np.all(order[1:] > order[:-1]):  # already in time order, as TUM writes them
+        return arr.copy(), files
+    return arr[order], [files[i] for i in order.tolist()]
 
 
 def read_tum_trajectory(path: Path) -> Trajectory3D:
     """Read a TUM trajectory (``t tx ty tz qx qy qz qw``); quaternions are renormalised
     (TUM rounds them to 4 decimals) after checking they are close to unit length."""
-    rows: list[list[float]] = []
-    stamps: list[int] = []
+    stamps = array("q")  # compact per-line storage: memory ~ 72 B a pose
+    values = array("d")
     for lineno, parts in _data_lines(path):
         where = f"{path}:{lineno}"
         if len(parts) != 8:
@@ -96,22 +100,23 @@ def read_tum_trajectory(path: Path) -> Trajectory3D:
             )
         stamps.append(parse_stamp_ns(parts[0], where))
         try:
-            vals = [float(v) for v in parts[1:]]
+            pose = [float(v) for v in parts[1:]]
         except ValueError:
             raise InputError(f"{where}: non-numeric pose value in {' '.join(parts)!r}") from None
-        if not all(np.isfinite(vals)):
+        if not all(map(math.isfinite, pose)):
             raise InputError(f"{where}: non-finite pose value in {' '.join(parts)!r}")
-        norm = float(np.linalg.norm(vals[3:]))
+        norm = math.sqrt(pose[3] ** 2 + pose[4] ** 2 + pose[5] ** 2 + pose[6] ** 2)
         if abs(norm - 1.0) > 1e-2:
             raise InputError(f"{where}: quaternion norm {norm:.4g} is not 1")
-        rows.append(vals[:3] + [v / norm for v in vals[3:]])
-    if not rows:
+        values.extend(pose)
+    if not stamps:
         raise InputError(f"{path}: no poses")
-    data = np.asarray(rows, dtype=np.float64)
+    data = np.frombuffer(values, dtype=np.float64).reshape(-1, 7)
+    quat = data[:, 3:] / np.linalg.norm(data[:, 3:], axis=1, keepdims=True)
     return Trajectory3D(
-        stamp_ns=np.asarray(stamps, dtype=np.int64),
+        stamp_ns=np.frombuffer(stamps, dtype=np.int64).copy(),
         position_m=data[:, :3].copy(),
-        quat_xyzw=data[:, 3:].copy(),
+        quat_xyzw=quat,
         source=str(path),
     )
 
@@ -124,12 +129,13 @@ def write_tum_trajectory(
     header: str = "",
 ) -> None:
     """Write a TUM trajectory file (stamps in µs precision, values with 9 decimals)."""
-    lines = [f"# {line}" for line in header.splitlines()] if header else []
-    lines.append("# timestamp tx ty tz qx qy qz qw")
-    for t, p, q in zip(stamp_ns.tolist(), position_m.tolist(), quat_xyzw.tolist(), strict=True):
-        vals = " ".join(f"{v:.9f}" for v in (*p, *q))
-        lines.append(f"{format_stamp(t)} {vals}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with open(path, "w", encoding="utf-8") as fh:  # line by line: no copy of the whole file
+        for line in header.splitlines() if header else []:
+            fh.write(f"# {line}\n")
+        fh.write("# timestamp tx ty tz qx qy qz qw\n")
+        for t, p, q in zip(stamp_ns, position_m, quat_xyzw, strict=True):
+            vals = " ".join(f"{v:.9f}" for v in (*p.tolist(), *q.tolist()))
+            fh.write(f"{format_stamp(int(t))} {vals}\n")
 
 
 def associate(
@@ -150,19 +156,17 @@ def associate(
     di = cand.reshape(-1)
     d = dt.reshape(-1)
     order = np.lexsort((di, ri, d))
-    used_r = np.zeros(len(rgb_ns), dtype=bool)
     used_d = np.zeros(len(depth_ns), dtype=bool)
-    pairs: list[tuple[int, int]] = []
+    partner = np.full(len(rgb_ns), -1, dtype=np.intp)  # the depth index of each colour frame
     for k in order.tolist():  # ≤ 2 candidates per colour frame
         if d[k] > max_dt_ns:
             break
         r, q = int(ri[k]), int(di[k])
-        if not used_r[r] and not used_d[q]:
-            used_r[r] = used_d[q] = True
-            pairs.append((r, q))
-    pairs.sort()
-    arr = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
-    return arr[:, 0], arr[:, 1]
+        if partner[r] < 0 and not used_d[q]:
+            used_d[q] = True
+            partner[r] = q
+    (paired,) = np.nonzero(partner >= 0)
+    return paired.astype(np.intp), partner[paired]
 
 
 def read_accelerometer(path: Path) -> NDArray[np.float64]:
