@@ -130,3 +130,25 @@ def test_a_bug_in_one_trial_keeps_the_others_and_shows_its_traceback(
     rows = [ln.split(",")[:2] for ln in (out / "summary.csv").read_text().splitlines()[1:]]
     assert rows[0] == ["first", "failed"] and rows[1] == ["corrupt", "failed"]
     assert [r[0] for r in rows[2:]] == ["last"] * 3
+
+
+def _thread_state(_: int) -> tuple[int, bool]:
+    import cv2
+
+    import vo_eval.runner as runner
+
+    return cv2.getNumThreads(), runner._background_decode
+
+
+def test_worker_processes_run_single_threaded() -> None:
+    """With a worker per core, a worker's decode thread and OpenCV's thread pool only
+    contend with the other workers: each worker decodes in its VO thread, OpenCV on
+    one thread. This process (``--jobs 1``) keeps both."""
+    from vo_eval.app.executors import ProcessExecutor
+
+    with ProcessExecutor[int, tuple[int, bool]](2) as pool:
+        states = dict(pool.imap(_thread_state, [0, 1]))
+    assert states == {0: (1, False), 1: (1, False)}
+    import vo_eval.runner as runner
+
+    assert runner._background_decode

@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -109,6 +110,16 @@ def _step_function(
 
 _T = TypeVar("_T")
 _DONE = object()
+_background_decode = True
+
+
+def use_one_thread() -> None:
+    """Run trials on one core from now on: frames decode in the VO's thread and OpenCV
+    runs single-threaded. Worker processes (``--jobs N``) call this: with one worker per
+    core, a decode thread and OpenCV's thread pool only contend for the same cores."""
+    global _background_decode
+    _background_decode = False
+    cv2.setNumThreads(1)
 
 
 def prefetch(items: Iterator[_T], depth: int = 3) -> Iterator[_T]:
@@ -245,7 +256,8 @@ def evaluate_trial(
     extract = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor, extrinsic)
 
     def features() -> Iterator[tuple[int, Features]]:
-        for frame in prefetch(source.frames()):
+        frames = source.frames()
+        for frame in prefetch(frames) if _background_decode else frames:
             yield frame.stamp_ns, extract(frame.bgr, frame.depth_m)
 
     odo = run_odometry(features(), cfg, prior, progress)

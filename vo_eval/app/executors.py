@@ -114,6 +114,10 @@ def _watch_parent(parent: int) -> None:
 def _worker_init(parent: int) -> None:
     # Ctrl-C reaches the whole process group: let the parent decide and stop us.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # One worker per core: threads inside a worker would only contend with the others.
+    from vo_eval.runner import use_one_thread
+
+    use_one_thread()
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
