@@ -233,3 +233,30 @@ def test_tilting_bobbing_trajectory_warns_with_numbers() -> None:
     assert f"tilt RMS {result.tilt_rms_deg:.2f}° > 5°" in warning
     window = planarity(hand, [0.0, 0.0, 1.0], int(hand.stamp_ns[0]), int(hand.stamp_ns[10]))
     assert window.n_samples == 11 and window.out_of_plane_range_m < result.out_of_plane_range_m
+
+
+@pytest.mark.parametrize("forward", [None, (0.0, 0.0, 1.0)])
+def test_rotations_in_chunks_give_the_same_track_and_tilt(
+    forward: tuple[float, float, float] | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rotations are converted a chunk at a time (bounded memory): 97-sample chunks,
+    which split the 1001-sample trial unevenly, must agree with one chunk, and the
+    tilt with an independent whole-array computation."""
+    import vo_eval.groundtruth as gtmod
+
+    rng = np.random.default_rng(11)
+    traj, _ = _circle_world(rng, "z", duration=10.0)
+    t = (traj.stamp_ns - traj.stamp_ns[0]) * 1e-9
+    tilt = Rotation.from_rotvec(np.outer(np.radians(8.0) * np.sin(2 * np.pi * 0.3 * t), [1, 0, 0]))
+    rot = tilt * Rotation.from_quat(traj.quat_xyzw)
+    hand = _traj(traj.stamp_ns, traj.position_m, rot)
+    up = [0.0, 0.0, 1.0]
+    whole_track, whole_tilt = planar_track(hand, up, forward), planarity(hand, up)
+    monkeypatch.setattr(gtmod, "_CHUNK", 97)
+    track, tilted = planar_track(hand, up, forward), planarity(hand, up)
+    np.testing.assert_allclose(track.yaw_rad, whole_track.yaw_rad, rtol=0, atol=1e-12)
+    assert tilted.tilt_rms_deg == pytest.approx(whole_tilt.tilt_rms_deg, rel=1e-12)
+    assert tilted.tilt_max_deg == pytest.approx(whole_tilt.tilt_max_deg, rel=1e-12)
+    moved = (rot * rot[0].inv()).apply(up)
+    angle = np.degrees(np.arccos(np.clip(moved[:, 2], -1, 1)))
+    assert tilted.tilt_max_deg == pytest.approx(angle.max(), rel=1e-6)

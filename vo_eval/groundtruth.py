@@ -12,6 +12,7 @@ seen from above (looking down along −up) increases the yaw, like θ12 > 0 in t
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +47,13 @@ _SAVGOL_MIN_WINDOW = 5
 _SEGMENT_GAP_FACTOR = 2.5
 
 _AXIS_INDEX = {Vertical.X: 0, Vertical.Y: 1, Vertical.Z: 2}
+# Rotations are converted this many at a time: the temporaries stay a few MB however
+# long the ground truth is.
+_CHUNK = 8192
+
+
+def _chunks(n: int) -> Iterator[slice]:
+    return (slice(i, min(i + _CHUNK, n)) for i in range(0, n, _CHUNK))
 _AXIS_NAMES = ("x", "y", "z")
 
 
@@ -252,17 +260,20 @@ def planar_track(
     height = traj.position_m @ basis[2]
     if len(traj) == 0:
         return PlanarTrack(traj.stamp_ns, xy, np.zeros(0), height)
-    rot = Rotation.from_quat(traj.quat_xyzw)
+    quat = traj.quat_xyzw
     if forward_axis is None:
-        # (n, 3): up in body coordinates, i.e. each body axis · up (no (n, 3, 3) matrices)
-        up_in_body = rot.apply(basis[2], inverse=True)
-        axis = np.eye(3)[int(np.argmin(np.mean(np.abs(up_in_body), axis=0)))]
-        del up_in_body
-        v = rot.apply(axis)
+        # Σ |body axis · up| per axis: up in body coordinates, a chunk at a time
+        tilt = np.zeros(3)
+        for part in _chunks(len(traj)):
+            tilt += np.abs(Rotation.from_quat(quat[part]).apply(basis[2], inverse=True)).sum(0)
+        axis = np.eye(3)[int(np.argmin(tilt))]
     else:
-        v = rot.apply(_unit(forward_axis, "forward_axis"))
-    yaw = np.unwrap(np.arctan2(v @ basis[1], v @ basis[0]))
-    return PlanarTrack(traj.stamp_ns, xy, yaw, height)
+        axis = _unit(forward_axis, "forward_axis")
+    yaw = np.empty(len(traj))
+    for part in _chunks(len(traj)):
+        v = Rotation.from_quat(quat[part]).apply(axis)
+        yaw[part] = np.arctan2(v @ basis[1], v @ basis[0])
+    return PlanarTrack(traj.stamp_ns, xy, np.unwrap(yaw), height)
 
 
 def savgol_window_samples(stamp_ns: NDArray[np.int64], window_s: float) -> int:
@@ -395,11 +406,14 @@ def planarity(
             f"{traj.source}: no ground-truth sample in the window [{start_ns}, {end_ns}] ns"
         )
     height = traj.position_m[mask] @ u
-    rot = Rotation.from_quat(traj.quat_xyzw[mask])
-    q = (rot * rot[0].inv()).as_quat()  # (k, 4) xyzw
-    along = q[:, :3] @ u
-    perp = np.linalg.norm(q[:, :3] - along[:, None] * u, axis=1)
-    swing_deg = np.degrees(2.0 * np.arctan2(perp, np.hypot(q[:, 3], along)))
+    quat = traj.quat_xyzw[mask]
+    start_inv = Rotation.from_quat(quat[0]).inv()
+    swing_deg = np.empty(quat.shape[0])
+    for part in _chunks(quat.shape[0]):
+        q = (Rotation.from_quat(quat[part]) * start_inv).as_quat()  # (k, 4) xyzw
+        along = q[:, :3] @ u
+        perp = np.linalg.norm(q[:, :3] - along[:, None] * u, axis=1)
+        swing_deg[part] = np.degrees(2.0 * np.arctan2(perp, np.hypot(q[:, 3], along)))
     return Planarity(
         out_of_plane_range_m=float(np.ptp(height)),
         tilt_rms_deg=float(np.sqrt(np.mean(swing_deg**2))),
