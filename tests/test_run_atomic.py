@@ -18,6 +18,10 @@ from conftest import SAMPLE
 from vo_eval.app.run import commit_out, prepare_out
 from vo_eval.errors import InputError
 
+# Trials per killed run: one 55-frame trial takes about a second, so the run is still
+# inside its trials 1 s after it starts building results, even on a fast machine.
+COPIES = 4
+
 
 def _vo_eval() -> str:
     exe = shutil.which("vo-eval") or str(Path(sys.executable).parent / "vo-eval")
@@ -49,7 +53,7 @@ def _kill_mid_run(args: list[str], out: Path) -> tuple[int, list[int]]:
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
         assert time.monotonic() < deadline, "the run never started building its results"
         time.sleep(0.05)
-    time.sleep(1.0)  # now inside the trials (the 60-frame sample takes seconds)
+    time.sleep(1.0)  # now inside the trials (COPIES of the sample take seconds)
     workers: list[int] = []
     psutil = sys.modules.get("psutil")
     if psutil is not None:
@@ -66,7 +70,7 @@ def test_sigterm_mid_run_keeps_the_earlier_results(tmp_path: Path, jobs: int) ->
         pytest.importorskip("psutil")
     out = tmp_path / "res"
     files = _earlier_result(out)
-    inputs = [str(SAMPLE)] * jobs  # two copies of the sample for two workers
+    inputs = [str(SAMPLE)] * COPIES
     code, workers = _kill_mid_run([*inputs, "--force", "--jobs", str(jobs)], out)
     assert code == 128 + signal.SIGTERM
     got = {str(p.relative_to(out)): p.read_text() for p in out.rglob("*") if p.is_file()}
@@ -91,7 +95,7 @@ def _alive(pid: int) -> bool:
 
 def test_sigterm_on_a_first_run_leaves_no_results_folder(tmp_path: Path) -> None:
     out = tmp_path / "res"
-    code, _ = _kill_mid_run([str(SAMPLE)], out)
+    code, _ = _kill_mid_run([str(SAMPLE)] * COPIES, out)
     assert code == 128 + signal.SIGTERM
     assert not out.exists() and not _partials(tmp_path, "res")
 

@@ -11,41 +11,56 @@ import contextlib
 import math
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 import pandas as pd
 
-from vo_eval.errors import ReportError
+from vo_eval.errors import ReportError, VoEvalError
+
+
+@contextlib.contextmanager
+def atomic_file(
+    path: Path, *, error: type[VoEvalError] = ReportError, make_parents: bool = True
+) -> Iterator[BinaryIO]:
+    """A binary temp file next to ``path`` that replaces ``path`` only if the block
+    completes; on any exception the temp file is removed and ``path`` is untouched.
+
+    Args:
+        make_parents: create missing parent folders (else a missing folder is an error).
+
+    Raises:
+        error: the folder cannot be created or the file cannot be written.
+    """
+    path = Path(path)
+    try:
+        if make_parents:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise error(f"{path}: cannot write: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            yield fh
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise error(f"{path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
 
 
 def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
-    """Call ``write`` on a temp file next to ``path`` and move it over ``path``.
+    """Call ``write`` on a temp file next to ``path`` and move it over ``path``
+    (:func:`atomic_file`; parent folders are created).
 
     Raises:
         ReportError: the folder cannot be created or the file cannot be written.
     """
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise ReportError(f"{path}: cannot write: {exc}") from None
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise ReportError(f"{path}: cannot write: {exc}") from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
+    with atomic_file(path) as fh:
+        write(fh)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -14,9 +14,7 @@ Files are written to a temporary name beside the target and renamed when complet
 from __future__ import annotations
 
 import contextlib
-import os
 import re
-import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -27,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from vo_eval.errors import ReportError, VoEvalError
 from vo_eval.io import ros_msgs
+from vo_eval.io.files import atomic_file
 
 _NAME = re.compile(r"^[A-Za-z0-9_]+$")
 
@@ -35,7 +34,9 @@ _NAME = re.compile(r"^[A-Za-z0-9_]+$")
 def atomic_output(
     dst: Path, *, overwrite: bool, error: type[VoEvalError] = ReportError
 ) -> Iterator[IO[bytes]]:
-    """A binary file that replaces ``dst`` only if the block completes.
+    """A binary file that replaces ``dst`` only if the block completes
+    (:func:`vo_eval.io.files.atomic_file`), refusing to replace an existing ``dst``
+    unless ``overwrite``; the folder must exist.
 
     Raises:
         error: ``dst`` exists and ``overwrite`` is false, or it cannot be written.
@@ -45,19 +46,8 @@ def atomic_output(
         raise error(f"{dst}: already exists (use --force to overwrite)")
     if not dst.parent.is_dir():
         raise error(f"{dst}: directory {str(dst.parent)!r} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent)
-    except OSError as exc:
-        raise error(f"{dst}: cannot write: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            yield fh
-        os.replace(tmp, dst)
-    except OSError as exc:
-        raise error(f"{dst}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+    with atomic_file(dst, error=error, make_parents=False) as fh:
+        yield fh
 
 
 def ros_header(stamp_ns: int, frame_id: str) -> dict[str, Any]:
