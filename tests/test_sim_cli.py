@@ -186,3 +186,25 @@ def test_shipped_benchmarks_load_and_start(tmp_path: Path, name: str) -> None:
 def test_trial_seeds_fit_a_config_integer() -> None:
     seeds = {trial_seed(s, i) for s in (0, 2014, 2**31 - 1) for i in range(100)}
     assert len(seeds) == 300 and all(0 <= s < 2**31 for s in seeds)
+
+
+def test_relative_texture_dir_resolves_from_the_working_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A config elsewhere naming a path from the folder its command runs in (as the
+    shipped configs name paths from the repository root) finds it there; a path found
+    nowhere is one error naming where it looked."""
+    from vo_eval.errors import ConfigError
+
+    textures = tmp_path / "work" / "photos"
+    textures.mkdir(parents=True)
+    cv2.imwrite(str(textures / "a.png"), np.full((8, 8, 3), 128, np.uint8))
+    (tmp_path / "cfgs").mkdir()
+    cfg_path = tmp_path / "cfgs" / "sim.toml"
+    cfg_path.write_text('version = 1\n[room]\ntexture_dir = "photos"\n')
+    monkeypatch.chdir(tmp_path / "work")
+    assert load_sim_config(cfg_path).room.texture_dir == str(textures.resolve())
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError, match=r"sim\.toml: room\.texture_dir = 'photos': folder "
+                       r"not found \(looked beside the config, in the working folder and in "):
+        load_sim_config(cfg_path)

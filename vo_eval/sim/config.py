@@ -278,22 +278,28 @@ def _check_ranges(cfg: Any, prefix: str, origin: str) -> None:
 
 def _resolve_path(text: str, base: Path | None, key: str, origin: str, is_dir: bool) -> str:
     path = Path(text).expanduser()
+    # Relative: the config's folder, the working folder (the shipped configs name
+    # paths from the repository root, where their commands run), then the repository
+    # this package lives in (an editable install).
     candidates = (
         [path]
         if path.is_absolute()
-        else [*([base / path] if base is not None else []), REPO_ROOT / path]
+        else [*([base / path] if base is not None else []), Path.cwd() / path, REPO_ROOT / path]
     )
     for cand in candidates:
         if cand.is_dir() if is_dir else cand.is_file():
             return str(cand.resolve())
     kind = "folder" if is_dir else "file"
-    raise ConfigError(f"{origin}: {key} = {text!r}: {kind} not found")
+    places = [*(["beside the config"] if base is not None else []), "in the working folder"]
+    where = "" if path.is_absolute() else f" (looked {', '.join(places)} and in {REPO_ROOT})"
+    raise ConfigError(f"{origin}: {key} = {text!r}: {kind} not found{where}")
 
 
 def sim_config_from_table(
     table: Mapping[str, Any], origin: str, base_dir: Path | None = None
 ) -> SimConfig:
-    """Validate a parsed TOML table; relative paths resolve against ``base_dir``, then the repo."""
+    """Validate a parsed TOML table; relative paths resolve against ``base_dir``, the working
+    folder, then the repo."""
     cfg: SimConfig = _build(SimConfig, table, "", origin)
     if cfg.version != FORMAT_VERSION:
         raise ConfigError(
