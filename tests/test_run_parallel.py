@@ -152,3 +152,16 @@ def test_worker_processes_run_single_threaded() -> None:
     import vo_eval.runner as runner
 
     assert runner._background_decode
+
+
+def test_no_more_workers_than_trials(manifest: Path, tmp_path: Path) -> None:
+    """--jobs 8 on three trials starts three workers; on one trial it runs in this
+    process (which keeps its decode thread, faster than one single-threaded worker)."""
+    from conftest import SAMPLE
+
+    from vo_eval.app.run import run
+
+    many = run([manifest], tmp_path / "many", jobs=8, figures=False, argv=["test"])
+    assert many.executor == "3 worker processes"
+    one = run([SAMPLE], tmp_path / "one", jobs=8, figures=False, argv=["test"])
+    assert one.executor == "in process"

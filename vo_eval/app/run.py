@@ -402,7 +402,8 @@ def run(
         raise InputError(f"{mcap_out}: exists; pass --force to replace it")
     specs = plan_trials(inputs, config_paths, overrides, sensor, topics)
     sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
-    executor = make_executor(jobs if len(specs) > 1 else 1, dask_scheduler)
+    # No more workers than trials: one trial runs here, with its decode thread.
+    executor = make_executor(min(jobs, len(specs)), dask_scheduler)
     fn: Callable[[TrialSpec], TrialResult] = run_trial
     specs_sent = specs
     if isinstance(executor, SerialExecutor):
