@@ -1,7 +1,8 @@
 """Peak memory of ``vo-eval run`` against trial length (1k, 5k, 20k frames).
 
 Frames are read lazily, so the peak should hardly grow with the trial: what grows is
-only the per-frame bookkeeping (a few hundred bytes a frame), not the images.
+only the per-frame results the tables and figures need (odometry columns, error series,
+the 90 Hz ground truth; about 1 KB a frame), not the images.
 
 The trials are cheap synthetic TUM folders: a handful of small textured colour PNGs
 and flat depth PNGs listed over and over (one image file serves many frames), a
