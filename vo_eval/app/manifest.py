@@ -27,20 +27,12 @@ from typing import Any
 
 from vo_eval.config import PriorKind, parse_override, read_toml
 from vo_eval.errors import ConfigError
-from vo_eval.io.topics import TopicOptions
+from vo_eval.io.topics import ROLE_OPTION, TopicOptions
 
-# Manifest topic keys → TopicOptions fields (the short names of the roles, plus the rest).
+# Manifest topic keys → TopicOptions fields: the roles' short names, then the other fields.
 _TOPIC_KEYS: dict[str, str] = {
-    "rgb": "rgb_topic",
-    "depth": "depth_topic",
-    "camera_info": "camera_info_topic",
-    "gt": "gt_topic",
-    "odom": "odom_topic",
-    "imu": "imu_topic",
-    "gt_child_frame": "gt_child_frame",
-    "gt_parent_frame": "gt_parent_frame",
-    "use_log_time": "use_log_time",
-    "gt_is_odometry": "gt_is_odometry",
+    **ROLE_OPTION,
+    **{k: k for k in ("gt_child_frame", "gt_parent_frame", "use_log_time", "gt_is_odometry")},
 }
 _TOPIC_BOOLS = frozenset({"use_log_time", "gt_is_odometry"})
 _TRIAL_KEYS = ("path", "name", "config", "set", "prior", "topics")

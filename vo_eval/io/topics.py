@@ -37,7 +37,8 @@ _ALLOWED: dict[str, frozenset[str]] = {
     "odom": frozenset({ODOMETRY}),
     "imu": frozenset({IMU}),
 }
-_OPTION = {
+# Role → the TopicOptions field (and CLI flag) that names its topic.
+ROLE_OPTION = {
     "rgb": "rgb_topic",
     "depth": "depth_topic",
     "camera_info": "camera_info_topic",
@@ -164,7 +165,7 @@ class TopicSelection:
         topic = self.topics.get(role)
         if topic is not None:
             return topic
-        flag = "--" + _OPTION[role].replace("_", "-")
+        flag = "--" + ROLE_OPTION[role].replace("_", "-")
         found = self.candidates.get(role, ())
         if found:
             raise InputError(
@@ -222,7 +223,7 @@ def select_topics(types: Mapping[str, str], options: TopicOptions, source: str) 
     candidates: dict[str, tuple[str, ...]] = {}
 
     for role in ROLES:
-        topic = getattr(options, _OPTION[role])
+        topic = getattr(options, ROLE_OPTION[role])
         if topic is None:
             continue
         if topic not in types:
