@@ -34,14 +34,13 @@ import sys, time
 from pathlib import Path
 from vo_eval.app.run import run
 from vo_eval.runner import use_one_thread
-if __name__ == "__main__":
-    out, config, jobs, one_thread, *inputs = sys.argv[1:]
-    if one_thread == "1":
-        use_one_thread()
-    t = time.perf_counter()
-    run([Path(p) for p in inputs], Path(out), [Path(config)], jobs=int(jobs), figures=False,
-        argv=["jobs.py"])
-    print(time.perf_counter() - t)
+out, config, jobs, one_thread, *inputs = sys.argv[1:]
+if one_thread == "1":
+    use_one_thread()
+t = time.perf_counter()
+run([Path(p) for p in inputs], Path(out), [Path(config)], jobs=int(jobs), figures=False,
+    argv=["jobs.py"])
+print(time.perf_counter() - t)
 """
 
 
@@ -50,10 +49,8 @@ def timed(
 ) -> float:
     """Wall seconds of ``run`` in a fresh interpreter (as a user's ``vo-eval run``: each
     run starts its own fork server and workers), imports excluded."""
-    script = out.parent / "child.py"
-    script.write_text(_CHILD)
     args = [str(out), str(config), str(jobs), "1" if one_thread else "0", *map(str, inputs)]
-    done = subprocess.run([sys.executable, str(script), *args], check=True,
+    done = subprocess.run([sys.executable, "-c", _CHILD, *args], check=True,
                           capture_output=True, text=True)
     return float(done.stdout.strip().splitlines()[-1])
 
@@ -66,6 +63,9 @@ def main() -> None:
     parser.add_argument("--copies", type=int, default=8)
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
+    if args.copies <= args.jobs:
+        parser.error(f"--copies must exceed --jobs ({args.jobs}): the extra trials give the "
+                     "per-trial figure")
     inputs = [args.trial] * args.copies
     few = inputs[: args.jobs]  # one trial per worker: the cost of starting the workers
     with tempfile.TemporaryDirectory() as tmp:

@@ -47,6 +47,7 @@ _SAVGOL_MIN_WINDOW = 5
 _SEGMENT_GAP_FACTOR = 2.5
 
 _AXIS_INDEX = {Vertical.X: 0, Vertical.Y: 1, Vertical.Z: 2}
+_AXIS_NAMES = ("x", "y", "z")
 # Rotations are converted this many at a time: the temporaries stay a few MB however
 # long the ground truth is.
 _CHUNK = 8192
@@ -54,7 +55,6 @@ _CHUNK = 8192
 
 def _chunks(n: int) -> Iterator[slice]:
     return (slice(i, min(i + _CHUNK, n)) for i in range(0, n, _CHUNK))
-_AXIS_NAMES = ("x", "y", "z")
 
 
 @dataclass(frozen=True)

@@ -188,6 +188,8 @@ def estimate_time_offset(
     # Pass 2: sums over the overlap at every shift k in [-k_max, k_max] (pairs x[i],
     # y[i - k], i.e. the ground truth moved later by k steps), block by block: the
     # VO's samples of a block meet the ground truth's over the block widened by k_max.
+    # The rates are computed again here rather than kept from pass 1: that would hold
+    # whole-grid arrays, and recomputing costs less than the correlations.
     lags = np.arange(-k_max, k_max + 1)
     sums = np.zeros((6, lags.shape[0]))
     for j0 in range(0, n_grid, _BLOCK):

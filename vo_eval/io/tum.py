@@ -105,7 +105,7 @@ def read_tum_trajectory(path: Path) -> Trajectory3D:
             raise InputError(f"{where}: non-numeric pose value in {' '.join(parts)!r}") from None
         if not all(map(math.isfinite, pose)):
             raise InputError(f"{where}: non-finite pose value in {' '.join(parts)!r}")
-        norm = math.sqrt(pose[3] ** 2 + pose[4] ** 2 + pose[5] ** 2 + pose[6] ** 2)
+        norm = math.hypot(*pose[3:])
         if abs(norm - 1.0) > 1e-2:
             raise InputError(f"{where}: quaternion norm {norm:.4g} is not 1")
         values.extend(pose)
