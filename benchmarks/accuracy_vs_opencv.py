@@ -53,11 +53,12 @@ from vo_eval.evaluation import (
     percent_errors,
     rpe,
     sum_steps_between_valid,
+    vo_pose_2d,
 )
 from vo_eval.features import camera_to_base_rotation
 from vo_eval.frames import RGBDFrame
 from vo_eval.io.tum import TumSource
-from vo_eval.runner import TrialResult, evaluate_trial, vo_pose_2d
+from vo_eval.runner import TrialResult, evaluate_trial
 from vo_eval.trajectory import Trajectory3D
 
 ROOT = Path(__file__).resolve().parents[1]

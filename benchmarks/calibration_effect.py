@@ -31,9 +31,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from vo_eval.app.executors import use_one_thread
 from vo_eval.config import Config, load_config
 from vo_eval.io.tum import TumSource
-from vo_eval.runner import evaluate_trial, use_one_thread
+from vo_eval.runner import evaluate_trial
 from vo_eval.sim.config import load_sim_config
 
 Row = tuple[str, dict[str, float], dict[str, tuple[float, float]], dict[str, tuple[float, float]]]

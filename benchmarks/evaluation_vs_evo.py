@@ -30,10 +30,10 @@ from vo_eval.evaluation import (
     cumulative_series,
     percent_errors,
     rpe,
+    vo_pose_2d,
 )
 from vo_eval.groundtruth import interpolate_track, planar_track
 from vo_eval.kinematics import integrate_poses
-from vo_eval.runner import vo_pose_2d
 from vo_eval.trajectory import Trajectory3D
 
 

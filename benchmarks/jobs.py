@@ -33,7 +33,7 @@ _CHILD = """
 import sys, time
 from pathlib import Path
 from vo_eval.app.run import run
-from vo_eval.runner import use_one_thread
+from vo_eval.app.executors import use_one_thread
 out, config, jobs, one_thread, *inputs = sys.argv[1:]
 if one_thread == "1":
     use_one_thread()

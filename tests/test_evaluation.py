@@ -16,12 +16,15 @@ from scipy.spatial.transform import Rotation
 from vo_eval.config import EvaluationConfig
 from vo_eval.errors import EvaluationError
 from vo_eval.evaluation import (
+    Estimate,
+    Reference,
     Series,
     align_se2,
     apply_se2,
     ate_rmse_m,
     cumulative_series,
     drift_pct,
+    evaluate_method,
     evaluated_bound,
     percent_errors,
     rpe,
@@ -37,6 +40,7 @@ from vo_eval.groundtruth import (
     planar_track,
     smooth_track,
 )
+from vo_eval.kinematics import integrate_poses
 from vo_eval.trajectory import Trajectory3D
 
 
@@ -459,3 +463,74 @@ def test_noise_threshold_by_hand() -> None:
     assert "(σ 2 mrad)" in head.heading_note
     nan = GroundTruthNoise(math.nan, math.nan, math.nan, math.nan, 0)
     assert percent_errors(series, 0.03, 0.05, cfg, nan) == percent_errors(series, 0.03, 0.05, cfg)
+
+
+# --- evaluate_method: one estimate of any source against the reference -----------------
+
+
+def _straight_reference(n: int = 11, valid: NDArray[np.bool_] | None = None) -> Reference:
+    """Ground truth driving 1 m/s along +y for n frames 1 s apart (yaw π/2: the VO's
+    forward axis ẑ maps to the plane's second axis, see ``vo_pose_2d``)."""
+    ok = np.ones(n, dtype=bool) if valid is None else valid
+    k = np.flatnonzero(ok).astype(np.float64)
+    track = PlanarTrack(
+        stamp_ns=(k * 1e9).astype(np.int64),
+        xy_m=np.column_stack([np.zeros(k.size), k]),
+        yaw_rad=np.full(k.size, math.pi / 2),
+        out_of_plane_m=np.zeros(k.size),
+    )
+    return Reference(ok, track, GroundTruthNoise(math.nan, math.nan, math.nan, math.nan, 0))
+
+
+def _straight_estimate(
+    n: int,
+    step_m: float,
+    bound_m: NDArray[np.float64] | None = None,
+    fallback: NDArray[np.bool_] | None = None,
+) -> Estimate:
+    """n frames, every step ``step_m`` straight ahead; ``bound_m`` bounds both L and θ."""
+    length = np.full(n - 1, step_m)
+    theta = np.zeros(n - 1)
+    return Estimate("wheels", integrate_poses(theta, length), length, theta, bound_m, bound_m,
+                    fallback)  # fmt: skip
+
+
+def test_evaluate_method_scores_a_source_without_bounds_by_hand() -> None:
+    """An odometry that reads every 1 m step as 1.1 m: distance error +10 % (e_dt = 0.1 S),
+    drift 1 m over 10 m, RPE 0.1 m per 1 s pair; no bound, so no within verdict."""
+    m = evaluate_method(_straight_estimate(11, 1.1), _straight_reference(), EvaluationConfig())
+    assert m.errors.distance_error_pct == pytest.approx(10.0, abs=1e-9)
+    assert m.errors.gt_distance_m == pytest.approx(10.0)
+    assert math.isnan(m.errors.distance_bound_pct) and m.errors.within_distance_bound is None
+    assert m.drift_pct == pytest.approx(10.0)
+    assert m.rpe_trans_m_s == pytest.approx(0.1) and m.rpe_rot_deg_s == pytest.approx(0.0)
+    assert math.isnan(m.errors.heading_error_pct)  # 0 rad of turning is below the floor
+    assert m.notes == ("gt heading 0 rad < floor 0.2 rad",)
+    assert m.series.S_vo_m[-1] == pytest.approx(11.0)
+
+
+def test_evaluate_method_sums_the_steps_across_an_excluded_frame() -> None:
+    """Frame 5 has no ground truth: the estimate's steps 4→5 and 5→6 count as one."""
+    valid = np.ones(11, dtype=bool)
+    valid[5] = False
+    m = evaluate_method(_straight_estimate(11, 1.0), _straight_reference(11, valid),
+                        EvaluationConfig())  # fmt: skip
+    assert len(m.series.S_vo_m) == 10
+    assert np.allclose(m.series.e_dt_m, 0.0) and m.ate_rmse_m == pytest.approx(0.0, abs=1e-12)
+
+
+def test_evaluate_method_claims_no_bound_that_rests_on_fallback_steps() -> None:
+    n = 11
+    bound = np.full(n - 1, 0.5)  # 0.5 m per step: √10 · 0.5 = 1.58 m of 10 m, 15.8 %
+    fallback = np.zeros(n - 1, dtype=bool)
+    ref, cfg = _straight_reference(), EvaluationConfig()
+    est = _straight_estimate(n, 1.01, bound, fallback)
+    m = evaluate_method(est, ref, cfg)
+    assert m.errors.distance_bound_pct == pytest.approx(100 * math.sqrt(10) * 0.5 / 10)
+    assert m.errors.within_distance_bound is True
+    fallback[:6] = True  # 6 of 10 equal steps: 60 % of Σ d² > FALLBACK_BOUND_SHARE
+    m = evaluate_method(est, ref, cfg)
+    assert m.errors.within_distance_bound is None
+    assert "distance bound 60 % from fallback frames (prior box): within-bound not claimed" in (
+        m.notes
+    )

@@ -135,9 +135,9 @@ def test_a_bug_in_one_trial_keeps_the_others_and_shows_its_traceback(
 def _thread_state(_: int) -> tuple[int, bool]:
     import cv2
 
-    import vo_eval.runner as runner
+    from vo_eval.app import executors
 
-    return cv2.getNumThreads(), runner._background_decode
+    return cv2.getNumThreads(), executors._background_decode
 
 
 def test_worker_processes_run_single_threaded() -> None:
@@ -149,9 +149,9 @@ def test_worker_processes_run_single_threaded() -> None:
     with ProcessExecutor[int, tuple[int, bool]](2) as pool:
         states = dict(pool.imap(_thread_state, [0, 1]))
     assert states == {0: (1, False), 1: (1, False)}
-    import vo_eval.runner as runner
+    from vo_eval.app import executors
 
-    assert runner._background_decode
+    assert executors._background_decode
 
 
 def test_no_more_workers_than_trials(manifest: Path, tmp_path: Path) -> None:

@@ -7,10 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vo_eval.app.executors import prefetch
 from vo_eval.config import Weighting, load_config
 from vo_eval.errors import InputError
 from vo_eval.io.tum import TumSource
-from vo_eval.runner import TrialResult, evaluate_trial, prefetch
+from vo_eval.runner import TrialResult, evaluate_trial
 
 
 def test_prefetch_keeps_order_and_bounds_lookahead() -> None:
@@ -115,7 +116,7 @@ def test_a_trial_that_falls_back_is_flagged_and_claims_no_bound(small_trial: Pat
 
 
 def test_fallback_bound_share() -> None:
-    from vo_eval.runner import fallback_bound_share
+    from vo_eval.evaluation import fallback_bound_share
 
     d = np.array([0.001, 0.008, np.nan, 0.002, 0.008])
     fb = np.array([False, True, False, False, True])

@@ -17,6 +17,7 @@ P_i⁻¹P_j = (R(−ψ_i)(p_j − p_i), ψ_j − ψ_i).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -484,3 +485,165 @@ def drift_pct(
     rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
     final = rot @ (est[-1] - est[0]) + gt[0]
     return float(100.0 * np.linalg.norm(final - gt[-1]) / gt_distance_m)
+
+
+# --------------------------------------------------------------------------- one estimate
+
+# Within-bound is not claimed when fallback frames hold more than this share of the
+# accumulated bound (E26/E27, in quadrature): it would rest on the prior box, not the VO.
+FALLBACK_BOUND_SHARE = 0.5
+
+
+def vo_pose_2d(poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """E15 poses ``[Θ, X, Z]`` as 2-D poses in the right-handed plane frame (x̂, ẑ):
+    position (X, Z) and the heading of the forward axis, which points along ẑ at Θ = 0,
+    i.e. yaw = Θ + π/2 (the ground truth's yaw is likewise its forward axis's)."""
+    return poses[:, 1:3], poses[:, 0] + math.pi / 2
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One planar trajectory to evaluate at a trial's N frames: a weighting of this VO,
+    or any other source (wheel odometry, another SLAM's output).
+
+    Attributes:
+        name: the summary's ``method`` column.
+        poses: (N, 3) ``[Θ, X, Z]`` per frame (E15 convention), rad, m, m.
+        L_m: (N−1,) chord length of step k−1 → k, m.
+        theta12_rad: (N−1,) heading change of step k−1 → k, rad.
+        d_L_m, d_theta12_rad: (N−1,) per-step bounds (E26/E27 inputs), or None for a
+            source that predicts none (its bound columns are then NaN).
+        fallback: (N−1,) steps that took the motion prior (their bound is the prior box),
+            or None.
+    """
+
+    name: str
+    poses: NDArray[np.float64]
+    L_m: NDArray[np.float64]
+    theta12_rad: NDArray[np.float64]
+    d_L_m: NDArray[np.float64] | None = None
+    d_theta12_rad: NDArray[np.float64] | None = None
+    fallback: NDArray[np.bool_] | None = None
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The ground truth every estimate of a trial is compared with (evo's ``traj_ref``).
+
+    Attributes:
+        valid: (N,) frames with ground truth within ``max_gap_s`` (at least 2).
+        track: the ground truth at the n valid frames.
+        noise: the trial's mocap noise (percentages near it are not reported).
+    """
+
+    valid: NDArray[np.bool_]
+    track: PlanarTrack
+    noise: GroundTruthNoise
+
+    @property
+    def index(self) -> NDArray[np.intp]:
+        """(n,) the valid frames' indices."""
+        return np.flatnonzero(self.valid)
+
+
+@dataclass(frozen=True)
+class MethodMetrics:
+    """Everything one estimate scores against a reference (evo's ``Result``).
+
+    Attributes:
+        errors: percent errors, final ratios, R², bounds and within flags; a within flag
+            is None where fallback frames carry the bound (:data:`FALLBACK_BOUND_SHARE`).
+        ate_rmse_m: ATE after SE(2) alignment, m.
+        rpe_trans_m_s, rpe_rot_deg_s: RPE per second at ``rpe_delta_s``; NaN without pairs.
+        drift_pct: final position error in % of distance; NaN where distance % is.
+        notes: why a number is missing or a bound not claimed.
+        series: the cumulative series at the evaluated frames.
+        aligned_xy, aligned_yaw_rad: (n, 2), (n,) the estimate aligned onto the ground
+            truth by SE(2) (for the trajectory figure).
+    """
+
+    errors: TrialErrors
+    ate_rmse_m: float
+    rpe_trans_m_s: float
+    rpe_rot_deg_s: float
+    drift_pct: float
+    notes: tuple[str, ...]
+    series: Series
+    aligned_xy: NDArray[np.float64]
+    aligned_yaw_rad: NDArray[np.float64]
+
+
+def fallback_bound_share(d_k: NDArray[np.float64], fallback: NDArray[np.bool_]) -> float:
+    """Share of the accumulated bound ``Σ d_k²`` (E26/E27) that fallback frames hold.
+
+    Args:
+        d_k: (n,) per-frame bounds; non-finite ones are left out, as E26/E27 do.
+        fallback: (n,) frames that took the prior (their bound is the prior box).
+
+    Returns:
+        In [0, 1]; 0 when the bound is 0.
+    """
+    d2 = np.where(np.isfinite(d_k), d_k, 0.0) ** 2
+    total = float(np.sum(d2))
+    return float(np.sum(d2[fallback])) / total if total > 0 else 0.0
+
+
+def _claimable(errs: TrialErrors, est: Estimate, ref: Reference) -> tuple[TrialErrors, list[str]]:
+    """``errs`` without the within flags whose bound rests on the prior box, and why."""
+    if est.fallback is None or est.d_L_m is None or est.d_theta12_rad is None:
+        return errs, []
+    idx = ref.index
+    span = slice(idx[0], idx[-1])  # the steps evaluated_bound accumulates
+    notes = []
+    within = {"distance": errs.within_distance_bound, "heading": errs.within_heading_bound}
+    for what, d_k in (("distance", est.d_L_m), ("heading", est.d_theta12_rad)):
+        share = fallback_bound_share(d_k[span], est.fallback[span])
+        if share > FALLBACK_BOUND_SHARE:
+            notes.append(
+                f"{what} bound {100 * share:.0f} % from fallback frames (prior box): "
+                "within-bound not claimed"
+            )
+            within[what] = None
+    errs = dataclasses.replace(
+        errs, within_distance_bound=within["distance"], within_heading_bound=within["heading"]
+    )
+    return errs, notes
+
+
+def evaluate_method(est: Estimate, ref: Reference, cfg: EvaluationConfig) -> MethodMetrics:
+    """Score one estimate against the trial's ground truth (SPEC, "Evaluation against
+    motion capture"): the shape of evo's ``ape()``, on inputs already synchronised.
+
+    Raises:
+        EvaluationError: the estimate's frames disagree with ``ref.valid``.
+    """
+    valid, idx, gt = ref.valid, ref.index, ref.track
+    # VO steps between consecutive evaluated frames (excluded frames are summed over).
+    series = cumulative_series(
+        gt, sum_steps_between_valid(est.theta12_rad, valid), sum_steps_between_valid(est.L_m, valid)
+    )
+    # E26/E27 over the evaluated steps; NaN (no bound, no within flag) for a source without.
+    d_l = math.nan if est.d_L_m is None else evaluated_bound(est.d_L_m, valid)
+    d_th = math.nan if est.d_theta12_rad is None else evaluated_bound(est.d_theta12_rad, valid)
+    errs, bound_notes = _claimable(percent_errors(series, d_l, d_th, cfg, ref.noise), est, ref)
+
+    # The standard metrics on the 2-D poses at the evaluated frames.
+    est_xy, est_yaw = vo_pose_2d(est.poses[idx])
+    rot, trans = align_se2(est_xy, gt.xy_m)
+    aligned, aligned_yaw = apply_se2(rot, trans, est_xy, est_yaw)
+    rpe_t, rpe_r = rpe(gt.stamp_ns, est_xy, est_yaw, gt.xy_m, gt.yaw_rad, cfg.rpe_delta_s)
+    # Drift is a % of distance too: NaN wherever distance_error_pct is.
+    drift = math.nan if errs.distance_note else drift_pct(
+        est_xy, gt.xy_m, float(series.S_gt_m[-1]), est_yaw, gt.yaw_rad, cfg.min_distance_m
+    )
+    return MethodMetrics(
+        errors=errs,
+        ate_rmse_m=ate_rmse_m(est_xy, gt.xy_m),
+        rpe_trans_m_s=rpe_t,
+        rpe_rot_deg_s=rpe_r,
+        drift_pct=drift,
+        notes=tuple(n for n in (errs.distance_note, errs.heading_note, *bound_notes) if n),
+        series=series,
+        aligned_xy=aligned,
+        aligned_yaw_rad=aligned_yaw,
+    )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import queue
 import signal
 import threading
 import time
@@ -22,8 +23,11 @@ from multiprocessing import get_context
 from types import TracebackType
 from typing import Any, Generic, TypeVar
 
+import cv2
+
 from vo_eval import __version__
 from vo_eval.errors import VoEvalError
+from vo_eval.frames import FrameSource, RGBDFrame
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -99,6 +103,71 @@ class SerialExecutor(Executor[T, R]):
     """One trial after the other in this process (progress bars work here)."""
 
 
+# --------------------------------------------------------------------------- threads
+
+_DONE = object()
+_background_decode = True
+
+
+def use_one_thread() -> None:
+    """Run trials on one core from now on: frames decode in the VO's thread and OpenCV
+    runs single-threaded. Worker processes (``--jobs N``) call this: with one worker per
+    core, a decode thread and OpenCV's thread pool only contend for the same cores."""
+    global _background_decode
+    _background_decode = False
+    cv2.setNumThreads(1)
+
+
+def prefetch(items: Iterator[T], depth: int = 3) -> Iterator[T]:
+    """Iterate ``items`` in a background thread, at most ``depth`` ahead.
+
+    Image decoding (OpenCV, zlib) releases the GIL, so the next frames decode on the
+    other core while this one runs the VO; memory stays bounded by ``depth`` frames.
+    An exception raised by ``items`` is re-raised here, in order.
+    """
+    slots: queue.Queue[Any] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        slots.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            slots.put(_DONE)
+        except BaseException as exc:  # handed to the consumer, who re-raises it
+            slots.put(exc)
+
+    worker = threading.Thread(target=produce, name="vo-eval-prefetch", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = slots.get()
+            if item is _DONE:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join(timeout=5.0)
+
+
+def decoded_frames(source: FrameSource) -> Iterator[RGBDFrame]:
+    """``source.frames()``, decoded in a background thread unless this process runs
+    single-threaded (:func:`use_one_thread`)."""
+    frames = source.frames()
+    return prefetch(frames) if _background_decode else frames
+
+
+# --------------------------------------------------------------------------- processes
+
+
 def _watch_parent(parent: int) -> None:
     # The fork server, not the run, is our parent process: poll the run's pid.
     while True:
@@ -115,8 +184,6 @@ def _worker_init(parent: int) -> None:
     # Ctrl-C reaches the whole process group: let the parent decide and stop us.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # One worker per core: threads inside a worker would only contend with the others.
-    from vo_eval.runner import use_one_thread
-
     use_one_thread()
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 

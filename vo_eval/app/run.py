@@ -33,7 +33,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval import __version__
-from vo_eval.app.executors import DaskExecutor, SerialExecutor, TrialFailure, make_executor
+from vo_eval.app.executors import (
+    DaskExecutor,
+    SerialExecutor,
+    TrialFailure,
+    decoded_frames,
+    make_executor,
+)
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import (
     CameraConfig,
@@ -303,7 +309,7 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
         if ev.gt_file:
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
-        result = evaluate_trial(spec.name, source, spec.cfg, bar)
+        result = evaluate_trial(spec.name, source, spec.cfg, bar, decoded_frames(source))
     if truncation:
         result.info["truncation"] = truncation
     for m in result.methods:

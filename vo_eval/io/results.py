@@ -16,9 +16,10 @@ from typing import Any, BinaryIO
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vo_eval.evaluation import vo_pose_2d
 from vo_eval.io.files import atomic_write, format_cell
 from vo_eval.io.tum import write_tum_trajectory
-from vo_eval.runner import TrialResult, vo_pose_2d
+from vo_eval.runner import TrialResult
 
 _ROWS = 512  # rows converted to text at a time
 
