@@ -239,14 +239,14 @@ def benchmark_trial(path: Path, frames: int) -> tuple[list[Row], list[str]]:
     rows = [
         Row(
             trial=name,
-            method=m.row["method"],
-            ate_m=m.row["ate_rmse_m"],
-            rpe_m_s=m.row["rpe_trans_m_s"],
-            rpe_deg_s=m.row["rpe_rot_deg_s"],
-            distance_pct=m.row["distance_error_pct"],
-            heading_pct=m.row["heading_error_pct"],
+            method=m.row.method,
+            ate_m=m.row.ate_rmse_m,
+            rpe_m_s=m.row.rpe_trans_m_s,
+            rpe_deg_s=m.row.rpe_rot_deg_s,
+            distance_pct=m.row.distance_error_pct,
+            heading_pct=m.row.heading_error_pct,
             s_per_frame=ours_s,
-            failed_frames=m.row["fallback_frames"],
+            failed_frames=m.row.fallback_frames,
         )
         for m in ours.methods
     ]

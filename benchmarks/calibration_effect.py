@@ -44,7 +44,7 @@ def _errors(folder: Path, cfg: Config) -> dict[str, tuple[float, float]]:
     with TumSource(folder, cfg) as src:
         result = evaluate_trial(folder.name, src, cfg)
     return {
-        m.method.value: (m.row["distance_error_pct"], m.row["heading_error_pct"])
+        m.method.value: (m.row.distance_error_pct, m.row.heading_error_pct)
         for m in result.methods
     }
 

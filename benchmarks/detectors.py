@@ -48,9 +48,9 @@ def main() -> None:
             total += dt
             row = next(m.row for m in res.methods if m.method is Weighting.ERROR_WEIGHTED)
             print(
-                f"{det.value:<8} {folder.name:<12} {row['mean_matches']:8.1f} "
-                f"{row['fallback_frames']:8d} {row['ate_rmse_m']:8.4f} {row['rpe_trans_m_s']:8.4f} "
-                f"{row['rpe_rot_deg_s']:9.3f} {abs(row['distance_error_pct']):8.2f} {dt:8.2f}"
+                f"{det.value:<8} {folder.name:<12} {row.mean_matches:8.1f} "
+                f"{row.fallback_frames:8d} {row.ate_rmse_m:8.4f} {row.rpe_trans_m_s:8.4f} "
+                f"{row.rpe_rot_deg_s:9.3f} {abs(row.distance_error_pct):8.2f} {dt:8.2f}"
             )
         times[det.value] = total
     base = times[Detector.GFTT.value]

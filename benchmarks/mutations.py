@@ -183,8 +183,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              "span_s = (t[j] - t[i]).astype(np.float64) * 1e-9",
              "span_s = (t[j] - t[i]).astype(np.float64) * 1e-6", (T_EV,)),
     Mutation("series stamps as float64 (item 6)", "vo_eval/runner.py",
-             '{"stamp_ns": ref.track.stamp_ns}',
-             '{"stamp_ns": ref.track.stamp_ns.astype(np.float64)}',
+             '{"stamp_ns": track.stamp_ns,',
+             '{"stamp_ns": track.stamp_ns.astype(np.float64),',
              (T_STAMPS,)),
     # --- E19–E22: prior box and region
     Mutation("E19 α = θ̂ − θ12", "vo_eval/matching.py",

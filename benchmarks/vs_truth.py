@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from vo_eval.io.tum import read_tum_trajectory
-from vo_eval.report.tables import METHOD_ORDER
+from vo_eval.schema import METHOD_ORDER, method_column
 from vo_eval.sim.trajectory import frame_steps
 
 
@@ -43,8 +43,8 @@ def main() -> None:
         length, theta = frame_steps(np.column_stack([truth.position_m[:, :2], yaw]))
         frames = trial / "frames.csv"
         for method in METHOD_ORDER:
-            vo_l = _column(frames, f"L_m_{method}")[1:]
-            vo_t = _column(frames, f"theta12_rad_{method}")[1:]
+            vo_l = _column(frames, method_column("L_m", method))[1:]
+            vo_t = _column(frames, method_column("theta12_rad", method))[1:]
             dist = 100 * (vo_l.sum() - length.sum()) / length.sum()
             turn = np.abs(theta).sum()
             head = 100 * (vo_t.sum() - theta.sum()) / turn if turn > 0.2 else float("nan")

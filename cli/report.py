@@ -6,9 +6,10 @@ from pathlib import Path
 
 import click
 
+from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
 from vo_eval.report.figures import FORMATS
 from vo_eval.report.render import render_results
-from vo_eval.report.tables import SUMMARY_CSV, read_summary_csv, render_console
+from vo_eval.report.tables import render_console
 
 from ._common import handle_errors
 

@@ -12,7 +12,8 @@ import click
 
 from vo_eval.app.executors import TrialFailure
 from vo_eval.app.run import run as run_trials
-from vo_eval.report.tables import read_summary_csv, render_console
+from vo_eval.io.summary import read_summary_csv
+from vo_eval.report.tables import render_console
 
 from ._common import EXIT_ERROR, handle_errors
 from .inspect_cmd import topic_options, topics_from_options

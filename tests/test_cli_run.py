@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from conftest import SAMPLE, shared_dataset
 from vo_eval.cli import main
 
-from vo_eval.report.tables import REQUIRED_COLUMNS
+from vo_eval.schema import REQUIRED_COLUMNS
 
 
 def _invoke(*args: str | Path) -> tuple[int, str, str]:

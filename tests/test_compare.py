@@ -12,9 +12,9 @@ from test_report_synthetic import METHODS, TRIALS, make_results
 from vo_eval.cli import main
 
 from vo_eval.errors import ReportError
+from vo_eval.io.summary import read_summary_csv, summary_rows, write_summary_csv
 from vo_eval.report.compare import compare_runs, write_comparison
 from vo_eval.report.metrics import METRICS
-from vo_eval.report.tables import read_summary_csv, summary_rows, write_summary_csv
 
 
 @pytest.fixture(scope="module")

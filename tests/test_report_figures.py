@@ -16,6 +16,7 @@ from vo_eval.cli import main
 
 from vo_eval.config import Config
 from vo_eval.errors import ReportError
+from vo_eval.io.summary import read_summary_csv
 from vo_eval.report import figures
 from vo_eval.report.bounds_map import (
     BoundsMapParams,
@@ -36,7 +37,7 @@ from vo_eval.report.figures import (
     save_figure,
     write_figures,
 )
-from vo_eval.report.tables import SUMMARY_COLUMNS, read_summary_csv
+from vo_eval.schema import SUMMARY_COLUMNS
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

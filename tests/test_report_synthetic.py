@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vo_eval.report.tables import SUMMARY_COLUMNS, read_summary_csv, write_summary_csv
+from vo_eval.io.summary import read_summary_csv, write_summary_csv
+from vo_eval.schema import SUMMARY_COLUMNS
 
 METHODS = ("unweighted", "error_weighted", "inverse_variance")
 TRIALS = ("trial_01", "trial_02")

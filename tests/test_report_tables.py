@@ -12,18 +12,15 @@ from test_report_synthetic import make_results
 from vo_eval.cli import main
 
 from vo_eval.errors import ReportError
-from vo_eval.report.tables import (
-    REQUIRED_COLUMNS,
-    SUMMARY_COLUMNS,
-    aggregate,
-    format_cell,
+from vo_eval.io.files import format_cell
+from vo_eval.io.summary import (
     read_summary_csv,
-    render_console,
     summary_csv_text,
     summary_rows,
-    write_derived_tables,
     write_summary_csv,
 )
+from vo_eval.report.tables import aggregate, render_console, write_derived_tables
+from vo_eval.schema import REQUIRED_COLUMNS, SUMMARY_COLUMNS
 
 DERIVED = ("summary.md", "summary.json", "summary.tex")
 

@@ -87,11 +87,10 @@ def test_reordering_methods_changes_nothing(small_trial: Path, prior: str) -> No
         'methods=["inverse_variance", "unweighted", "error_weighted"]',
     )
     rows = {m.method: m.row for m in base.methods}
-    assert len(rows) == 3 and rows[Weighting.UNWEIGHTED]["fallback_frames"] == 0
+    assert len(rows) == 3 and rows[Weighting.UNWEIGHTED].fallback_frames == 0
     for m in again.methods:
-        assert m.row.keys() == rows[m.method].keys()
-        for key, value in m.row.items():
-            other = rows[m.method][key]
+        for key, value in m.row.cells().items():
+            other = rows[m.method].cells()[key]
             assert value == other or (value != value and other != other), (m.method, key)
     for name in base.series:
         assert np.array_equal(base.series[name], again.series[name], equal_nan=True), name
@@ -104,15 +103,15 @@ def test_a_trial_that_falls_back_is_flagged_and_claims_no_bound(small_trial: Pat
     result = _evaluate(small_trial, "sensor.depth_max_m=0.9", "prior.kind=wheel_odometry")
     for m in result.methods:
         row = m.row
-        assert row["fallback_fraction"] == pytest.approx(row["fallback_frames"] / 39)
-        assert row["fallback_fraction"] > 0.5
-        assert row["within_distance_bound"] is None and row["within_heading_bound"] is None
-        assert "from fallback frames (prior box): within-bound not claimed" in row["notes"]
-        assert "had no match and took the prior" in row["notes"]
+        assert row.fallback_fraction == pytest.approx(row.fallback_frames / 39)
+        assert row.fallback_fraction > 0.5
+        assert row.within_distance_bound is None and row.within_heading_bound is None
+        assert "from fallback frames (prior box): within-bound not claimed" in row.notes
+        assert "had no match and took the prior" in row.notes
     clean = _evaluate(small_trial, "prior.kind=wheel_odometry")
     for m in clean.methods:
-        assert m.row["fallback_fraction"] == 0.0 and "fallback" not in m.row["notes"]
-        assert m.row["within_distance_bound"] is not None
+        assert m.row.fallback_fraction == 0.0 and "fallback" not in m.row.notes
+        assert m.row.within_distance_bound is not None
 
 
 def test_fallback_bound_share() -> None:

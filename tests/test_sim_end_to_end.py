@@ -63,7 +63,7 @@ def test_noise_free_circle_heading_and_unweighted_distance(
     for method in result.methods:
         length, theta = result.odometry.steps(method.method)
         assert length.shape == length_true.shape
-        assert method.row["fallback_frames"] == 0
+        assert method.row.fallback_frames == 0
         assert abs(theta.sum() - theta_true.sum()) < 0.01 * theta_true.sum()
         assert np.sqrt(np.mean((theta - theta_true) ** 2)) < 1e-3  # rad per frame
         if method.method.value == "unweighted":
@@ -71,8 +71,8 @@ def test_noise_free_circle_heading_and_unweighted_distance(
             # The run config names base_link's x as the forward axis; with y (what "auto"
             # may pick for a base_link body) every absolute heading is off by 90° and the
             # RPE is about √2 × the speed (measured 0.34 m/s, against 0.0045 m/s).
-            print(f"\nRPE translation {method.row['rpe_trans_m_s']:.4f} m/s")
-            assert method.row["rpe_trans_m_s"] < 0.02
+            print(f"\nRPE translation {method.row.rpe_trans_m_s:.4f} m/s")
+            assert method.row.rpe_trans_m_s < 0.02
 
 
 def test_noise_free_circle_every_method_within_its_bound(clean: Clean) -> None:
@@ -83,6 +83,6 @@ def test_noise_free_circle_every_method_within_its_bound(clean: Clean) -> None:
         # Against the exact motion, frame by frame summed, and as the evaluation reports it.
         assert abs(length.sum() / length_true.sum() - 1) < 0.01, method.method
         assert abs(theta.sum() / theta_true.sum() - 1) < 0.002, method.method
-        assert abs(row["distance_error_pct"]) < 1.0, method.method
-        assert abs(row["heading_error_pct"]) < 0.2, method.method
-        assert row["within_distance_bound"] is True and row["within_heading_bound"] is True
+        assert abs(row.distance_error_pct) < 1.0, method.method
+        assert abs(row.heading_error_pct) < 0.2, method.method
+        assert row.within_distance_bound is True and row.within_heading_bound is True

@@ -24,6 +24,7 @@ from vo_eval.errors import ConfigError
 from vo_eval.features import FeatureExtractor, Features
 from vo_eval.kinematics import solve_one_point
 from vo_eval.matching import Matches, gate_tracks, match_features, predicted_regions
+from vo_eval.schema import method_column
 
 StepFn = Callable[[int, int], "tuple[float, float] | None"]
 
@@ -148,7 +149,8 @@ class FrameRecord:
     median_theta_rad: float = float("nan")
 
 
-# frames.csv columns shared by all methods, with their array.array type codes.
+# The stored columns with their array.array type codes: these, shared by all methods
+# (frames.csv has them, and t_s and evaluated: vo_eval.schema.FRAMES_COLUMNS), …
 _COMMON = (
     ("stamp_ns", "q"),
     ("n_features", "q"),
@@ -159,7 +161,7 @@ _COMMON = (
     ("eL_max_m", "d"),
     ("etheta_max_rad", "d"),
 )
-# Per-method columns: FrameRecord attribute → type code.
+# … and per method (FrameRecord attribute → type code), each as <field>_<method>.
 _PER_METHOD = (
     ("L_m", "d"),
     ("theta12_rad", "d"),
@@ -186,7 +188,7 @@ class OdometryResult:
         }
         for m in methods:
             for name, code in _PER_METHOD:
-                self._cols[f"{name}_{m.value}"] = array.array(code)
+                self._cols[method_column(name, m.value)] = array.array(code)
 
     def append(self, rec: FrameRecord) -> None:
         """Store one frame's record (the record itself is not kept)."""
@@ -196,7 +198,7 @@ class OdometryResult:
         for m in self.methods:
             for name, code in _PER_METHOD:
                 value = getattr(rec, name).get(m, False if code == "b" else nan)
-                self._cols[f"{name}_{m.value}"].append(value)
+                self._cols[method_column(name, m.value)].append(value)
 
     def __len__(self) -> int:
         return len(self._cols["stamp_ns"])
@@ -207,15 +209,17 @@ class OdometryResult:
         dtype = {"q": np.int64, "b": np.bool_, "d": np.float64}[col.typecode]
         return np.frombuffer(col, dtype=np.int8 if dtype is np.bool_ else dtype).astype(dtype)
 
+    def of_method(self, field: str, method: Weighting) -> NDArray[Any]:
+        """The per-method column ``<field>_<method>`` (a :data:`_PER_METHOD` field)."""
+        return self.column(method_column(field, method.value))
+
     def steps(self, method: Weighting) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(n−1,) per-step L (m) and θ12 (rad) of ``method`` for frames 1…n−1."""
-        m = method.value
-        return self.column(f"L_m_{m}")[1:], self.column(f"theta12_rad_{m}")[1:]
+        return self.of_method("L_m", method)[1:], self.of_method("theta12_rad", method)[1:]
 
     def step_bounds(self, method: Weighting) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(n−1,) per-frame bounds dL_k (m) and dθ12,k (rad) (E26/E27 inputs)."""
-        m = method.value
-        return self.column(f"dL_m_{m}")[1:], self.column(f"dtheta12_rad_{m}")[1:]
+        return self.of_method("dL_m", method)[1:], self.of_method("dtheta12_rad", method)[1:]
 
     @property
     def stamps_ns(self) -> NDArray[np.int64]:

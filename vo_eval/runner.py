@@ -17,7 +17,8 @@ decodes them in a background thread).
 6. :func:`synchronise` → :class:`ClockSync`: the clock offset, the ground truth shifted;
 7. :func:`evaluation_window` → :class:`Window`: the ground truth at the evaluated
    frames, its noise and planarity;
-8. :func:`vo_eval.evaluation.evaluate_method` per estimate → the summary row and series.
+8. :func:`vo_eval.evaluation.evaluate_method` per estimate → its
+   :class:`~vo_eval.schema.SummaryRow` and series.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from vo_eval.groundtruth import (
 )
 from vo_eval.kinematics import integrate_poses
 from vo_eval.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
+from vo_eval.schema import GroundTruthSeries, MethodSeries, SummaryRow, series_columns
 from vo_eval.timesync import OffsetEstimate, estimate_time_offset
 from vo_eval.trajectory import Trajectory3D
 
@@ -67,7 +69,7 @@ class MethodResult:
 
     method: Weighting
     poses: NDArray[np.float64]  # (n, 3) [Θ, X, Z] per frame (E15)
-    row: dict[str, Any]  # the summary.csv row
+    row: SummaryRow
 
 
 @dataclass(frozen=True)
@@ -439,12 +441,16 @@ def evaluate_trial(
     """Run the VO over ``source`` and evaluate every configured method against its
     ground truth (SPEC: evaluation section; the stages: module docstring).
 
+    A log cut short (``source.truncation``, see :class:`vo_eval.frames.FrameSource`)
+    runs on what it holds; its rows get ``truncated = true`` and the cut as a note.
+
     Args:
         frames: the source's frames as the caller iterates them (e.g. decoded in a
             background thread); by default ``source.frames()``.
     """
     ev = cfg.evaluation
     notes: list[str] = list(getattr(source, "notes", []))  # e.g. a truncated log
+    truncation: str = getattr(source, "truncation", "")
 
     def note(*texts: str) -> None:
         notes.extend(t for t in texts if t)
@@ -468,10 +474,14 @@ def evaluate_trial(
     stats = odometry_stats(odo)
     # Every method against the same ground truth.
     metrics = {m: evaluate_method(est, window.reference, ev) for m, est in estimates.items()}
+    trial = _TrialColumns(name, cfg, odo, stats, gt, window, truncation)
     methods = [
-        MethodResult(m, estimates[m].poses, _summary_row(name, cfg, odo, stats, gt, window, m, mm))
+        MethodResult(m, estimates[m].poses, _summary_row(trial, m, mm))
         for m, mm in metrics.items()
     ]
+    info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
+    if truncation:
+        info["truncation"] = truncation
     return TrialResult(
         name=name,
         odometry=odo,
@@ -480,97 +490,98 @@ def evaluate_trial(
         gt_at_frames=window.at_frames,
         series=_series(window.reference, metrics),
         notes=notes,
-        info=_info(odo, prior, prior_source, gt, window, stats, sync, ev),
+        info=info,
     )
 
 
 # --------------------------------------------------------------------------- results
 
 
-def _summary_row(
-    name: str,
-    cfg: Config,
-    odo: OdometryResult,
-    stats: OdometryStats,
-    gt: GroundTruth,
-    window: Window,
-    method: Weighting,
-    metrics: MethodMetrics,
-) -> dict[str, Any]:
-    """One method's ``summary.csv`` row (docs/ARCHITECTURE.md, "Results layout")."""
-    errs, noise, plan = metrics.errors, window.reference.noise, window.planarity
-    return {
-        "trial": name,
-        "method": method.value,
-        "prior": odo.prior_label,
-        "frames": len(odo),
-        "frames_evaluated": len(window.reference.track),
-        "fallback_frames": stats.fallback_frames,
-        "fallback_fraction": stats.fallback_fraction,
-        "mean_matches": stats.mean_matches,
-        "gt_distance_m": errs.gt_distance_m,
-        "gt_heading_rad": errs.gt_heading_rad,
-        "gt_distance_noise_m": noise.distance_m,
-        "gt_heading_noise_rad": noise.heading_rad,
-        "gt_position_sigma_m": noise.position_sigma_m,
-        "gt_yaw_sigma_rad": noise.yaw_sigma_rad,
-        "distance_error_pct": errs.distance_error_pct,
-        "heading_error_pct": errs.heading_error_pct,
-        "distance_bound_pct": errs.distance_bound_pct,
-        "heading_bound_pct": errs.heading_bound_pct,
-        "within_distance_bound": errs.within_distance_bound,
-        "within_heading_bound": errs.within_heading_bound,
-        "ate_rmse_m": metrics.ate_rmse_m,
-        "rpe_trans_m_s": metrics.rpe_trans_m_s,
-        "rpe_rot_deg_s": metrics.rpe_rot_deg_s,
-        "planar_warning": not window.planar,
-        "distance_final_ratio_pct": errs.distance_final_ratio_pct,
-        "heading_final_ratio_pct": errs.heading_final_ratio_pct,
-        "distance_r2": errs.distance_r2,
-        "heading_r2": errs.heading_r2,
-        "drift_pct": metrics.drift_pct,
-        "weight_fallback_frames": int(
-            np.count_nonzero(odo.column(f"weight_fallback_{method.value}")[1:])
-        ),
-        "out_of_plane_m": plan.out_of_plane_range_m,
-        "tilt_rms_deg": plan.tilt_rms_deg,
-        "detector": cfg.features.detector.value,
-        "vertical": gt.vertical.label,
-        "correspondence": cfg.matching.correspondence.value,
-        "notes": "; ".join(n for n in (*metrics.notes, stats.note) if n),
-    }
+@dataclass(frozen=True)
+class _TrialColumns:
+    """What every summary row of a trial takes from the trial."""
+
+    name: str
+    cfg: Config
+    odo: OdometryResult
+    stats: OdometryStats
+    gt: GroundTruth
+    window: Window
+    truncation: str
+
+
+def _summary_row(trial: _TrialColumns, method: Weighting, metrics: MethodMetrics) -> SummaryRow:
+    """One method's ``summary.csv`` row (:class:`vo_eval.schema.SummaryRow`)."""
+    errs, odo, window = metrics.errors, trial.odo, trial.window
+    noise, plan = window.reference.noise, window.planarity
+    return SummaryRow(
+        trial=trial.name,
+        method=method.value,
+        prior=odo.prior_label,
+        frames=len(odo),
+        frames_evaluated=len(window.reference.track),
+        fallback_frames=trial.stats.fallback_frames,
+        mean_matches=trial.stats.mean_matches,
+        gt_distance_m=errs.gt_distance_m,
+        gt_heading_rad=errs.gt_heading_rad,
+        distance_error_pct=errs.distance_error_pct,
+        heading_error_pct=errs.heading_error_pct,
+        distance_bound_pct=errs.distance_bound_pct,
+        heading_bound_pct=errs.heading_bound_pct,
+        within_distance_bound=errs.within_distance_bound,
+        within_heading_bound=errs.within_heading_bound,
+        ate_rmse_m=metrics.ate_rmse_m,
+        rpe_trans_m_s=metrics.rpe_trans_m_s,
+        rpe_rot_deg_s=metrics.rpe_rot_deg_s,
+        planar_warning=not window.planar,
+        gt_distance_noise_m=noise.distance_m,
+        gt_heading_noise_rad=noise.heading_rad,
+        gt_position_sigma_m=noise.position_sigma_m,
+        gt_yaw_sigma_rad=noise.yaw_sigma_rad,
+        distance_final_ratio_pct=errs.distance_final_ratio_pct,
+        heading_final_ratio_pct=errs.heading_final_ratio_pct,
+        distance_r2=errs.distance_r2,
+        heading_r2=errs.heading_r2,
+        drift_pct=metrics.drift_pct,
+        weight_fallback_frames=int(np.count_nonzero(odo.of_method("weight_fallback", method)[1:])),
+        fallback_fraction=trial.stats.fallback_fraction,
+        out_of_plane_m=plan.out_of_plane_range_m,
+        tilt_rms_deg=plan.tilt_rms_deg,
+        detector=trial.cfg.features.detector.value,
+        correspondence=trial.cfg.matching.correspondence.value,
+        vertical=trial.gt.vertical.label,
+        truncated=bool(trial.truncation),
+        notes="; ".join(n for n in (trial.truncation, *metrics.notes, trial.stats.note) if n),
+    )
 
 
 def _series(
     ref: Reference, metrics: dict[Weighting, MethodMetrics]
 ) -> dict[str, NDArray[np.int64] | NDArray[np.float64]]:
-    """The ``series.csv`` columns: per method, then the ground truth's."""
-    series: dict[str, NDArray[np.int64] | NDArray[np.float64]] = {"stamp_ns": ref.track.stamp_ns}
-    for method, mm in metrics.items():
-        m, ser = method.value, mm.series
-        series.update(
-            {
-                f"S_vo_m_{m}": ser.S_vo_m,
-                f"Theta_vo_rad_{m}": ser.Theta_vo_rad,
-                f"e_dt_m_{m}": ser.e_dt_m,
-                f"e_h_rad_{m}": ser.e_h_rad,
-                f"vo_x_m_{m}": mm.aligned_xy[:, 0],
-                f"vo_y_m_{m}": mm.aligned_xy[:, 1],
-                f"vo_yaw_rad_{m}": mm.aligned_yaw_rad,
-            }
+    """The ``series.csv`` columns (:mod:`vo_eval.schema`): per method, then the ground
+    truth's (its part of every method's series is the same: the first's)."""
+    per_method = {
+        method.value: MethodSeries(
+            S_vo_m=mm.series.S_vo_m,
+            Theta_vo_rad=mm.series.Theta_vo_rad,
+            e_dt_m=mm.series.e_dt_m,
+            e_h_rad=mm.series.e_h_rad,
+            vo_x_m=mm.aligned_xy[:, 0],
+            vo_y_m=mm.aligned_xy[:, 1],
+            vo_yaw_rad=mm.aligned_yaw_rad,
         )
-    ser = next(iter(metrics.values())).series  # the ground truth's part is every method's
-    series.update(
-        {
-            "S_gt_m": ser.S_gt_m,
-            "Psi_gt_rad": ser.Psi_gt_rad,
-            "Theta_gt_rad": ser.Theta_gt_rad,
-            "gt_x_m": ref.track.xy_m[:, 0],
-            "gt_y_m": ref.track.xy_m[:, 1],
-            "gt_yaw_rad": ref.track.yaw_rad,
-        }
+        for method, mm in metrics.items()
+    }
+    ser, track = next(iter(metrics.values())).series, ref.track
+    gt = GroundTruthSeries(
+        S_gt_m=ser.S_gt_m,
+        Psi_gt_rad=ser.Psi_gt_rad,
+        Theta_gt_rad=ser.Theta_gt_rad,
+        gt_x_m=track.xy_m[:, 0],
+        gt_y_m=track.xy_m[:, 1],
+        gt_yaw_rad=track.yaw_rad,
     )
-    return series
+    return {"stamp_ns": track.stamp_ns, **series_columns(per_method, gt)}
 
 
 def _finite(x: float) -> float | None:

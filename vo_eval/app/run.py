@@ -57,11 +57,13 @@ from vo_eval.io.files import ResultsFolder, atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
+from vo_eval.io.summary import write_summary_csv
 from vo_eval.io.topics import TopicOptions
 from vo_eval.io.tum import read_tum_trajectory
 from vo_eval.paths import Output, check_io
-from vo_eval.report.tables import FAILED, write_derived_tables, write_summary_csv
+from vo_eval.report.tables import write_derived_tables
 from vo_eval.runner import TrialResult, evaluate_trial
+from vo_eval.schema import failed_row
 from vo_eval.trajectory import Trajectory3D
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
@@ -297,26 +299,14 @@ class _ExternalGroundTruth:
 
 
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
-    """Open, run and evaluate one trial.
-
-    A log cut short (``source.truncation``, see :class:`vo_eval.frames.FrameSource`)
-    runs on what it holds; its rows get ``truncated = true`` and the cut as a note.
-    """
+    """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says)."""
     with open_source(spec.path, spec.cfg, spec.topics) as opened:
         ev = spec.cfg.evaluation
-        truncation = opened.truncation
         source: FrameSource = opened
         if ev.gt_file:
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
-        result = evaluate_trial(spec.name, source, spec.cfg, bar, decoded_frames(source))
-    if truncation:
-        result.info["truncation"] = truncation
-    for m in result.methods:
-        m.row["truncated"] = bool(truncation)
-        if truncation:
-            m.row["notes"] = "; ".join(n for n in (truncation, m.row.get("notes", "")) if n)
-    return result
+        return evaluate_trial(spec.name, source, spec.cfg, bar, decoded_frames(source))
 
 
 def run_info(
@@ -423,8 +413,7 @@ def run(
                 spec = specs[i]
                 if isinstance(res, TrialFailure):
                     errors[i] = res
-                    row = {"trial": spec.name, "method": FAILED, "notes": f"error: {res.message}"}
-                    rows[i] = [row | ({"run_label": spec.run_label} if spec.run_label else {})]
+                    rows[i] = [failed_row(spec.name, res.message, spec.run_label)]
                 else:
                     # Written as it arrives: a long sweep never holds every result at once.
                     write_trial(res, tmp / "trials" / spec.name)
@@ -432,7 +421,7 @@ def run(
                     if res.info.get("truncation"):
                         outcome.warnings.append((spec.name, str(res.info["truncation"])))
                     rows[i] = [
-                        m.row | ({"run_label": spec.run_label} if spec.run_label else {})
+                        dataclasses.replace(m.row, run_label=spec.run_label).cells()
                         for m in res.methods
                     ]
                 if on_trial is not None:

@@ -1,7 +1,8 @@
 """Per-trial result files: ``frames.csv``, ``series.csv`` and TUM trajectories.
 
-Layout: docs/ARCHITECTURE.md, "Results layout". Cells use the same fixed format as
-``summary.csv`` (:func:`vo_eval.report.tables.format_cell`), so reruns are byte-identical.
+Layout: docs/ARCHITECTURE.md, "Results layout"; the columns: :mod:`vo_eval.schema`. Cells
+use the same fixed format as ``summary.csv`` (:func:`vo_eval.io.files.format_cell`), so
+reruns are byte-identical.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from vo_eval.evaluation import vo_pose_2d
 from vo_eval.io.files import atomic_write, format_cell
 from vo_eval.io.tum import write_tum_trajectory
 from vo_eval.runner import TrialResult
+from vo_eval.schema import FRAMES_COLUMNS, FRAMES_METHOD_COLUMNS, method_column, methods_with
 
 _ROWS = 512  # rows converted to text at a time
 
@@ -46,18 +48,17 @@ def write_table_csv(path: Path, columns: Mapping[str, Any]) -> None:
 
 
 def frames_columns(result: TrialResult) -> dict[str, Any]:
-    """The ``frames.csv`` columns of a trial (docs/ARCHITECTURE.md)."""
+    """The ``frames.csv`` columns of a trial: the odometry's record, the relative time and
+    whether the frame was evaluated (:data:`vo_eval.schema.FRAMES_COLUMNS`)."""
     odo = result.odometry
     stamps = odo.stamps_ns
-    cols: dict[str, Any] = {"stamp_ns": stamps, "t_s": (stamps - stamps[0]) * 1e-9}
-    for name in ("n_features", "n_matches", "fallback"):
-        cols[name] = odo.column(name)
-    cols["evaluated"] = result.valid
-    for name in ("prior_L_m", "prior_theta_rad", "eL_max_m", "etheta_max_rad"):
-        cols[name] = odo.column(name)
+    derived = {"t_s": (stamps - stamps[0]) * 1e-9, "evaluated": result.valid}
+    cols: dict[str, Any] = {
+        name: derived[name] if name in derived else odo.column(name) for name in FRAMES_COLUMNS
+    }
     for m in odo.methods:
-        for field in ("L_m", "theta12_rad", "dL_m", "dtheta12_rad", "weight_fallback"):
-            cols[f"{field}_{m.value}"] = odo.column(f"{field}_{m.value}")
+        for field in FRAMES_METHOD_COLUMNS:
+            cols[method_column(field, m.value)] = odo.of_method(field, m)
     return cols
 
 
@@ -141,9 +142,8 @@ def write_results_mcap(results_dir: Path, path: Path, overwrite: bool) -> Path:
             stamps, np.column_stack([col("gt_x_m"), col("gt_y_m"), zeros]),
             yaw_quat(col("gt_yaw_rad")),
         )
-        for name in rows[0]:
-            if name.startswith("vo_x_m_"):
-                m = name.removeprefix("vo_x_m_")
-                xyz = np.column_stack([col(f"vo_x_m_{m}"), col(f"vo_y_m_{m}"), zeros])
-                tracks[f"{key}_{m}"] = (stamps, xyz, yaw_quat(col(f"vo_yaw_rad_{m}")))
+        for m in methods_with(rows[0], "vo_x_m"):
+            x, y = col(method_column("vo_x_m", m)), col(method_column("vo_y_m", m))
+            yaw = col(method_column("vo_yaw_rad", m))
+            tracks[f"{key}_{m}"] = (stamps, np.column_stack([x, y, zeros]), yaw_quat(yaw))
     return write_trajectories_mcap(path, tracks, overwrite=overwrite)

@@ -13,11 +13,14 @@ drift, the value itself for ATE and RPE — with the baseline's ``b₀``:
   ``b < b₀ − (abs + rel·b₀)``;
 - otherwise **same** (passes).
 
-Values follow one finite-value policy (:mod:`vo_eval.report.tables`): a number is
-finite, or missing where the schema lets it be (``NULLABLE_COLUMNS``: NaN, an empty
-cell in the CSV, ``null`` in the baseline). ``inf``, ``-inf``, a ``NaN`` or ``Infinity``
-literal in the baseline, or a missing value where the schema wants one is bad input
-(exit 2, naming the file, the row and the column), never a verdict. Missing values:
+(:func:`vo_eval.report.metrics.judge`, which ``compare`` uses too.)
+
+Values follow one finite-value policy (:mod:`vo_eval.io.summary`): a number is
+finite, or missing where the schema lets it be (a ``nullable`` column of
+:mod:`vo_eval.schema`: NaN, an empty cell in the CSV, ``null`` in the baseline).
+``inf``, ``-inf``, a ``NaN`` or ``Infinity`` literal in the baseline, or a missing value
+where the schema wants one is bad input (exit 2, naming the file, the row and the
+column), never a verdict. Missing values:
 
 - n/a in both → skipped (e.g. a heading percentage below the evaluation floor): n/a
   compares equal only to n/a;
@@ -45,7 +48,6 @@ Any unreadable or malformed input raises :class:`ReportError` (exit 2 in the CLI
 
 from __future__ import annotations
 
-import enum
 import json
 import math
 import os
@@ -56,51 +58,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
 from vo_eval.errors import ReportError
 from vo_eval.io.files import atomic_write_text
+from vo_eval.io.summary import RUN_JSON, SUMMARY_CSV, read_run_json
 from vo_eval.paths import Output, check_io, open_input
-from vo_eval.report.metrics import METRIC_BY_NAME, METRICS, Metric, same_value
-from vo_eval.report.tables import (
-    FAILED,
-    NON_NEGATIVE_COLUMNS,
-    NULLABLE_COLUMNS,
-    RUN_JSON,
-    SUMMARY_CSV,
-    read_run_json,
-    read_summary_csv,
+from vo_eval.report.metrics import (
+    METRIC_BY_NAME,
+    METRICS,
+    Metric,
+    Status,
+    Tolerance,
+    judge,
+    read_metrics,
 )
+from vo_eval.schema import COLUMNS
 
 BASELINE_FORMAT = "vo-eval-baseline"
 BASELINE_VERSION = 1
-
-
-class Status(enum.StrEnum):
-    """Outcome of one check."""
-
-    SAME = "same"
-    BETTER = "better"
-    NEW = "new"
-    SKIPPED = "n/a"
-    WORSE = "worse"
-    MISSING = "missing"
-    CHANGED = "changed"  # n/a in the baseline, a number now
-
-    @property
-    def failed(self) -> bool:
-        return self in (Status.WORSE, Status.MISSING, Status.CHANGED)
-
-
-@dataclass(frozen=True)
-class Tolerance:
-    """Allowed growth of a metric's badness: ``abs + rel · baseline``."""
-
-    abs: float = 0.0
-    rel: float = 0.0
-
-    def margin(self, baseline_badness: float) -> float:
-        return self.abs + self.rel * abs(baseline_badness)
 
 
 @dataclass(frozen=True)
@@ -156,7 +130,7 @@ class CheckResult:
 def _number(value: Any, metric: Metric, where: str) -> float:
     """A baseline value under the finite-value policy: a finite number, or null (NaN)
     where the summary schema lets the metric be n/a."""
-    nullable = metric.name in NULLABLE_COLUMNS
+    nullable = COLUMNS[metric.name].nullable
     if value is None:
         if not nullable:
             raise ReportError(f"{where}: null, but {metric.name} is never n/a in a summary")
@@ -164,7 +138,7 @@ def _number(value: Any, metric: Metric, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         kind = "a finite number or null" if nullable else "a finite number"
         raise ReportError(f"{where} must be {kind}, got {value!r}")
-    if value < 0 and metric.name in NON_NEGATIVE_COLUMNS:
+    if value < 0 and COLUMNS[metric.name].non_negative:
         raise ReportError(f"{where} must be >= 0, got {value!r}")
     return float(value)
 
@@ -285,27 +259,10 @@ def read_baseline(path: Path) -> Baseline:
     return Baseline(path=path, metrics=tuple(metrics), rows=rows)
 
 
-def _results_rows(results: Path) -> dict[tuple[str, str], dict[str, float]]:
-    """The metrics of each trial × method that ran (read under the finite-value policy,
-    each key once: :func:`vo_eval.report.tables.read_summary_csv`)."""
-    path = Path(results) / SUMMARY_CSV
-    df = read_summary_csv(path)
-    out: dict[tuple[str, str], dict[str, float]] = {}
-    for rec in df.to_dict("records"):
-        key = (str(rec["trial"]), str(rec["method"]))
-        if key[1] == FAILED:
-            continue
-        out[key] = {
-            m.name: (math.nan if m.name not in rec or pd.isna(rec[m.name]) else float(rec[m.name]))
-            for m in METRICS
-        }
-    return out
-
-
 def baseline_document(results: Path, metrics: Sequence[Metric] = METRICS) -> dict[str, Any]:
     """The baseline JSON object for a results folder (no timestamps: reproducible)."""
     results = Path(results)
-    rows = _results_rows(results)
+    rows = read_metrics(results)
     run = read_run_json(results)
     # No results path or time stamp: regenerating an unchanged baseline changes nothing.
     source: dict[str, Any] = {}
@@ -386,30 +343,19 @@ def _fmt(x: float) -> str:
     return "n/a" if math.isnan(x) else f"{x:.6g}"
 
 
-def _judge(metric: Metric, base: float, value: float, tol: Tolerance) -> tuple[Status, float, str]:
+def _message(metric: Metric, status: Status, base: float, value: float, limit: float) -> str:
     what = metric.describe()
-    if math.isnan(base) and math.isnan(value):
-        return Status.SKIPPED, math.nan, f"{what}: n/a in baseline and results"
-    if math.isnan(value):
-        return Status.MISSING, math.nan, f"{what}: n/a in results, baseline {_fmt(base)}"
-    if math.isnan(base):
-        return (
-            Status.CHANGED,
-            math.nan,
-            f"{what} changed: {_fmt(value)}, n/a in the baseline (update it on purpose)",
-        )
     b0, b = metric.badness(base), metric.badness(value)
-    margin = tol.margin(b0)
-    limit = b0 + margin
-    if b > limit and not same_value(b, b0):
-        return (
-            Status.WORSE,
-            limit,
-            f"{what} worse: {_fmt(b)} > limit {_fmt(limit)} (baseline {_fmt(b0)})",
-        )
-    if b < b0 - margin and not same_value(b, b0):
-        return Status.BETTER, limit, f"{what} better: {_fmt(b)} (baseline {_fmt(b0)})"
-    return Status.SAME, limit, f"{what}: {_fmt(b)} within limit {_fmt(limit)}"
+    return {
+        Status.SKIPPED: f"{what}: n/a in baseline and results",
+        Status.MISSING: f"{what}: n/a in results, baseline {_fmt(base)}",
+        Status.CHANGED: (
+            f"{what} changed: {_fmt(value)}, n/a in the baseline (update it on purpose)"
+        ),
+        Status.WORSE: f"{what} worse: {_fmt(b)} > limit {_fmt(limit)} (baseline {_fmt(b0)})",
+        Status.BETTER: f"{what} better: {_fmt(b)} (baseline {_fmt(b0)})",
+        Status.SAME: f"{what}: {_fmt(b)} within limit {_fmt(limit)}",
+    }[status]
 
 
 def check_results(results: Path, baseline: Path, tolerances: Path | None = None) -> CheckResult:
@@ -421,7 +367,7 @@ def check_results(results: Path, baseline: Path, tolerances: Path | None = None)
     results, baseline = Path(results), Path(baseline)
     base = read_baseline(baseline)
     tols = read_tolerances(tolerances)
-    rows = _results_rows(results)
+    rows = read_metrics(results)
     cases: list[Case] = []
     nan = math.nan
     for key in dict.fromkeys([*base.rows, *rows]):
@@ -443,7 +389,8 @@ def check_results(results: Path, baseline: Path, tolerances: Path | None = None)
                 )
                 continue
             b = base.rows[key][metric.name]
-            status, limit, message = _judge(metric, b, value, tols.of(metric.name))
+            status, limit = judge(metric, b, value, tols.of(metric.name))
+            message = _message(metric, status, b, value, limit)
             cases.append(Case(trial, method, metric, b, value, limit, status, message))
     return CheckResult(results=results, baseline=baseline, tolerances=tols, cases=cases)
 
@@ -462,18 +409,24 @@ def console_lines(result: CheckResult) -> list[str]:
     return lines
 
 
-def verdict(result: CheckResult) -> str:
-    """One line: pass/fail and the counts."""
+def counts(result: CheckResult) -> str:
+    """How many checks there were and how they came out, e.g. ``24 checks: 11 worse or
+    missing (1 changed from n/a), 2 better, 0 new, 2 n/a``."""
     n_fail, n_changed = len(result.failures), result.count(Status.CHANGED)
-    counts = (
+    return (
         f"{len(result.cases)} checks: {n_fail} worse or missing"
         + (f" ({n_changed} changed from n/a)" if n_changed else "")
         + ", "
         f"{result.count(Status.BETTER)} better, {result.count(Status.NEW)} new, "
         f"{result.count(Status.SKIPPED)} n/a"
     )
+
+
+def verdict(result: CheckResult) -> str:
+    """One line: pass/fail, the counts, the baseline and tolerances."""
     head = "check passed" if result.ok else "check FAILED"
-    return f"{head}: {counts} (baseline {result.baseline}, tolerances {result.tolerances.source})"
+    where = f"baseline {result.baseline}, tolerances {result.tolerances.source}"
+    return f"{head}: {counts(result)} ({where})"
 
 
 def junit_xml(result: CheckResult) -> str:
@@ -530,7 +483,7 @@ def summary_markdown(result: CheckResult) -> str:
         f"Results `{result.results}` against baseline `{result.baseline}`, "
         f"tolerances `{result.tolerances.source}`.",
         "",
-        verdict(result).split(": ", 1)[1].split(" (baseline")[0] + ".",
+        counts(result) + ".",
         "",
     ]
     head = "| trial | method | metric | baseline | now | limit | status |"
@@ -594,12 +547,11 @@ __all__ = [
     "Baseline",
     "Case",
     "CheckResult",
-    "Status",
-    "Tolerance",
     "Tolerances",
     "baseline_document",
     "check_results",
     "console_lines",
+    "counts",
     "junit_xml",
     "read_baseline",
     "read_tolerances",

@@ -2,8 +2,10 @@
 
 ``better`` is ``A`` or ``B`` by the metric's goal (:mod:`vo_eval.report.metrics`:
 smaller ``|percent error|``, lower ATE/RPE), ``=`` when the values agree up to float
-noise, ``n/a`` when either is missing. Rows present in only one run are listed with
-``only A`` / ``only B``. ``delta`` is ``B − A`` of the values as written (signed).
+noise, ``n/a`` when either is missing: :func:`vo_eval.report.metrics.judge` of B against
+A with no tolerance, the verdict ``check`` gives a result against its baseline. Rows
+present in only one run are listed with ``only A`` / ``only B``. ``delta`` is ``B − A`` of
+the values as written (signed).
 """
 
 from __future__ import annotations
@@ -15,13 +17,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import pandas as pd
-
 from vo_eval.errors import ReportError
 from vo_eval.io.files import atomic_write_text
+from vo_eval.io.summary import SUMMARY_CSV
 from vo_eval.paths import Output, check_io
-from vo_eval.report.metrics import METRICS, Metric, same_value
-from vo_eval.report.tables import FAILED, SUMMARY_CSV, fixed_width, read_summary_csv
+from vo_eval.report.metrics import METRICS, Metric, Status, judge, read_metrics
+from vo_eval.report.tables import fixed_width
 
 COMPARE_COLUMNS = ("trial", "method", "metric", "unit", "a", "b", "delta", "better")
 
@@ -56,27 +57,12 @@ class Comparison:
         return out
 
 
+# B against A: B worse means A is the better run.
+_BETTER_RUN = {Status.SAME: "=", Status.WORSE: "A", Status.BETTER: "B"}
+
+
 def _verdict(metric: Metric, a: float, b: float) -> str:
-    if math.isnan(a) or math.isnan(b):
-        return "n/a"
-    if same_value(a, b):
-        return "="
-    bad_a, bad_b = metric.badness(a), metric.badness(b)
-    if same_value(bad_a, bad_b):
-        return "="
-    return "A" if bad_a < bad_b else "B"
-
-
-def _table(path: Path) -> pd.DataFrame:
-    df = read_summary_csv(path)  # each (trial, method) once
-    return df[df["method"] != FAILED].set_index(["trial", "method"])
-
-
-def _value(df: pd.DataFrame, key: tuple[str, str], column: str) -> float:
-    if key not in df.index or column not in df.columns:
-        return math.nan
-    v = df.at[key, column]
-    return math.nan if pd.isna(v) else float(v)  # type: ignore[arg-type]
+    return _BETTER_RUN.get(judge(metric, a, b)[0], "n/a")
 
 
 def compare_runs(a: Path, b: Path, metrics: Sequence[Metric] = METRICS) -> Comparison:
@@ -86,14 +72,14 @@ def compare_runs(a: Path, b: Path, metrics: Sequence[Metric] = METRICS) -> Compa
         ReportError: a summary is missing or malformed.
     """
     a, b = Path(a), Path(b)
-    ta, tb = _table(a / SUMMARY_CSV), _table(b / SUMMARY_CSV)
-    keys = list(dict.fromkeys([*ta.index.tolist(), *tb.index.tolist()]))
+    ta, tb = read_metrics(a, tuple(metrics)), read_metrics(b, tuple(metrics))
     rows: list[ComparisonRow] = []
-    for key in keys:
-        trial, method = str(key[0]), str(key[1])
-        in_a, in_b = key in ta.index, key in tb.index
+    nan = {m.name: math.nan for m in metrics}
+    for key in dict.fromkeys([*ta, *tb]):
+        trial, method = key
+        in_a, in_b = key in ta, key in tb
         for m in metrics:
-            va, vb = _value(ta, key, m.name), _value(tb, key, m.name)
+            va, vb = ta.get(key, nan)[m.name], tb.get(key, nan)[m.name]
             if in_a and in_b:
                 better = _verdict(m, va, vb)
             else:

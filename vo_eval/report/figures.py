@@ -35,8 +35,9 @@ from matplotlib.lines import Line2D
 from vo_eval.errors import ReportError
 from vo_eval.evaluation import zero_intercept_fit
 from vo_eval.io.files import atomic_write
+from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
 from vo_eval.paths import open_input
-from vo_eval.report.tables import FAILED, SUMMARY_CSV, ordered_methods, read_summary_csv
+from vo_eval.schema import FAILED, method_column, methods_with, ordered_methods
 
 FORMATS = ("png", "svg", "pdf")
 DPI = 150
@@ -100,10 +101,7 @@ def figure_style() -> Iterator[None]:
 
 def series_methods(series_df: pd.DataFrame) -> list[str]:
     """Methods with a cumulative VO distance column ``S_vo_m_<m>`` in ``series.csv``."""
-    found = [str(c)[len("S_vo_m_") :] for c in series_df.columns if str(c).startswith("S_vo_m_")]
-    return [m for m in ("unweighted", "error_weighted", "inverse_variance") if m in found] + [
-        m for m in found if m not in ("unweighted", "error_weighted", "inverse_variance")
-    ]
+    return ordered_methods(methods_with(map(str, series_df.columns), "S_vo_m"))
 
 
 def read_trial_csv(path: Path, required: Sequence[str]) -> pd.DataFrame:
@@ -173,13 +171,13 @@ def plot_cumulative(
     """
     t, t_label = _time_axis(series_df)
     for ax, vo, gt, label in (
-        (ax_dist, "S_vo_m_", "S_gt_m", r"cumulative distance $\Sigma L$ (m)"),
-        (ax_head, "Theta_vo_rad_", "Theta_gt_rad", r"cumulative heading $\Sigma\theta_{12}$ (rad)"),
+        (ax_dist, "S_vo_m", "S_gt_m", r"cumulative distance $\Sigma L$ (m)"),
+        (ax_head, "Theta_vo_rad", "Theta_gt_rad", r"cumulative heading $\Sigma\theta_{12}$ (rad)"),
     ):
         ax.plot(t, _col(series_df, gt), color=MOCAP_COLOR, lw=2.2, alpha=0.8, label="mocap")
         for m in methods:
-            ax.plot(t, _col(series_df, vo + m), color=method_color(m, methods), lw=1.1,
-                    label=method_label(m))
+            ax.plot(t, _col(series_df, method_column(vo, m)), color=method_color(m, methods),
+                    lw=1.1, label=method_label(m))
         ax.set_xlabel(t_label)
         ax.set_ylabel(label)
         ax.legend(loc="best")
@@ -207,18 +205,18 @@ def plot_cumulative_errors(
     """
     s_gt = _col(series_df, "S_gt_m")
     psi_gt = _col(series_df, "Psi_gt_rad")
-    for i, (ax, x, prefix, x_label, y_label) in enumerate(
+    for i, (ax, x, field, x_label, y_label) in enumerate(
         (
-            (ax_dist, s_gt, "e_dt_m_", r"mocap distance $S_{gt}$ (m)",
+            (ax_dist, s_gt, "e_dt_m", r"mocap distance $S_{gt}$ (m)",
              r"distance error $e_{dt}$ (m)"),
-            (ax_head, psi_gt, "e_h_rad_", r"mocap total turning $\Psi_{gt}$ (rad)",
+            (ax_head, psi_gt, "e_h_rad", r"mocap total turning $\Psi_{gt}$ (rad)",
              r"heading error $e_h$ (rad)"),
         )
     ):
         finite_x = x[np.isfinite(x)]
         x_end = float(finite_x.max()) if finite_x.size else 1.0
         for m in methods:
-            y = _col(series_df, prefix + m)
+            y = _col(series_df, method_column(field, m))
             color = method_color(m, methods)
             ax.plot(x, y, color=color, lw=1.1)
             if slopes_pct is not None and m in slopes_pct:
@@ -302,7 +300,7 @@ def plot_percent_errors(
         raise ReportError(f"unknown metric {metric!r} (known: distance, heading)")
     err_col, bound_col, y_label, title = _METRIC[metric]
     trials = list(dict.fromkeys(str(t) for t in summary_df["trial"]))
-    methods = ordered_methods(summary_df)
+    methods = ordered_methods(summary_df["method"])
     n_m = max(len(methods), 1)
     width = 0.8 / n_m
     groups = [*trials, f"mean of {len(trials)}"]
@@ -427,9 +425,10 @@ def plot_trajectory(
     gx, gy = _col(series_df, "gt_x_m"), _col(series_df, "gt_y_m")
     ax.plot(gx, gy, color=MOCAP_COLOR, lw=2.2, alpha=0.8, label="mocap")
     for m in methods:
-        if f"vo_x_m_{m}" not in series_df.columns:
+        if method_column("vo_x_m", m) not in series_df.columns:
             continue
-        ax.plot(_col(series_df, f"vo_x_m_{m}"), _col(series_df, f"vo_y_m_{m}"),
+        ax.plot(_col(series_df, method_column("vo_x_m", m)),
+                _col(series_df, method_column("vo_y_m", m)),
                 color=method_color(m, methods), lw=1.1, label=method_label(m))
     ok = np.isfinite(gx) & np.isfinite(gy)
     if ok.any():
@@ -549,7 +548,10 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
                 str(r["method"]): (float(r["distance_error_pct"]), float(r["heading_error_pct"]))
                 for _, r in rows.iterrows()
             }
-            methods = [m for m in ordered_methods(rows) if f"S_vo_m_{m}" in series.columns]
+            methods = [
+                m for m in ordered_methods(rows["method"])
+                if method_column("S_vo_m", m) in series.columns
+            ]
             if len(series):
                 fig = cumulative_figure(
                     series, methods, slopes, title=f"{trial}: VO against mocap (cf. Fig. 5/7)"

@@ -1,8 +1,13 @@
-"""The summary metrics that ``compare`` and ``check`` judge, and which way is better.
+"""The summary metrics that ``compare`` and ``check`` judge, and the one verdict on a pair.
 
-Percent errors are signed (over- or under-estimation); what matters is their
-magnitude, so a smaller ``|value|`` is better. ATE, RPE are non-negative and lower
-is better. Drift is compared by magnitude like the percent errors.
+The metrics are the :mod:`vo_eval.schema` columns with a ``goal``. Percent errors are
+signed (over- or under-estimation); what matters is their magnitude, so a smaller
+``|value|`` is better. ATE, RPE are non-negative and lower is better. Drift is compared
+by magnitude like the percent errors.
+
+Both commands read a results folder with :func:`read_metrics` and compare two values
+with :func:`judge`: ``check`` a result with the baseline (within a tolerance),
+``compare`` run B with run A (within float noise).
 """
 
 from __future__ import annotations
@@ -10,13 +15,10 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
-
-class Goal(enum.StrEnum):
-    """Which direction of a metric is better."""
-
-    SMALLER_MAGNITUDE = "abs"  # |value| lower is better (signed errors)
-    LOWER = "lower"  # value lower is better (non-negative errors)
+from vo_eval.io.summary import SUMMARY_CSV, read_numbers
+from vo_eval.schema import COLUMNS, Goal
 
 
 @dataclass(frozen=True)
@@ -42,13 +44,8 @@ class Metric:
         return f"|{self.name}|" if self.goal is Goal.SMALLER_MAGNITUDE else self.name
 
 
-METRICS: tuple[Metric, ...] = (
-    Metric("distance_error_pct", Goal.SMALLER_MAGNITUDE, "%"),
-    Metric("heading_error_pct", Goal.SMALLER_MAGNITUDE, "%"),
-    Metric("ate_rmse_m", Goal.LOWER, "m"),
-    Metric("rpe_trans_m_s", Goal.LOWER, "m/s"),
-    Metric("rpe_rot_deg_s", Goal.LOWER, "deg/s"),
-    Metric("drift_pct", Goal.SMALLER_MAGNITUDE, "%"),
+METRICS: tuple[Metric, ...] = tuple(
+    Metric(c.name, c.goal, c.unit) for c in COLUMNS.values() if c.goal is not None
 )
 METRIC_BY_NAME: dict[str, Metric] = {m.name: m for m in METRICS}
 
@@ -58,3 +55,68 @@ def same_value(a: float, b: float) -> bool:
     if math.isnan(a) or math.isnan(b):
         return math.isnan(a) and math.isnan(b)
     return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def read_metrics(
+    results: Path, metrics: tuple[Metric, ...] = METRICS
+) -> dict[tuple[str, str], dict[str, float]]:
+    """Each trial × method that ran in the results folder → its metric values (NaN for
+    n/a), read under the finite-value policy (:mod:`vo_eval.io.summary`).
+
+    Raises:
+        ReportError: the summary is missing or malformed.
+    """
+    return read_numbers(Path(results) / SUMMARY_CSV, [m.name for m in metrics])
+
+
+class Status(enum.StrEnum):
+    """How a value compares with a reference value of the same metric."""
+
+    SAME = "same"
+    BETTER = "better"
+    NEW = "new"  # (check) no reference: a trial × method the baseline lacks
+    SKIPPED = "n/a"  # n/a in both
+    WORSE = "worse"
+    MISSING = "missing"  # n/a now, a number in the reference
+    CHANGED = "changed"  # n/a in the reference, a number now
+
+    @property
+    def failed(self) -> bool:
+        return self in (Status.WORSE, Status.MISSING, Status.CHANGED)
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Allowed growth of a metric's badness: ``abs + rel · reference``."""
+
+    abs: float = 0.0
+    rel: float = 0.0
+
+    def margin(self, reference_badness: float) -> float:
+        return self.abs + self.rel * abs(reference_badness)
+
+
+def judge(
+    metric: Metric, reference: float, value: float, tol: Tolerance = Tolerance()
+) -> tuple[Status, float]:
+    """How ``value`` compares with ``reference`` (NaN: n/a), and the largest badness that
+    passes (NaN when there is nothing to compare).
+
+    Worse when ``value``'s badness exceeds the reference's plus the tolerance margin,
+    better when it is below by more than the margin, the same otherwise; values equal up
+    to float noise (:func:`same_value`) are the same whatever the margin.
+    """
+    if math.isnan(reference) and math.isnan(value):
+        return Status.SKIPPED, math.nan
+    if math.isnan(value):
+        return Status.MISSING, math.nan
+    if math.isnan(reference):
+        return Status.CHANGED, math.nan
+    b0, b = metric.badness(reference), metric.badness(value)
+    margin = tol.margin(b0)
+    limit = b0 + margin
+    if b > limit and not same_value(b, b0):
+        return Status.WORSE, limit
+    if b < b0 - margin and not same_value(b, b0):
+        return Status.BETTER, limit
+    return Status.SAME, limit

@@ -9,16 +9,16 @@ from __future__ import annotations
 from pathlib import Path
 
 from vo_eval.errors import ReportError
-from vo_eval.paths import Output, check_io
-from vo_eval.report.figures import FORMATS, write_figures
-from vo_eval.report.tables import (
+from vo_eval.io.summary import (
     RUN_JSON,
     SUMMARY_CSV,
     SUMMARY_JSON,
     SUMMARY_MD,
     SUMMARY_TEX,
-    write_derived_tables,
 )
+from vo_eval.paths import Output, check_io
+from vo_eval.report.figures import FORMATS, write_figures
+from vo_eval.report.tables import write_derived_tables
 
 
 def render_results(results_dir: Path, fmt: str = "png", figures: bool = True) -> list[Path]:

@@ -1,30 +1,13 @@
-"""Tables of a results folder: ``summary.csv`` (the source of truth) and what derives from it.
+"""Rendering a results folder's tables: everything here derives from ``summary.csv``.
 
-``summary.csv`` holds one row per trial × method in the column order of
-:data:`SUMMARY_COLUMNS` (docs/ARCHITECTURE.md); columns a writer adds beyond those
-follow in first-seen order. Cells: NaN/None → empty field, booleans → ``true``/
-``false``, integers in decimal, floats as Python's ``repr`` (the shortest string
-that reads back to the same double, so read → write reproduces the file byte for
-byte), strings quoted by the csv module only when needed. Lines end in ``\\n``.
-
-Finite values: a number in ``summary.csv`` is finite or missing (an empty cell), and
-not negative where it is a magnitude (:data:`NON_NEGATIVE_COLUMNS`). The
-columns of :data:`NULLABLE_COLUMNS` may be missing in a trial's row (a percentage below
-the evaluation floor, an RPE without a pair spanning ``rpe_delta_s``); every other
-number of a trial that ran must be there. ``inf``, ``-inf`` and ``nan`` written as text
-are never valid, and each (trial, method) appears once: :func:`read_summary_csv` refuses
-anything else naming the file, line and column, so no report, comparison or CI check is
-computed from it.
-
-The derived tables (``summary.md``, ``summary.json``, ``summary.tex``) are pure
-functions of ``summary.csv`` and ``run.json``, so ``vo-eval report`` rewrites them
-byte for byte.
+``summary.md``, ``summary.json`` and ``summary.tex`` are pure functions of
+``summary.csv`` and ``run.json`` (read by :mod:`vo_eval.io.summary`, whose columns
+:mod:`vo_eval.schema` defines), so ``vo-eval report`` rewrites them byte for byte; the
+console table and the per-method aggregate likewise.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import shlex
@@ -35,286 +18,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vo_eval.errors import ReportError
-from vo_eval.io.files import atomic_write_text, format_cell, is_missing
-from vo_eval.paths import open_input
-
-REQUIRED_COLUMNS: tuple[str, ...] = (
-    "trial",
-    "method",
-    "prior",
-    "frames",
-    "frames_evaluated",
-    "fallback_frames",
-    "mean_matches",
-    "gt_distance_m",
-    "gt_heading_rad",
-    "distance_error_pct",
-    "heading_error_pct",
-    "distance_bound_pct",
-    "heading_bound_pct",
-    "within_distance_bound",
-    "within_heading_bound",
-    "ate_rmse_m",
-    "rpe_trans_m_s",
-    "rpe_rot_deg_s",
-    "planar_warning",
+from vo_eval.io.files import atomic_write_text, is_missing
+from vo_eval.io.summary import (
+    SUMMARY_CSV,
+    SUMMARY_JSON,
+    SUMMARY_MD,
+    SUMMARY_TEX,
+    read_run_json,
+    read_summary_csv,
+    summary_rows,
 )
-EXTRA_COLUMNS: tuple[str, ...] = (
-    "gt_distance_noise_m",
-    "gt_heading_noise_rad",
-    "gt_position_sigma_m",
-    "gt_yaw_sigma_rad",
-    "distance_final_ratio_pct",
-    "heading_final_ratio_pct",
-    "distance_r2",
-    "heading_r2",
-    "drift_pct",
-    "weight_fallback_frames",
-    "fallback_fraction",
-    "out_of_plane_m",
-    "tilt_rms_deg",
-    "detector",
-    "correspondence",
-    "vertical",
-    "run_label",
-    "truncated",
-    "notes",
-)
-SUMMARY_COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + EXTRA_COLUMNS
-
-STRING_COLUMNS = frozenset(
-    {"trial", "method", "prior", "detector", "correspondence", "vertical", "run_label", "notes"}
-)
-INT_COLUMNS = frozenset({"frames", "frames_evaluated", "fallback_frames", "weight_fallback_frames"})
-BOOL_COLUMNS = frozenset(
-    {"within_distance_bound", "within_heading_bound", "planar_warning", "truncated"}
-)
-FLOAT_COLUMNS = frozenset(SUMMARY_COLUMNS) - STRING_COLUMNS - INT_COLUMNS - BOOL_COLUMNS
-# What a trial's row may leave empty (module docstring); ``truncated`` and the strings
-# too, since summaries written before those columns existed lack them.
-NULLABLE_COLUMNS = frozenset({
-    "distance_error_pct", "heading_error_pct", "distance_bound_pct", "heading_bound_pct",
-    "within_distance_bound", "within_heading_bound", "distance_final_ratio_pct",
-    "heading_final_ratio_pct", "distance_r2", "heading_r2", "drift_pct", "rpe_trans_m_s",
-    "rpe_rot_deg_s", "truncated",
-    # not estimated where the smoothing window is too long for the residual (notes say so)
-    "gt_distance_noise_m", "gt_heading_noise_rad", "gt_position_sigma_m", "gt_yaw_sigma_rad",
-}) | STRING_COLUMNS  # fmt: skip
-# Magnitudes: a negative value is as impossible as an infinite one (and would pass the
-# CI gate as "better").
-NON_NEGATIVE_COLUMNS = frozenset({
-    "mean_matches", "gt_distance_m", "gt_heading_rad", "distance_bound_pct",
-    "heading_bound_pct", "ate_rmse_m", "rpe_trans_m_s", "rpe_rot_deg_s", "out_of_plane_m",
-    "tilt_rms_deg", "gt_distance_noise_m", "gt_heading_noise_rad", "gt_position_sigma_m",
-    "gt_yaw_sigma_rad", *INT_COLUMNS,
-})  # fmt: skip
-
-METHOD_ORDER: tuple[str, ...] = ("unweighted", "error_weighted", "inverse_variance")
-FAILED = "failed"  # the method of the placeholder row ``run`` writes for a trial that failed
-
-SUMMARY_CSV = "summary.csv"
-SUMMARY_MD = "summary.md"
-SUMMARY_JSON = "summary.json"
-SUMMARY_TEX = "summary.tex"
-RUN_JSON = "run.json"
-
-
-# --------------------------------------------------------------------------- cells
-
-
-def _native(value: object) -> object:
-    """A JSON-ready Python scalar: None for missing, plain bool/int/float/str."""
-    if is_missing(value):
-        return None
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        x = float(value)
-        return x if math.isfinite(x) else None
-    return str(value)
-
-
-def _columns_of(rows: Sequence[Mapping[str, object]]) -> list[str]:
-    columns = list(SUMMARY_COLUMNS)
-    known = set(columns)
-    for row in rows:
-        for key in row:
-            if key not in known:
-                known.add(key)
-                columns.append(key)
-    return columns
-
-
-def summary_csv_text(rows: Sequence[Mapping[str, object]]) -> str:
-    """The exact text :func:`write_summary_csv` writes."""
-    columns = _columns_of(rows)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([format_cell(row.get(c)) for c in columns])
-    return buf.getvalue()
-
-
-def write_summary_csv(path: Path, rows: Sequence[Mapping[str, object]]) -> None:
-    """Write ``summary.csv`` atomically, columns in :data:`SUMMARY_COLUMNS` order.
-
-    Args:
-        path: target file.
-        rows: one mapping per trial × method; missing keys become empty fields.
-    """
-    atomic_write_text(Path(path), summary_csv_text(rows))
-
-
-# --------------------------------------------------------------------------- reading
-
-
-def _parse_column(path: Path, name: str, raw: list[str]) -> pd.Series[Any]:
-    def bad(i: int, what: str) -> ReportError:
-        # Row numbers count the header as line 1, like a text editor.
-        return ReportError(f"{path}: line {i + 2}, column {name!r}: {what}, got {raw[i]!r}")
-
-    if name in INT_COLUMNS:
-        ints: list[int | None] = []
-        for i, s in enumerate(raw):
-            if s == "":
-                ints.append(None)
-                continue
-            try:
-                n = int(s)
-            except ValueError:
-                raise bad(i, "expected an integer") from None
-            if n < 0:
-                raise bad(i, "expected an integer >= 0")
-            ints.append(n)
-        return pd.Series(ints, dtype="Int64", name=name)
-    if name in BOOL_COLUMNS:
-        bools: list[bool | None] = []
-        for i, s in enumerate(raw):
-            if s == "":
-                bools.append(None)
-            elif s == "true":
-                bools.append(True)
-            elif s == "false":
-                bools.append(False)
-            else:
-                raise bad(i, "expected true or false")
-        return pd.Series(bools, dtype="boolean", name=name)
-    if name in FLOAT_COLUMNS:
-        floats: list[float] = []
-        for i, s in enumerate(raw):
-            try:
-                x = float(s) if s != "" else math.nan
-            except ValueError:
-                raise bad(i, "expected a number") from None
-            if s != "" and not math.isfinite(x):
-                raise bad(i, "expected a finite number (an empty cell for n/a)")
-            if x < 0 and name in NON_NEGATIVE_COLUMNS:
-                raise bad(i, "expected a number >= 0")
-            floats.append(x)
-        return pd.Series(floats, dtype="float64", name=name)
-    return pd.Series(raw, dtype=object, name=name)
-
-
-def _check_rows(path: Path, df: pd.DataFrame) -> None:
-    """Each (trial, method) once; a trial's row has every number the schema requires."""
-    keys = list(zip(df["trial"], df["method"], strict=True))
-    seen: dict[tuple[str, str], int] = {}
-    for i, key in enumerate(keys):
-        if key in seen:
-            raise ReportError(
-                f"{path}: line {i + 2}: trial {key[0]!r} method {key[1]!r} already on "
-                f"line {seen[key] + 2}"
-            )
-        seen[key] = i
-    required = [c for c in df.columns if c in SUMMARY_COLUMNS and c not in NULLABLE_COLUMNS]
-    ran = (df["method"] != FAILED).to_numpy()
-    for name in required:
-        missing = np.flatnonzero(ran & df[name].isna().to_numpy())
-        if missing.size:
-            raise ReportError(
-                f"{path}: line {int(missing[0]) + 2}, column {name!r}: a value is required "
-                f"(only {', '.join(sorted(NULLABLE_COLUMNS - STRING_COLUMNS))} may be empty)"
-            )
-
-
-def read_summary_csv(path: Path) -> pd.DataFrame:
-    """Read a ``summary.csv`` into typed columns.
-
-    Integers become nullable ``Int64``, booleans nullable ``boolean``, floats
-    ``float64`` (empty → NaN), strings ``object`` (empty stays ``""``).
-
-    Raises:
-        ReportError: the file is missing, unreadable, has ragged rows, lacks a
-            required column or holds a value of the wrong type.
-    """
-    path = Path(path)
-    try:
-        with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise ReportError(f"{path}: summary file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read summary: {exc}") from None
-    try:
-        records = list(csv.reader(io.StringIO(text, newline="")))
-    except csv.Error as exc:
-        raise ReportError(f"{path}: not a valid CSV file: {exc}") from None
-    if not records or not records[0]:
-        raise ReportError(f"{path}: empty summary file (no header)")
-    header = records[0]
-    if len(set(header)) != len(header):
-        dup = next(c for c in header if header.count(c) > 1)
-        raise ReportError(f"{path}: duplicate column {dup!r}")
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
-    if missing:
-        raise ReportError(f"{path}: missing column(s) {', '.join(map(repr, missing))}")
-    body = records[1:]
-    for i, rec in enumerate(body):
-        if len(rec) != len(header):
-            raise ReportError(
-                f"{path}: line {i + 2} has {len(rec)} fields, the header has {len(header)}"
-            )
-    data = {
-        name: _parse_column(path, name, [rec[j] for rec in body]) for j, name in enumerate(header)
-    }
-    df = pd.DataFrame(data, columns=header)
-    _check_rows(path, df)
-    return df
-
-
-def summary_rows(df: pd.DataFrame) -> list[dict[str, object]]:
-    """The rows of a summary frame as JSON-ready dicts (None for missing)."""
-    columns = [str(c) for c in df.columns]
-    return [
-        {c: _native(v) for c, v in zip(columns, rec, strict=True)}
-        for rec in df.itertuples(index=False, name=None)
-    ]
-
-
-def read_run_json(results_dir: Path) -> dict[str, Any]:
-    """``run.json`` of a results folder, or ``{}`` when there is none.
-
-    Raises:
-        ReportError: the file exists but is not a JSON object.
-    """
-    path = Path(results_dir) / RUN_JSON
-    if not path.exists():
-        return {}
-    try:
-        with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
-            data = json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read run provenance: {exc}") from None
-    except RecursionError:
-        raise ReportError(f"{path}: cannot read run provenance: nested too deeply") from None
-    if not isinstance(data, dict):
-        raise ReportError(f"{path}: expected a JSON object, got {type(data).__name__}")
-    return data
-
+from vo_eval.schema import ordered_methods
 
 # --------------------------------------------------------------------------- aggregates
 
@@ -325,15 +39,6 @@ def _finite(values: pd.Series[Any]) -> np.ndarray[Any, np.dtype[np.float64]]:
     )
     finite: np.ndarray[Any, np.dtype[np.float64]] = arr[np.isfinite(arr)]
     return finite
-
-
-def ordered_methods(df: pd.DataFrame) -> list[str]:
-    """Methods present in ``df``: the known ones in paper order, then any others.
-
-    The placeholder rows of trials that failed (method ``failed``) are left out.
-    """
-    present = [m for m in dict.fromkeys(str(m) for m in df["method"]) if m != FAILED]
-    return [m for m in METHOD_ORDER if m in present] + [m for m in present if m not in METHOD_ORDER]
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
@@ -348,7 +53,7 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
     """
     rows: list[dict[str, object]] = []
     base = df[df["method"] == "unweighted"].set_index("trial")
-    for method in ordered_methods(df):
+    for method in ordered_methods(df["method"]):
         sub = df[df["method"] == method]
         row: dict[str, object] = {"method": method, "trials": int(sub["trial"].nunique())}
         for q in ("distance", "heading"):
