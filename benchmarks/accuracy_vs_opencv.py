@@ -53,11 +53,12 @@ from vo_eval.evaluation import (
     percent_errors,
     rpe,
     sum_steps_between_valid,
+    vo_pose_2d,
 )
 from vo_eval.features import camera_to_base_rotation
 from vo_eval.frames import RGBDFrame
 from vo_eval.io.tum import TumSource
-from vo_eval.runner import TrialResult, evaluate_trial, vo_pose_2d
+from vo_eval.runner import TrialResult, evaluate_trial
 from vo_eval.trajectory import Trajectory3D
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -238,14 +239,14 @@ def benchmark_trial(path: Path, frames: int) -> tuple[list[Row], list[str]]:
     rows = [
         Row(
             trial=name,
-            method=m.row["method"],
-            ate_m=m.row["ate_rmse_m"],
-            rpe_m_s=m.row["rpe_trans_m_s"],
-            rpe_deg_s=m.row["rpe_rot_deg_s"],
-            distance_pct=m.row["distance_error_pct"],
-            heading_pct=m.row["heading_error_pct"],
+            method=m.row.method,
+            ate_m=m.row.ate_rmse_m,
+            rpe_m_s=m.row.rpe_trans_m_s,
+            rpe_deg_s=m.row.rpe_rot_deg_s,
+            distance_pct=m.row.distance_error_pct,
+            heading_pct=m.row.heading_error_pct,
             s_per_frame=ours_s,
-            failed_frames=m.row["fallback_frames"],
+            failed_frames=m.row.fallback_frames,
         )
         for m in ours.methods
     ]

@@ -117,7 +117,8 @@ def run(
     row in the summary; the others complete and the exit code is 2.
     """
     from vo_eval.app.run import run as run_trials
-    from vo_eval.report.tables import read_summary_csv, render_console
+    from vo_eval.io.summary import read_summary_csv
+    from vo_eval.report.tables import render_console
 
     topics = topics_from_options(topic_flags)
     sets = list(overrides)
