@@ -16,6 +16,8 @@ import click
 
 from vo_eval import __version__
 
+from ._common import DEBUG_ENV, set_debug
+
 if TYPE_CHECKING:
     from click.shell_completion import CompletionItem
 
@@ -130,5 +132,13 @@ class LazyGroup(click.Group):
     cls=LazyGroup, lazy=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]}
 )
 @click.version_option(__version__, prog_name="vo-eval")
-def main() -> None:
+@click.option(
+    "--debug",
+    is_flag=True,
+    envvar=DEBUG_ENV,
+    help=f"After an error's one line, print its traceback and its cause (also {DEBUG_ENV}=1).",
+)
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
     """Evaluate planar 1-point RGB-D visual odometry (Fabian & Clayton 2014) against mocap."""
+    set_debug(ctx, debug)

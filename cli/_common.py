@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import functools
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -21,6 +22,22 @@ EXIT_ERROR = 2  # bad input, config or environment (1 is reserved for "worse", s
 
 # Errors of the machine, not of vo-eval: reported like bad input, as one line.
 _ENVIRONMENT = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO})
+
+DEBUG_ENV = "VO_EVAL_DEBUG"  # =1: as `vo-eval --debug`
+_DEBUG_KEY = "vo_eval.debug"  # in the root click context's `meta`
+
+
+def set_debug(ctx: click.Context, debug: bool) -> None:
+    """Remember the group's ``--debug`` for :func:`handle_errors` of the command it runs."""
+    ctx.meta[_DEBUG_KEY] = debug
+
+
+def _debugging() -> bool:
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.meta.get(_DEBUG_KEY):
+        return True
+    # a command invoked without the group (a test, a script) still honours the variable
+    return os.environ.get(DEBUG_ENV, "").strip().lower() in {"1", "true", "yes", "on"}
 
 
 def _raise_exit(signum: int, frame: FrameType | None) -> None:
@@ -41,8 +58,12 @@ def sigterm_unwinds() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _fail(message: str) -> SystemExit:
+def _fail(message: str, exc: BaseException) -> SystemExit:
     click.echo(f"vo-eval: error: {' '.join(message.split())}", err=True)  # always one line
+    if _debugging():  # for a developer: where it was raised and the chained cause
+        import traceback  # not at the top: a command that succeeds never needs it
+
+        click.echo("".join(traceback.format_exception(exc)).rstrip("\n"), err=True)
     return SystemExit(EXIT_ERROR)
 
 
@@ -51,7 +72,9 @@ def handle_errors(func: F) -> F:
     well as an ``OSError`` of the machine (disk full, quota, read-only or failing disk).
     SIGTERM unwinds the command like Ctrl-C.
 
-    Any other exception is a bug and keeps its traceback.
+    Any other exception is a bug and keeps its traceback. Under ``vo-eval --debug`` (or
+    ``VO_EVAL_DEBUG=1``) the one line is followed by the error's full traceback, with the
+    library exception it was raised from (``raise ... from exc``); the exit code is the same.
     """
 
     @functools.wraps(func)
@@ -60,11 +83,11 @@ def handle_errors(func: F) -> F:
             with sigterm_unwinds():
                 return func(*args, **kwargs)
         except VoEvalError as exc:
-            raise _fail(str(exc)) from None
+            raise _fail(str(exc), exc) from None
         except OSError as exc:
             if exc.errno not in _ENVIRONMENT:
                 raise
             where = f"{exc.filename}: " if exc.filename else ""
-            raise _fail(f"{where}{exc.strerror or exc}") from None
+            raise _fail(f"{where}{exc.strerror or exc}", exc) from None
 
     return wrapper  # type: ignore[return-value]

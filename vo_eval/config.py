@@ -456,14 +456,14 @@ def read_toml(path: Path) -> dict[str, Any]:
     try:
         with open_input(path, "rb", error=ConfigError) as fh:
             return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found") from None
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{path}: config file not found") from exc
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
-    except RecursionError:  # tomllib recurses per nesting level
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
+    except RecursionError:  # tomllib recurses per nesting level; its ~1000 frames are noise
         raise ConfigError(f"{path}: invalid TOML: arrays or tables nested too deeply") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read config: {exc}") from None
+        raise ConfigError(f"{path}: cannot read config: {exc}") from exc
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -476,7 +476,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
-    except RecursionError:
+    except RecursionError:  # as in read_toml: the parser's frames are noise
         raise ConfigError(f"--set {key}: value nested too deeply") from None
     return key, value
 

@@ -149,7 +149,7 @@ def _check_output(out: Output) -> None:
     except (FileNotFoundError, NotADirectoryError):
         mode = None
     except OSError as exc:
-        raise InputError(f"{label}: cannot use it: {exc.strerror or exc}") from None
+        raise InputError(f"{label}: cannot use it: {exc.strerror or exc}") from exc
     if mode is not None:
         if out.folder and not stat.S_ISDIR(mode):
             raise InputError(f"{label}: exists and is not a folder")

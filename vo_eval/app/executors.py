@@ -271,14 +271,14 @@ class DaskExecutor(Executor[T, R]):
             raise ExecutorError(
                 f"--dask-scheduler {self.address!r} needs the dask extra "
                 f"(pip install 'vo-eval[dask]'): {exc}"
-            ) from None
+            ) from exc
         try:
             dist: Any = distributed  # untyped package
             client = dist.Client(self.address, timeout=DASK_CONNECT_TIMEOUT_S, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:
             raise ExecutorError(
                 f"--dask-scheduler {self.address!r}: cannot connect: {one_line(exc)}"
-            ) from None
+            ) from exc
         self._client = client
         try:
             client.wait_for_workers(1, timeout=DASK_CONNECT_TIMEOUT_S)
@@ -287,13 +287,13 @@ class DaskExecutor(Executor[T, R]):
             self._close()
             raise ExecutorError(
                 f"--dask-scheduler {self.address!r}: no usable workers: {one_line(exc)}"
-            ) from None
+            ) from exc
         except Exception as exc:  # a worker without vo-eval cannot unpickle the function
             self._close()
             raise ExecutorError(
                 f"--dask-scheduler {self.address!r}: workers cannot run vo-eval: "
                 f"{type(exc).__name__}: {one_line(exc)}"
-            ) from None
+            ) from exc
         wrong = {w: v for w, v in versions.items() if v != __version__}
         if wrong:
             worker, version = sorted(wrong.items())[0]

@@ -85,7 +85,7 @@ def _overrides(value: Any, where: str) -> tuple[str, ...]:
     for i, text in enumerate(sets):
         try:
             parse_override(text)
-        except ConfigError:
+        except ConfigError:  # says the same as this one, without the manifest's place
             raise ConfigError(f"{where}[{i}] = {text!r}: expected 'section.key=value'") from None
     return sets
 
@@ -123,7 +123,7 @@ def _trial(
     path = base / raw_path
     try:
         check_input(path, error=ConfigError)
-    except ConfigError as exc:
+    except ConfigError as exc:  # quoted whole: the cause would repeat it
         raise ConfigError(f"{where}.path = {raw_path!r}: {exc}") from None
     name = entry.get("name")
     if name is not None and (not isinstance(name, str) or not _NAME.match(name)):

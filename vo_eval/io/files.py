@@ -65,13 +65,13 @@ def atomic_file(
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private; the result is not
     except OSError as exc:
-        raise error(f"{path}: cannot write: {exc.strerror or exc}") from None
+        raise error(f"{path}: cannot write: {exc.strerror or exc}") from exc
     try:
         with os.fdopen(fd, "wb") as fh:
             yield fh
         os.replace(tmp, path)
     except OSError as exc:
-        raise error(f"{path}: cannot write: {exc.strerror or exc}") from None
+        raise error(f"{path}: cannot write: {exc.strerror or exc}") from exc
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -212,7 +212,7 @@ class ResultsFolder:
             fd = os.open(self.lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
+            except BlockingIOError:  # "resource temporarily unavailable": noise
                 holder = self._holder(fd)
                 os.close(fd)
                 raise InputError(
@@ -277,21 +277,21 @@ class ResultsFolder:
             self.real.parent.mkdir(parents=True, exist_ok=True)
             self._claim()
         except OSError as exc:
-            raise InputError(f"{self.out}: cannot create the results folder: {exc}") from None
+            raise InputError(f"{self.out}: cannot create the results folder: {exc}") from exc
         try:
             try:
                 self._remove_stale()
             except OSError as exc:
                 raise InputError(
                     f"{self.out}: cannot tidy up after an earlier run: {exc}"
-                ) from None
+                ) from exc
             self._check_target()
             try:
                 if self.tmp.exists():
                     shutil.rmtree(self.tmp)
                 self.tmp.mkdir()
             except OSError as exc:
-                raise InputError(f"{self.out}: cannot create the results folder: {exc}") from None
+                raise InputError(f"{self.out}: cannot create the results folder: {exc}") from exc
         except BaseException:
             self._release()
             raise
@@ -319,7 +319,7 @@ class ResultsFolder:
         except OSError as exc:
             if old.exists() and not self.real.exists():
                 os.replace(old, self.real)  # put the earlier results back
-            raise InputError(f"{self.out}: cannot move the results into place: {exc}") from None
+            raise InputError(f"{self.out}: cannot move the results into place: {exc}") from exc
         if old.exists():
             shutil.rmtree(old, ignore_errors=True)
 

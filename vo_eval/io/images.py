@@ -145,7 +145,7 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     try:
         fmt, width, height = image_size(data)
     except ValueError as exc:
-        raise InputError(f"{where}: corrupt or unsupported image: {exc}") from None
+        raise InputError(f"{where}: corrupt or unsupported image: {exc}") from exc
     why = limit.problem(width, height)
     if why:
         raise InputError(
@@ -158,7 +158,7 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     except cv2.error as exc:
         raise InputError(
             f"{where}: corrupt or unsupported image: {' '.join(str(exc).split())}"
-        ) from None
+        ) from exc
     if img is None:
         raise InputError(f"{where}: corrupt or unsupported image ({fmt}, {len(data)} bytes)")
     return np.asarray(img)

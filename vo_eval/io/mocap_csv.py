@@ -68,14 +68,14 @@ def _read_rows(path: Path) -> list[list[str]]:
     try:
         with open_input(path, "r", newline="", encoding="utf-8-sig") as fh:
             return [[c.strip() for c in row] for row in csv.reader(fh)]
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file") from None
+    except FileNotFoundError as exc:
+        raise InputError(f"{path}: file not found") from exc
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file") from exc
     except csv.Error as exc:
-        raise InputError(f"{path}: malformed CSV: {exc}") from None
+        raise InputError(f"{path}: malformed CSV: {exc}") from exc
     except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
+        raise InputError(f"{path}: cannot read: {exc.strerror}") from exc
 
 
 def _trajectory(
@@ -110,8 +110,8 @@ def _trajectory(
 def _floats(cells: Sequence[str], where: str) -> list[float]:
     try:
         out = [float(c) for c in cells]
-    except ValueError:
-        raise InputError(f"{where}: non-numeric value in {list(cells)!r}") from None
+    except ValueError as exc:
+        raise InputError(f"{where}: non-numeric value in {list(cells)!r}") from exc
     if not all(np.isfinite(out)):
         raise InputError(f"{where}: non-finite value in {list(cells)!r}")
     return out

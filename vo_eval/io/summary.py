@@ -106,8 +106,8 @@ def _parse_column(path: Path, name: str, raw: list[str]) -> pd.Series[Any]:
                 continue
             try:
                 n = int(s)
-            except ValueError:
-                raise bad(i, "expected an integer") from None
+            except ValueError as exc:
+                raise bad(i, "expected an integer") from exc
             if n < 0:
                 raise bad(i, "expected an integer >= 0")
             ints.append(n)
@@ -129,8 +129,8 @@ def _parse_column(path: Path, name: str, raw: list[str]) -> pd.Series[Any]:
         for i, s in enumerate(raw):
             try:
                 x = float(s) if s != "" else math.nan
-            except ValueError:
-                raise bad(i, "expected a number") from None
+            except ValueError as exc:
+                raise bad(i, "expected a number") from exc
             if s != "" and not math.isfinite(x):
                 raise bad(i, "expected a finite number (an empty cell for n/a)")
             if x < 0 and COLUMNS[name].non_negative:
@@ -177,14 +177,14 @@ def read_summary_csv(path: Path) -> pd.DataFrame:
     try:
         with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
             text = fh.read()
-    except FileNotFoundError:
-        raise ReportError(f"{path}: summary file not found") from None
+    except FileNotFoundError as exc:
+        raise ReportError(f"{path}: summary file not found") from exc
     except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read summary: {exc}") from None
+        raise ReportError(f"{path}: cannot read summary: {exc}") from exc
     try:
         records = list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error as exc:
-        raise ReportError(f"{path}: not a valid CSV file: {exc}") from None
+        raise ReportError(f"{path}: not a valid CSV file: {exc}") from exc
     if not records or not records[0]:
         raise ReportError(f"{path}: empty summary file (no header)")
     header = records[0]
@@ -264,8 +264,8 @@ def read_run_json(results_dir: Path) -> dict[str, Any]:
         with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
             data = json.load(fh)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read run provenance: {exc}") from None
-    except RecursionError:
+        raise ReportError(f"{path}: cannot read run provenance: {exc}") from exc
+    except RecursionError:  # the parser's ~1000 frames are noise
         raise ReportError(f"{path}: cannot read run provenance: nested too deeply") from None
     if not isinstance(data, dict):
         raise ReportError(f"{path}: expected a JSON object, got {type(data).__name__}")

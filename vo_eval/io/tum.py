@@ -61,12 +61,12 @@ def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
                 text = line.strip()
                 if text and not text.startswith("#"):
                     yield lineno, text.split()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file") from None
+    except FileNotFoundError as exc:
+        raise InputError(f"{path}: file not found") from exc
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file") from exc
     except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
+        raise InputError(f"{path}: cannot read: {exc.strerror}") from exc
 
 
 def read_image_list(
@@ -120,8 +120,8 @@ def read_tum_trajectory(path: Path) -> Trajectory3D:
         stamps.append(parse_stamp_ns(parts[0], where))
         try:
             pose = [float(v) for v in parts[1:]]
-        except ValueError:
-            raise InputError(f"{where}: non-numeric pose value in {' '.join(parts)!r}") from None
+        except ValueError as exc:
+            raise InputError(f"{where}: non-numeric pose value in {' '.join(parts)!r}") from exc
         if not all(map(math.isfinite, pose)):
             raise InputError(f"{where}: non-finite pose value in {' '.join(parts)!r}")
         norm = math.hypot(*pose[3:])
@@ -202,8 +202,8 @@ def read_accelerometer(path: Path) -> NDArray[np.float64]:
     for lineno, parts in _data_lines(path):
         try:
             vals = [float(v) for v in parts[:4]]
-        except ValueError:
-            raise InputError(f"{path}:{lineno}: non-numeric accelerometer value") from None
+        except ValueError as exc:
+            raise InputError(f"{path}:{lineno}: non-numeric accelerometer value") from exc
         if len(vals) != 4 or not all(np.isfinite(vals)):
             raise InputError(f"{path}:{lineno}: expected 't ax ay az'")
         rows.append(vals)
@@ -233,7 +233,7 @@ def read_image(path: Path, flags: int, limit: ImageLimit) -> NDArray[np.generic]
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise InputError(f"{path}: cannot read image: {exc.strerror}") from None
+        raise InputError(f"{path}: cannot read image: {exc.strerror}") from exc
     return decode_image(data, flags, str(path), limit)
 
 

@@ -172,10 +172,10 @@ def raw_depth_figure(tracks: pd.DataFrame, pixels: pd.DataFrame, info: Mapping[s
 def _read_csv(path: Path) -> pd.DataFrame:
     try:
         return pd.read_csv(path)
-    except FileNotFoundError:
-        raise ReportError(f"{path}: not found (not a calibrate-noise folder?)") from None
+    except FileNotFoundError as exc:
+        raise ReportError(f"{path}: not found (not a calibrate-noise folder?)") from exc
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read: {exc}") from None
+        raise ReportError(f"{path}: cannot read: {exc}") from exc
 
 
 def write_calibration_figures(folder: Path, fmt: str = "png") -> list[Path]:
@@ -190,7 +190,7 @@ def write_calibration_figures(folder: Path, fmt: str = "png") -> list[Path]:
     try:
         info = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as exc:
-        raise ReportError(f"{folder / 'summary.json'}: cannot read: {exc}") from None
+        raise ReportError(f"{folder / 'summary.json'}: cannot read: {exc}") from exc
     tracks = _read_csv(folder / "calibration.csv")
     pixels = _read_csv(folder / "depth_pixels.csv")
     name = Path(str(info.get("input", folder))).name

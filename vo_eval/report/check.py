@@ -155,14 +155,14 @@ def read_tolerances(path: Path | None) -> Tolerances:
     try:
         with open_input(path, "rb", error=ReportError) as fh:
             table = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ReportError(f"{path}: tolerance file not found") from None
+    except FileNotFoundError as exc:
+        raise ReportError(f"{path}: tolerance file not found") from exc
     except tomllib.TOMLDecodeError as exc:
-        raise ReportError(f"{path}: invalid TOML: {exc}") from None
-    except RecursionError:
+        raise ReportError(f"{path}: invalid TOML: {exc}") from exc
+    except RecursionError:  # the parser's ~1000 frames are noise
         raise ReportError(f"{path}: invalid TOML: nested too deeply") from None
     except OSError as exc:
-        raise ReportError(f"{path}: cannot read tolerances: {exc}") from None
+        raise ReportError(f"{path}: cannot read tolerances: {exc}") from exc
     unknown = sorted(set(table) - {"default", "metrics"})
     if unknown:
         raise ReportError(f"{path}: unknown table {unknown[0]!r} (known: default, metrics)")
@@ -215,13 +215,13 @@ def read_baseline(path: Path) -> Baseline:
     try:
         with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
             doc = json.load(fh)
-    except FileNotFoundError:
-        raise ReportError(f"{path}: baseline not found (write one: --update-baseline)") from None
+    except FileNotFoundError as exc:
+        raise ReportError(f"{path}: baseline not found (write one: --update-baseline)") from exc
     except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read baseline: {exc}") from None
+        raise ReportError(f"{path}: cannot read baseline: {exc}") from exc
     except json.JSONDecodeError as exc:
-        raise ReportError(f"{path}: baseline is not valid JSON: {exc}") from None
-    except RecursionError:
+        raise ReportError(f"{path}: baseline is not valid JSON: {exc}") from exc
+    except RecursionError:  # the parser's ~1000 frames are noise
         raise ReportError(f"{path}: baseline is not valid JSON: nested too deeply") from None
     if not isinstance(doc, dict) or doc.get("format") != BASELINE_FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
@@ -537,7 +537,7 @@ def write_reports(
             with open(step, "a", encoding="utf-8") as fh:
                 fh.write(text)
         except OSError as exc:
-            raise ReportError(f"{step}: cannot append the job summary: {exc}") from None
+            raise ReportError(f"{step}: cannot append the job summary: {exc}") from exc
         written.append(Path(step))
     return written
 

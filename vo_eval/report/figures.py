@@ -113,12 +113,12 @@ def read_trial_csv(path: Path, required: Sequence[str]) -> pd.DataFrame:
     try:
         with open_input(path, "rb", error=ReportError) as fh:
             df = pd.read_csv(fh)
-    except FileNotFoundError:
-        raise ReportError(f"{path}: file not found") from None
+    except FileNotFoundError as exc:
+        raise ReportError(f"{path}: file not found") from exc
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
-        raise ReportError(f"{path}: cannot read: {' '.join(str(exc).split())}") from None
-    except pd.errors.EmptyDataError:
-        raise ReportError(f"{path}: empty file (no header)") from None
+        raise ReportError(f"{path}: cannot read: {' '.join(str(exc).split())}") from exc
+    except pd.errors.EmptyDataError as exc:
+        raise ReportError(f"{path}: empty file (no header)") from exc
     missing = [c for c in required if c not in df.columns]
     if missing:
         raise ReportError(f"{path}: missing column(s) {', '.join(map(repr, missing))}")

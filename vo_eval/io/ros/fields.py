@@ -23,10 +23,10 @@ def get(msg: Any, path: str, where: str) -> Any:
     for name in path.split("."):
         try:
             value = getattr(value, name)
-        except AttributeError:
+        except AttributeError as exc:
             raise InputError(
                 f"{where}: message has no field {path!r} (its schema is not the standard one)"
-            ) from None
+            ) from exc
     return value
 
 

@@ -114,7 +114,7 @@ def _open_log(path: Path) -> _LogFile:
     try:
         return _LogFile(path)
     except OSError as exc:
-        raise InputError(f"{path}: cannot read MCAP file: {exc.strerror or exc}") from None
+        raise InputError(f"{path}: cannot read MCAP file: {exc.strerror or exc}") from exc
 
 
 def _record_limit(fh: _LogFile) -> int:
@@ -351,7 +351,7 @@ class McapLog:
                     except _INDEX_ERRORS as exc:
                         raise InputError(
                             f"{self.path}: damaged message index at byte {offset}: {reason(exc)}"
-                        ) from None
+                        ) from exc
                     if not isinstance(record, MessageIndex) or not record.records:
                         continue
                     times = [t for t, _ in record.records]
@@ -420,7 +420,7 @@ class McapLog:
             record = next(reader.records)
             records = _chunk_records(record) if isinstance(record, Chunk) else None
         except _INDEX_ERRORS as exc:
-            raise InputError(f"{where}: {reason(exc)}") from None
+            raise InputError(f"{where}: {reason(exc)}") from exc
         if records is None:
             raise InputError(f"{where}: the chunk index points to a {type(record).__name__}")
         return records
@@ -455,7 +455,7 @@ def _cdr_decoder(log: McapLog, topic: str) -> Callable[[bytes], Any]:
         with contextlib.redirect_stderr(io.StringIO()):
             decoder = DecoderFactory().decoder_for("cdr", schema)
     except _SCHEMA_ERRORS as exc:
-        raise InputError(f"{where}: cannot parse schema {schema.name!r}: {reason(exc)}") from None
+        raise InputError(f"{where}: cannot parse schema {schema.name!r}: {reason(exc)}") from exc
     if decoder is None:
         raise InputError(f"{where}: no decoder for schema {schema.name!r}")
 
@@ -465,7 +465,7 @@ def _cdr_decoder(log: McapLog, topic: str) -> Callable[[bytes], Any]:
         except _CDR_ERRORS as exc:
             raise InputError(
                 f"{where}: cannot decode a {name!r} message ({len(data)} bytes): {reason(exc)}"
-            ) from None
+            ) from exc
 
     return decode
 

@@ -159,7 +159,7 @@ class RosbagsLog:
             reader = AnyReader([_BoundedPath(self.path)], default_typestore=self._default)
             reader.open()  # closes what it opened when a later step fails
         except _BAG_ERRORS as exc:
-            raise InputError(f"{self.path}: cannot read {what}: {_damage(exc)}") from None
+            raise InputError(f"{self.path}: cannot read {what}: {_damage(exc)}") from exc
         self._reader: AnyReader | None = reader
         self._stats: list[TopicStats] | None = None
 
@@ -234,7 +234,7 @@ class RosbagsLog:
                 raise InputError(
                     f"{where}: cannot decode a {name!r} message ({len(data)} bytes): "
                     f"{reason(exc)}"
-                ) from None
+                ) from exc
 
         return TopicDecoder(encoding, decode)
 
@@ -252,7 +252,7 @@ class RosbagsLog:
             except StopIteration:
                 return
             except _BAG_ERRORS as exc:
-                raise InputError(f"{self.path}: damaged bag data: {_damage(exc)}") from None
+                raise InputError(f"{self.path}: damaged bag data: {_damage(exc)}") from exc
             yield conn.topic, log_time, bytes(data)
 
 

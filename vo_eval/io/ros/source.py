@@ -135,7 +135,7 @@ class RosLogSource:
                 if log.indexed or not log.notes:
                     raise
                 # A missing topic or message in a cut file: say the cut is the likely cause.
-                raise InputError(f"{exc}; note: {log.notes[0]}") from None
+                raise InputError(f"{exc}; note: {log.notes[0]}") from exc
         except BaseException:
             log.close()
             raise
