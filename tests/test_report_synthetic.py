@@ -41,7 +41,6 @@ RUN_JSON = {
         },
         "sensor": {"source": "default"},
     },
-    "warnings": ["trial_02: 3 frames fell back to the prior"],
 }
 
 

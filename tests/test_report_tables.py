@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from click.testing import CliRunner
 from test_report_synthetic import make_results
@@ -19,7 +20,7 @@ from vo_eval.io.summary import (
     summary_rows,
     write_summary_csv,
 )
-from vo_eval.report.tables import aggregate, render_console, write_derived_tables
+from vo_eval.report.tables import aggregate, notes, render_console, write_derived_tables
 from vo_eval.schema import REQUIRED_COLUMNS, SUMMARY_COLUMNS
 
 DERIVED = ("summary.md", "summary.json", "summary.tex")
@@ -190,3 +191,52 @@ def test_report_on_a_non_results_folder_is_one_line(tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and "no summary.csv" in result.output
+
+
+def _rows(*trials: tuple[str, str]) -> pd.DataFrame:
+    """Summary rows (trial, run_label), one method each, planar, without notes."""
+    return pd.DataFrame(
+        {
+            "trial": [t for t, _ in trials],
+            "method": ["unweighted"] * len(trials),
+            "run_label": [label for _, label in trials],
+            "planar_warning": pd.array([False] * len(trials), dtype="boolean"),
+            "notes": [""] * len(trials),
+        }
+    )
+
+
+def _trial(name: str, window_s: float, label: str = "") -> dict[str, object]:
+    cfg = {"evaluation": {"smoothing": "savgol", "smoothing_window_s": window_s}}
+    return {"name": name, "config": cfg, **({"run_label": label} if label else {})}
+
+
+def test_notes_name_the_trials_whose_config_differs() -> None:
+    """A manifest's trials with their own configs: the differing note once per value,
+    naming its trials; one every trial shares once, unlabelled."""
+    df = _rows(("a", ""), ("b", ""), ("c", ""))
+    run = {"trials": [_trial("a", 0.2), _trial("b", 0.4), _trial("c", 0.2)]}
+    assert notes(df, run) == [
+        "Ground-truth smoothing: savgol, window 0.2 s (a; c).",
+        "Ground-truth smoothing: savgol, window 0.4 s (b).",
+    ]
+    same = {"trials": [_trial(n, 0.2) for n in "abc"]}
+    assert notes(df, same) == ["Ground-truth smoothing: savgol, window 0.2 s."]
+
+
+def test_notes_name_sweep_values_only_when_they_decide() -> None:
+    k1, k2 = "evaluation.smoothing_window_s=0.2,x.y=1", "evaluation.smoothing_window_s=0.4,x.y=1"
+    df = _rows(("a@1", k1), ("a@2", k2))
+    run = {"trials": [_trial("a@1", 0.2, k1), _trial("a@2", 0.4, k2)]}
+    assert notes(df, run) == [
+        "Ground-truth smoothing: savgol, window 0.2 s (evaluation.smoothing_window_s=0.2).",
+        "Ground-truth smoothing: savgol, window 0.4 s (evaluation.smoothing_window_s=0.4).",
+    ]
+    # Two trials in one sweep combination with different configs (a manifest's): the
+    # sweep label does not tell them apart, their names do.
+    df = _rows(("a@1", k1), ("b@1", k1))
+    run = {"trials": [_trial("a@1", 0.2, k1), _trial("b@1", 0.4, k1)]}
+    assert notes(df, run) == [
+        "Ground-truth smoothing: savgol, window 0.2 s (a@1).",
+        "Ground-truth smoothing: savgol, window 0.4 s (b@1).",
+    ]

@@ -79,6 +79,31 @@ def test_sweep_writes_labelled_rows_and_folders(sample_copy: Path, tmp_path: Pat
     assert rows[0]["mean_matches"] != rows[3]["mean_matches"]
 
 
+def test_summary_notes_give_each_sweep_values_config(sample_copy: Path, tmp_path: Path) -> None:
+    """The notes of summary.md come from each trial's config, not the first one's, and
+    `report` rewrites them the same from run.json (issue 14 item 7)."""
+    out = tmp_path / "sweep"
+    code, _, stderr = invoke(
+        "run", sample_copy, "--out", out, "--no-figures", "--set", "features.undistort=true,false",
+    )
+    assert code == 0, stderr
+    md = (out / "summary.md").read_text()
+    notes = md[md.index("## Notes") :].splitlines()
+    detector = "- Feature detector: gftt;"
+    assert f"{detector} feature coordinates undistorted (features.undistort=true)." in notes
+    assert f"{detector} no undistortion (features.undistort=false)." in notes
+    assert "- Motion prior: constant_velocity." in notes  # shared by both: once, unlabelled
+    # The handheld sample is not planar: each trial's warning reaches the notes.
+    for value in ("true", "false"):
+        assert (
+            f"- Warning: trial sample@features.undistort={value} is not planar "
+            "(out-of-plane motion or tilt above limit)."
+        ) in notes
+    code, _, stderr = invoke("report", out, "--no-figures", "--quiet")
+    assert code == 0, stderr
+    assert (out / "summary.md").read_text() == md
+
+
 def test_a_bad_value_in_a_sweep_fails_before_anything_runs(
     sample_copy: Path, tmp_path: Path
 ) -> None:

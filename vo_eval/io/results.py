@@ -123,7 +123,7 @@ def write_results_mcap(results_dir: Path, path: Path, overwrite: bool) -> Path:
     """Every trial's ground truth and VO trajectories (aligned to it by SE(2), as in the
     figures) from ``results_dir/trials/*/series.csv`` as an MCAP for Foxglove: topics
     ``/vo_eval/<trial>_groundtruth/pose`` and ``/vo_eval/<trial>_<method>/pose``."""
-    from vo_eval.io.mcap_writer import write_trajectories_mcap  # optional back end
+    from vo_eval.io.mcap_writer import write_trajectories_mcap  # here: only --mcap-out needs mcap
 
     tracks: dict[str, tuple[Any, Any, Any]] = {}
     for series_path in sorted(Path(results_dir).glob("trials/*/series.csv")):

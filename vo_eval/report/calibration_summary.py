@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from vo_eval.report.tables import _md_row
+from vo_eval.report.tables import md_row
 
 Info = Mapping[str, Any]
 
@@ -94,9 +94,9 @@ def _depth(info: Info) -> list[str]:
     return [
         "## Depth (E1, E2)",
         "",
-        _md_row(("quantity", "value")),
+        md_row(("quantity", "value")),
         "|---|---|",
-        *(_md_row(r) for r in rows),
+        *(md_row(r) for r in rows),
         "",
         verdict
         + f"E2 slope {info['depth_coeff_calibrated']:.3g} /m calibrated vs "
@@ -139,12 +139,12 @@ def _within(info: Info) -> list[str]:
     lines = [
         "## Within the predicted bounds (E5, E6, E2 at each feature's mean location)",
         "",
-        _md_row(("model", "x", "y", "z", "all three", "z at a fixed pixel")),
+        md_row(("model", "x", "y", "z", "all three", "z at a fixed pixel")),
         "|---|---|---|---|---|---|",
     ]
     for name in ("configured", "calibrated"):
         w = info[f"within_{name}"]
-        lines.append(_md_row((name, *(_pct(w[k]) for k in ("x", "y", "z", "all", "z_fixed")))))
+        lines.append(md_row((name, *(_pct(w[k]) for k in ("x", "y", "z", "all", "z_fixed")))))
     return [
         *lines,
         "",

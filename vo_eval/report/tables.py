@@ -28,7 +28,7 @@ from vo_eval.io.summary import (
     read_summary_csv,
     summary_rows,
 )
-from vo_eval.schema import ordered_methods
+from vo_eval.schema import FAILED, ordered_methods
 
 # --------------------------------------------------------------------------- aggregates
 
@@ -99,8 +99,9 @@ def _flag(value: object, yes: str, no: str, missing: str) -> str:
     return yes if bool(value) else no
 
 
-def _cfg(run: Mapping[str, Any], *keys: str) -> Any:
-    node: Any = run.get("config", {})
+def _get(cfg: Any, *keys: str) -> Any:
+    """``cfg[k1][k2]...`` of a ``config_to_dict`` dictionary, None where a key is missing."""
+    node = cfg
     for key in keys:
         if not isinstance(node, Mapping) or key not in node:
             return None
@@ -115,50 +116,117 @@ def _distinct(df: pd.DataFrame, column: str) -> str | None:
     return ", ".join(values) if values else None
 
 
-def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
-    """Plain-text notes for a summary: how the run was set up and what to watch for."""
-    out: list[str] = []
-    prior = _distinct(df, "prior") or _cfg(run, "prior", "kind")
+_SETUP_KINDS = ("prior", "detector", "vertical", "smoothing", "sensor", "floors")
+
+
+def _setup_notes(rows: pd.DataFrame, cfg: Any) -> dict[str, str]:
+    """How one trial was set up, from its summary rows and its config: one note per item."""
+    out: dict[str, str] = {}
+    prior = _distinct(rows, "prior") or _get(cfg, "prior", "kind")
     if prior:
-        out.append(f"Motion prior: {prior}.")
-    detector = _distinct(df, "detector") or _cfg(run, "features", "detector")
+        out["prior"] = f"Motion prior: {prior}."
+    detector = _distinct(rows, "detector") or _get(cfg, "features", "detector")
     if detector:
-        undistort = _cfg(run, "features", "undistort")
+        undistort = _get(cfg, "features", "undistort")
         tail = ""
         if undistort is not None:
             tail = "; feature coordinates undistorted" if undistort else "; no undistortion"
-        out.append(f"Feature detector: {detector}{tail}.")
+        out["detector"] = f"Feature detector: {detector}{tail}."
     # The per-row label says how the vertical was chosen; the config only what was asked.
-    vertical = _distinct(df, "vertical") or _cfg(run, "evaluation", "vertical")
+    vertical = _distinct(rows, "vertical") or _get(cfg, "evaluation", "vertical")
     if vertical:
-        out.append(f"Ground-truth vertical: {vertical}.")
-    smoothing = _cfg(run, "evaluation", "smoothing")
+        out["vertical"] = f"Ground-truth vertical: {vertical}."
+    smoothing = _get(cfg, "evaluation", "smoothing")
     if smoothing is not None:
-        window = _cfg(run, "evaluation", "smoothing_window_s")
-        if smoothing == "none" or window is None:
-            out.append(f"Ground-truth smoothing: {smoothing}.")
-        else:
-            out.append(f"Ground-truth smoothing: {smoothing}, window {float(window):g} s.")
-    sensor = _cfg(run, "sensor", "source")
+        window = _get(cfg, "evaluation", "smoothing_window_s")
+        text = f"Ground-truth smoothing: {smoothing}"
+        if smoothing != "none" and window is not None:
+            text += f", window {float(window):g} s"
+        out["smoothing"] = text + "."
+    sensor = _get(cfg, "sensor", "source")
     if sensor:
-        out.append(f"Sensor error model: {sensor}.")
-    floor_d = _cfg(run, "evaluation", "min_distance_m")
-    floor_h = _cfg(run, "evaluation", "min_heading_rad")
+        out["sensor"] = f"Sensor error model: {sensor}."
+    floor_d = _get(cfg, "evaluation", "min_distance_m")
+    floor_h = _get(cfg, "evaluation", "min_heading_rad")
     if floor_d is not None and floor_h is not None:
-        factor = _cfg(run, "evaluation", "noise_factor")
+        factor = _get(cfg, "evaluation", "noise_factor")
         noise = (
             f", or below {float(factor):g} × what the mocap noise alone gives "
             "(gt_distance_noise_m, gt_heading_noise_rad)"
             if factor
             else ""
         )
-        out.append(
+        out["floors"] = (
             f"Percent errors are n/a below {float(floor_d):g} m of travel or "
             f"{float(floor_h):g} rad of turning{noise}."
         )
-    warnings = run.get("warnings", [])
-    if isinstance(warnings, list):
-        out.extend(f"Warning: {w}" for w in warnings)
+    return out
+
+
+_Setup = tuple[str, str, dict[str, str]]  # trial, its sweep run_label (or ""), its notes
+
+
+def _trials_setup(df: pd.DataFrame, run: Mapping[str, Any]) -> list[_Setup]:
+    """Each trial that ran with its setup notes, from its own config in ``run.json``
+    (``trials[].config``; a run.json without it: the run's ``config``)."""
+    entries = run.get("trials")
+    by_name = {
+        e["name"]: e
+        for e in (entries if isinstance(entries, list) else [])
+        if isinstance(e, Mapping) and isinstance(e.get("name"), str)
+    }
+    ran = df[df["method"].astype(str) != FAILED]
+    out = []
+    for trial in dict.fromkeys(str(t) for t in (ran if len(ran) else df)["trial"]):
+        entry = by_name.get(trial, {})
+        cfg = entry.get("config", run.get("config", {}))
+        rows = df[df["trial"].astype(str) == trial]
+        out.append((trial, str(entry.get("run_label") or ""), _setup_notes(rows, cfg)))
+    return out
+
+
+def _merged(trials: list[_Setup]) -> list[str]:
+    """One line per note every trial shares; a note that differs (a sweep, a manifest's
+    configs) once per value, naming the trials it holds for: by their sweep values when
+    those decide it, else by name."""
+    out: list[str] = []
+    for kind in _SETUP_KINDS:
+        texts = [setup.get(kind) for _, _, setup in trials]
+        if None not in texts and len(set(texts)) == 1:
+            out.append(str(texts[0]))
+            continue
+        per_label: dict[str, set[str | None]] = {}
+        for (_, label, _), text in zip(trials, texts, strict=True):
+            per_label.setdefault(label, set()).add(text)
+        by_label = "" not in per_label and all(len(v) == 1 for v in per_label.values())
+        names = [label if by_label else trial for trial, label, _ in trials]
+        holders: dict[str, list[str]] = {}
+        for name, text in zip(names, texts, strict=True):
+            if text is not None and name not in holders.setdefault(text, []):
+                holders[text].append(name)
+        out.extend(f"{text[:-1]} ({_who(who, names)})." for text, who in holders.items())
+    return out
+
+
+def _who(labels: list[str], every: list[str]) -> str:
+    """``labels`` in short: in a sweep the ``key=value`` parts they share, when exactly
+    these labels have them all (``prior.kind=zero`` for ``prior.kind=zero,matching.k_b=1``
+    and ``prior.kind=zero,matching.k_b=2``), else the labels themselves."""
+    everywhere = set.intersection(*(set(lb.split(",")) for lb in every))
+    common = [
+        p
+        for p in labels[0].split(",")
+        if p not in everywhere and all(p in lb.split(",") for lb in labels)
+    ]
+    if common and {lb for lb in every if set(common) <= set(lb.split(","))} == set(labels):
+        return ",".join(common)
+    return "; ".join(labels)
+
+
+def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
+    """Plain-text notes for a summary: how the run was set up (each trial's own config, so
+    a sweep's values are all there) and what to watch for (planarity, each row's notes)."""
+    out = _merged(_trials_setup(df, run))
     planar = df[df["planar_warning"].fillna(False).astype(bool)]
     for trial in dict.fromkeys(planar["trial"]):
         out.append(
@@ -194,7 +262,8 @@ _MD_HEADER = (
 )
 
 
-def _md_row(cells: Sequence[str]) -> str:
+def md_row(cells: Sequence[str]) -> str:
+    """A Markdown table row, ``|`` in a cell escaped."""
     return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
 
 
@@ -216,11 +285,11 @@ def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
     provenance = _provenance(run)
     if provenance:
         lines += [provenance, ""]
-    lines.append(_md_row(_MD_HEADER))
+    lines.append(md_row(_MD_HEADER))
     lines.append("|" + "|".join("---" if i < 2 else "---:" for i in range(len(_MD_HEADER))) + "|")
     for r in summary_rows(df):
         lines.append(
-            _md_row(
+            md_row(
                 [
                     str(r["trial"]), str(r["method"]),
                     _fmt(r["frames"], 0), _fmt(r["mean_matches"], 1), _fmt(r["fallback_frames"], 0),
@@ -241,7 +310,7 @@ def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
             "dist improvement %", "head err % mean ± std", "mean |head err| %", "within head",
             "head improvement %", "mean ATE m",
         )
-        lines.append(_md_row(head))
+        lines.append(md_row(head))
         lines.append("|---|" + "---:|" * (len(head) - 1))
         for a in agg.to_dict("records"):
             cells = [str(a["method"]), str(a["trials"])]
@@ -254,7 +323,7 @@ def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
                     _fmt(a[f"{q}_improvement_pct"], 1, "–"),
                 ]
             cells.append(_fmt(a["ate_mean_m"], 4))
-            lines.append(_md_row(cells))
+            lines.append(md_row(cells))
         lines += [
             "",
             "Improvement: 100 (1 − mean |error| / mean |error| of unweighted) over the "
