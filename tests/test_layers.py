@@ -1,12 +1,18 @@
-"""The numeric core (vo_eval/*.py) imports no CLI, plotting, table or log libraries."""
+"""The numeric core (vo_eval/*.py) imports no CLI, plotting, table or log libraries; and
+no module or function grows past what a reader holds in mind (issue 14).
+
+``python tests/test_layers.py`` lists the largest modules and functions.
+"""
 
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 FORBIDDEN = {"click", "matplotlib", "pandas", "mcap", "mcap_ros2", "rosbags"}
 _PKG = Path(__file__).resolve().parents[1] / "vo_eval"
+ROOT = _PKG.parent
 CORE = sorted([*_PKG.glob("*.py"), *_PKG.glob("calibration/*.py")])  # core subpackages too
 
 
@@ -37,3 +43,59 @@ def test_core_imports_only_numeric_libraries() -> None:
         for p in CORE
     }
     assert {k: v for k, v in bad.items() if v} == {}
+
+
+# Sizes: a module of vo_eval/ or cli/ at most this many lines, a function (its decorators
+# and docstring included, nested functions inside it counted with it) at most this many.
+MAX_MODULE_LINES = 700
+MAX_FUNCTION_LINES = 100
+SOURCES = sorted([*_PKG.rglob("*.py"), *(ROOT / "cli").rglob("*.py")])
+
+
+def _name(path: Path) -> str:
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
+def module_sizes(paths: list[Path] = SOURCES) -> list[tuple[int, str]]:
+    """(lines, path) of every module, largest first."""
+    return sorted(((len(p.read_text().splitlines()), _name(p)) for p in paths), reverse=True)
+
+
+def function_sizes(paths: list[Path] = SOURCES) -> list[tuple[int, str]]:
+    """(lines from the first decorator to the last line, ``path:line name``) of every
+    function and method, largest first."""
+    sizes = []
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                start = min([node.lineno, *(d.lineno for d in node.decorator_list)])
+                where = f"{_name(path)}:{node.lineno} {node.name}"
+                sizes.append((int(node.end_lineno or node.lineno) - start + 1, where))
+    return sorted(sizes, reverse=True)
+
+
+def test_the_size_measure_counts_decorators_and_docstrings(tmp_path: Path) -> None:
+    sample = tmp_path / "m.py"
+    sample.write_text('@a\n@b(\n    1)\ndef f():\n    """Doc."""\n    return 1\n\nx = 2\n')
+    # three decorator lines, the def, the docstring, the body; the module: 8 lines
+    assert function_sizes([sample]) == [(6, f"{sample}:4 f")]
+    assert module_sizes([sample]) == [(8, str(sample))]
+
+
+def test_no_module_over_the_limit() -> None:
+    assert len(SOURCES) > 50 and any("cli/" in str(p) for p in SOURCES)
+    over = [(n, p) for n, p in module_sizes() if n > MAX_MODULE_LINES]
+    assert over == [], f"modules over {MAX_MODULE_LINES} lines: {over}"
+
+
+def test_no_function_over_the_limit() -> None:
+    over = [(n, f) for n, f in function_sizes() if n > MAX_FUNCTION_LINES]
+    assert over == [], f"functions over {MAX_FUNCTION_LINES} lines: {over}"
+
+
+if __name__ == "__main__":
+    top = int(sys.argv[1]) if len(sys.argv) > 1 else 10
+    for title, sizes in (("modules", module_sizes()), ("functions", function_sizes())):
+        print(f"largest {title} (lines):")
+        for n, where in sizes[:top]:
+            print(f"  {n:5d}  {where}")
