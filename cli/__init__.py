@@ -135,7 +135,6 @@ class LazyGroup(click.Group):
 @click.option(
     "--debug",
     is_flag=True,
-    envvar=DEBUG_ENV,
     help=f"After an error's one line, print its traceback and its cause (also {DEBUG_ENV}=1).",
 )
 @click.pass_context

@@ -24,7 +24,7 @@ EXIT_ERROR = 2  # bad input, config or environment (1 is reserved for "worse", s
 _ENVIRONMENT = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO})
 
 DEBUG_ENV = "VO_EVAL_DEBUG"  # =1: as `vo-eval --debug`
-_DEBUG_KEY = "vo_eval.debug"  # in the root click context's `meta`
+_DEBUG_KEY = "vo-eval debug"  # in the root click context's `meta`
 
 
 def set_debug(ctx: click.Context, debug: bool) -> None:
@@ -36,8 +36,9 @@ def _debugging() -> bool:
     ctx = click.get_current_context(silent=True)
     if ctx is not None and ctx.meta.get(_DEBUG_KEY):
         return True
-    # a command invoked without the group (a test, a script) still honours the variable
-    return os.environ.get(DEBUG_ENV, "").strip().lower() in {"1", "true", "yes", "on"}
+    # Read here, not by click: a command run without the group honours it too, and a value
+    # click could not parse as a boolean must not make every command fail.
+    return os.environ.get(DEBUG_ENV, "").strip().lower() not in {"", "0", "false", "no", "off"}
 
 
 def _raise_exit(signum: int, frame: FrameType | None) -> None:

@@ -57,11 +57,14 @@ def test_debug_adds_the_traceback_with_its_cause(
     assert not (tmp_path / "o").exists()
 
 
-def test_debug_off_in_the_environment_is_off(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("value", "on"), [("0", False), ("off", False), ("", False), ("x", True)])
+def test_the_environment_variable(tmp_path: Path, value: str, on: bool) -> None:
+    """Off by 0/off/empty; any other value turns it on rather than failing every command."""
     config = _bad_config(tmp_path)
     args = ["run", str(SAMPLE), "-o", str(tmp_path / "o"), "-c", str(config)]
-    code, stderr = _run(args, {"VO_EVAL_DEBUG": "0"})
-    assert code == 2 and "Traceback" not in stderr
+    code, stderr = _run(args, {"VO_EVAL_DEBUG": value})
+    assert code == 2 and stderr.startswith("vo-eval: error: ")
+    assert ("Traceback" in stderr) == on
 
 
 def test_readers_chain_the_library_error(tmp_path: Path) -> None:
