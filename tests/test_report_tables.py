@@ -213,14 +213,15 @@ def _trial(name: str, window_s: float, label: str = "") -> dict[str, object]:
 
 def test_notes_name_the_trials_whose_config_differs() -> None:
     """A manifest's trials with their own configs: the differing note once per value,
-    naming its trials; one every trial shares once, unlabelled."""
-    df = _rows(("a", ""), ("b", ""), ("c", ""))
-    run = {"trials": [_trial("a", 0.2), _trial("b", 0.4), _trial("c", 0.2)]}
+    naming its trials (even by a name the note's text holds); one every trial shares once,
+    unlabelled."""
+    df = _rows(("a", ""), ("s", ""), ("c", ""))
+    run = {"trials": [_trial("a", 0.2), _trial("s", 0.4), _trial("c", 0.2)]}
     assert notes(df, run) == [
         "Ground-truth smoothing: savgol, window 0.2 s (a; c).",
-        "Ground-truth smoothing: savgol, window 0.4 s (b).",
+        "Ground-truth smoothing: savgol, window 0.4 s (s).",
     ]
-    same = {"trials": [_trial(n, 0.2) for n in "abc"]}
+    same = {"trials": [_trial(n, 0.2) for n in "asc"]}
     assert notes(df, same) == ["Ground-truth smoothing: savgol, window 0.2 s."]
 
 
@@ -239,4 +240,16 @@ def test_notes_name_sweep_values_only_when_they_decide() -> None:
     assert notes(df, run) == [
         "Ground-truth smoothing: savgol, window 0.2 s (a@1).",
         "Ground-truth smoothing: savgol, window 0.4 s (b@1).",
+    ]
+
+
+def test_a_note_that_names_its_trial_is_not_labelled_again() -> None:
+    df = _rows(("trial_00", ""), ("trial_01", ""))
+    run = {"trials": [
+        {"name": n, "config": {"sensor": {"source": f"simulated: slalom/{n}"}}}
+        for n in ("trial_00", "trial_01")
+    ]}  # fmt: skip
+    assert notes(df, run) == [
+        "Sensor error model: simulated: slalom/trial_00.",
+        "Sensor error model: simulated: slalom/trial_01.",
     ]

@@ -204,7 +204,10 @@ def _merged(trials: list[_Setup]) -> list[str]:
         for name, text in zip(names, texts, strict=True):
             if text is not None and name not in holders.setdefault(text, []):
                 holders[text].append(name)
-        out.extend(f"{text[:-1]} ({_who(who, names)})." for text, who in holders.items())
+        for text, who in holders.items():
+            # A simulated trial's sensor ("simulated: slalom/trial_00") names it already.
+            named = len(who) == 1 and text[:-1].endswith(f"/{who[0]}")
+            out.append(text if named else f"{text[:-1]} ({_who(who, names)}).")
     return out
 
 
