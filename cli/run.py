@@ -53,6 +53,8 @@ Examples:
   vo-eval run datasets.toml --jobs 2 --out results/            (a manifest of trials)
   vo-eval run datasets.toml --set matching.k_b=1.0,1.4,2.0 --out sweep/
   vo-eval run datasets.toml --dask-scheduler tcp://host:8786 --out results/
+  vo-eval run trial/ --estimate orb=orb_traj.txt --out results/   (another VO as a method)
+  vo-eval run log.bag --estimate ekf=/odometry/filtered --out results/
 """
 
 
@@ -87,6 +89,12 @@ Examples:
 @click.option("--gt-body", help="Rigid body of a Motive CSV (sets evaluation.gt_body).")
 @click.option("--mcap-out", type=click.Path(path_type=Path),
               help="Also write the ground truth and VO trajectories as an MCAP for Foxglove.")
+@click.option("--estimate", "estimates", multiple=True, metavar="NAME=PATH|NAME=/TOPIC",
+              help="Evaluate another trajectory as a method row NAME: a TUM trajectory file "
+                   "(camera clock, the ground truth's frame convention) or a pose/odometry "
+                   "topic of the log (/tf:parent->child for a TF transform); repeatable.")
+@click.option("--no-wheel-odometry-row", is_flag=True,
+              help="No wheel_odometry row (sets evaluation.wheel_odometry_row = false).")
 @topic_options
 @handle_errors
 def run(
@@ -104,6 +112,8 @@ def run(
     mcap_out: Path | None,
     gt_file: Path | None,
     gt_body: str | None,
+    estimates: tuple[str, ...],
+    no_wheel_odometry_row: bool,
     **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
@@ -117,6 +127,7 @@ def run(
     row in the summary; the others complete and the exit code is 2.
     """
     from vo_eval.app.run import run as run_trials
+    from vo_eval.estimates import parse_estimate
     from vo_eval.io.summary import read_summary_csv
     from vo_eval.report.tables import render_console
 
@@ -130,6 +141,9 @@ def run(
         sets.append(f"evaluation.gt_file={json.dumps(str(gt_file.absolute()))}")
     if gt_body:
         sets.append(f"evaluation.gt_body={json.dumps(gt_body)}")
+    if no_wheel_odometry_row:
+        sets.append("evaluation.wheel_odometry_row=false")
+    specs = tuple(parse_estimate(text) for text in estimates)
     parallel = jobs > 1 or dask_scheduler is not None
     tty = sys.stderr.isatty()
     outcome = run_trials(
@@ -137,7 +151,7 @@ def run(
         progress=_progress if tty else None,
         figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
         on_trial=_TrialBar() if parallel and tty else None,
-        topics=topics, mcap_out=mcap_out,
+        topics=topics, mcap_out=mcap_out, estimates=specs,
     )
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     click.echo(f"results: {outcome.out}")

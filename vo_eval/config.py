@@ -227,6 +227,12 @@ class EvaluationConfig:
     # whose rigid body is gt_body). Empty: the log's own ground truth.
     gt_file: str = ""
     gt_body: str = ""
+    # A summary row for the trial's wheel odometry (odometry.txt, an Odometry topic) beside
+    # the paper's methods, whatever the prior; a trial without wheel odometry has none.
+    wheel_odometry_row: bool = True
+    # Wheel odometry and --estimate trajectories are interpolated at the frame stamps; a
+    # frame whose two neighbouring samples are farther apart than this is not covered.
+    estimate_max_gap_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -310,6 +316,7 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "evaluation.planar_max_tilt_deg": (0, 180, False),
     "evaluation.time_offset_s": (-_DAY_S, _DAY_S, False),
     "evaluation.gt_forward_axis": (-1, 1, False),
+    "evaluation.estimate_max_gap_s": (0, 3600, True),
     "input.max_image_pixels": (1, 1 << 28, False),
 }
 

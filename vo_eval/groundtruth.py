@@ -301,19 +301,34 @@ def planar_track(
     if len(traj) == 0:
         return PlanarTrack(traj.stamp_ns, xy, np.zeros(0), height)
     quat = traj.quat_xyzw
-    if forward_axis is None:
-        # Σ |body axis · up| per axis: up in body coordinates, a chunk at a time
-        tilt = np.zeros(3)
-        for part in _chunks(len(traj)):
-            tilt += np.abs(Rotation.from_quat(quat[part]).apply(basis[2], inverse=True)).sum(0)
-        axis = np.eye(3)[int(np.argmin(tilt))]
-    else:
-        axis = _unit(forward_axis, "forward_axis")
+    axis = heading_axis(traj, up, forward_axis)
     yaw = np.empty(len(traj))
     for part in _chunks(len(traj)):
         v = Rotation.from_quat(quat[part]).apply(axis)
         yaw[part] = np.arctan2(v @ basis[1], v @ basis[0])
     return PlanarTrack(traj.stamp_ns, xy, np.unwrap(yaw), height)
+
+
+def heading_axis(
+    traj: Trajectory3D, up: ArrayLike, forward_axis: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """The body-frame axis whose heading `planar_track` reads: ``forward_axis`` (unit), or
+    by default the body axis most perpendicular to ``up`` on average over ``traj``.
+
+    Raises:
+        EvaluationError: ``forward_axis`` is zero, or it is None and ``traj`` is empty.
+    """
+    if forward_axis is not None:
+        return _unit(forward_axis, "forward_axis")
+    if len(traj) == 0:
+        raise EvaluationError(f"{traj.source}: no poses to choose a heading axis from")
+    up_unit = _unit(up, "up")
+    # Σ |body axis · up| per axis: up in body coordinates, a chunk at a time
+    tilt = np.zeros(3)
+    for part in _chunks(len(traj)):
+        tilt += np.abs(Rotation.from_quat(traj.quat_xyzw[part]).apply(up_unit, inverse=True)).sum(0)
+    axis: NDArray[np.float64] = np.eye(3)[int(np.argmin(tilt))]
+    return axis
 
 
 def savgol_window_samples(stamp_ns: NDArray[np.int64], window_s: float) -> int:

@@ -17,7 +17,10 @@ decodes them in a background thread).
 6. :func:`synchronise` → :class:`ClockSync`: the clock offset, the ground truth shifted;
 7. :func:`evaluation_window` → :class:`Window`: the ground truth at the evaluated
    frames, its noise and planarity;
-8. :func:`vo_eval.evaluation.evaluate_method` per estimate → its
+8. :func:`other_estimates` → the rows of other sources (:mod:`vo_eval.estimates`): the
+   trial's wheel odometry (``evaluation.wheel_odometry_row``) and the ``--estimate``
+   trajectories, at the frames;
+9. :func:`vo_eval.evaluation.evaluate_method` per estimate → its
    :class:`~vo_eval.schema.SummaryRow` and series.
 """
 
@@ -25,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,7 +36,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.config import Config, EvaluationConfig, ExtrinsicConfig, PriorKind, Weighting
-from vo_eval.errors import EvaluationError
+from vo_eval.errors import EvaluationError, InputError
+from vo_eval.estimates import (
+    WHEEL_FORWARD_AXIS,
+    NamedTrajectory,
+    odometry_vertical,
+    trajectory_estimate,
+)
 from vo_eval.evaluation import Estimate, MethodMetrics, Reference, evaluate_method
 from vo_eval.features import FeatureExtractor, Features, level_from_gravity
 from vo_eval.frames import FrameSource, RGBDFrame
@@ -44,6 +53,7 @@ from vo_eval.groundtruth import (
     VerticalChoice,
     choose_vertical,
     ground_truth_noise,
+    heading_axis,
     interpolate_track,
     is_planar,
     planar_track,
@@ -52,7 +62,13 @@ from vo_eval.groundtruth import (
 )
 from vo_eval.kinematics import integrate_poses
 from vo_eval.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
-from vo_eval.schema import GroundTruthSeries, MethodSeries, SummaryRow, series_columns
+from vo_eval.schema import (
+    WHEEL_ODOMETRY,
+    GroundTruthSeries,
+    MethodSeries,
+    SummaryRow,
+    series_columns,
+)
 from vo_eval.timesync import OffsetEstimate, estimate_time_offset
 from vo_eval.trajectory import Trajectory3D
 
@@ -65,11 +81,22 @@ LEVELLING_SAMPLES = 200
 
 @dataclass(frozen=True)
 class MethodResult:
-    """One method's trajectory and metrics on one trial."""
+    """One method's trajectory and metrics on one trial.
 
-    method: Weighting
-    poses: NDArray[np.float64]  # (n, 3) [Θ, X, Z] per frame (E15)
+    Attributes:
+        method: the VO weighting, None for another source (wheel odometry, an estimate).
+        poses: (N, 3) ``[Θ, X, Z]`` per frame (E15 convention).
+        row: its summary row (``row.method`` is its name).
+    """
+
+    method: Weighting | None
+    poses: NDArray[np.float64]
     row: SummaryRow
+
+    @property
+    def name(self) -> str:
+        """The summary's ``method``."""
+        return self.row.method
 
 
 @dataclass(frozen=True)
@@ -78,7 +105,7 @@ class TrialResult:
 
     name: str
     odometry: OdometryResult
-    methods: list[MethodResult]
+    methods: list[MethodResult]  # the VO's weightings
     valid: NDArray[np.bool_]  # (n,) frames with ground truth within max_gap
     gt_at_frames: PlanarTrack  # ground truth interpolated at all frame stamps
     # series.csv columns (evaluated frames): "stamp_ns" int64 (exact ns, as frames.csv),
@@ -86,6 +113,12 @@ class TrialResult:
     series: dict[str, NDArray[np.int64] | NDArray[np.float64]]
     notes: list[str] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+    others: list[MethodResult] = field(default_factory=list)  # wheel odometry, estimates
+
+    @property
+    def every_method(self) -> list[MethodResult]:
+        """The VO's weightings, then the other sources: the summary's rows in order."""
+        return [*self.methods, *self.others]
 
 
 # --------------------------------------------------------------------------- stages
@@ -208,7 +241,7 @@ def make_trial_prior(
             raise EvaluationError(
                 f"{name}: prior.kind = 'wheel_odometry' but the log has no wheel odometry"
             )
-        up = choose_vertical(odom, cfg.evaluation.vertical).up
+        up = odometry_vertical(odom, cfg.evaluation.vertical)
         return make_prior(cfg, _step_function(planar_track(odom, up), max_gap_s)), odom.source
     return make_prior(cfg, None), ""
 
@@ -397,6 +430,52 @@ def evaluation_window(
     )
 
 
+def other_estimates(
+    name: str,
+    source: FrameSource,
+    cfg: Config,
+    gt: GroundTruth,
+    stamps_ns: NDArray[np.int64],
+    window: Window,
+    estimates: Sequence[NamedTrajectory] = (),
+) -> tuple[list[Estimate], list[str]]:
+    """The other sources' estimates at the frames (:mod:`vo_eval.estimates`), and notes.
+
+    The wheel odometry (``evaluation.wheel_odometry_row``) is projected with its own
+    vertical (as for the prior) and the base frame's x forward; a trial without it, or
+    whose odometry does not cover the evaluated frames, has no such row (a note says
+    why). The ``estimates`` are in the ground truth's convention: its vertical and forward
+    axis.
+
+    Raises:
+        EvaluationError: an estimate does not cover the evaluated frames.
+    """
+    ev = cfg.evaluation
+    valid = window.reference.valid
+    out: list[Estimate] = []
+    notes: list[str] = []
+    if ev.wheel_odometry_row:
+        try:
+            odom = source.odometry()
+            if odom is not None:
+                up = odometry_vertical(odom, ev.vertical)
+                est, said = trajectory_estimate(WHEEL_ODOMETRY, odom, stamps_ns, valid, up,
+                                                WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s)
+                out.append(est)
+                notes.extend(said)
+        except (InputError, EvaluationError) as exc:
+            notes.append(f"no {WHEEL_ODOMETRY} row: {exc}")
+    if estimates:
+        up = gt.vertical.up
+        forward = heading_axis(gt.raw, up, gt.forward)
+        for named in estimates:
+            est, said = trajectory_estimate(named.name, named.trajectory, stamps_ns, valid, up,
+                                            forward, ev.estimate_max_gap_s)
+            out.append(est)
+            notes.extend(said)
+    return out, notes
+
+
 @dataclass(frozen=True)
 class OdometryStats:
     """How often the VO had to take the prior, over a trial's steps.
@@ -437,6 +516,7 @@ def evaluate_trial(
     cfg: Config,
     progress: Callable[[int], None] | None = None,
     frames: Iterable[RGBDFrame] | None = None,
+    external: Sequence[NamedTrajectory] = (),
 ) -> TrialResult:
     """Run the VO over ``source`` and evaluate every configured method against its
     ground truth (SPEC: evaluation section; the stages: module docstring).
@@ -447,6 +527,8 @@ def evaluate_trial(
     Args:
         frames: the source's frames as the caller iterates them (e.g. decoded in a
             background thread); by default ``source.frames()``.
+        external: other trajectories to evaluate as methods (``--estimate``), on the
+            camera's clock, in the ground truth's convention.
     """
     ev = cfg.evaluation
     notes: list[str] = list(getattr(source, "notes", []))  # e.g. a truncated log
@@ -463,23 +545,34 @@ def evaluate_trial(
     note(level_note)
     odo = run_vo(name, source.frames() if frames is None else frames, cfg, prior, extrinsic,
                  progress)  # fmt: skip
-    estimates = {m: vo_estimate(odo, m) for m in cfg.methods}
+    vo = {m: vo_estimate(odo, m) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
-    # config's: reordering `methods` must not change anything.
-    heading = estimates[min(cfg.methods, key=list(Weighting).index)].poses[:, 0]
+    # config's: reordering `methods` must not change anything. Never from other sources.
+    heading = vo[min(cfg.methods, key=list(Weighting).index)].poses[:, 0]
     sync, gt = synchronise(odo.stamps_ns, heading, gt, cfg)
     note(*sync.notes)
     window = evaluation_window(name, gt, odo.stamps_ns, ev)
     note(*window.notes)
+    others, other_notes = other_estimates(name, source, cfg, gt, odo.stamps_ns, window,
+                                          external)  # fmt: skip
+    note(*other_notes)
     stats = odometry_stats(odo)
     # Every method against the same ground truth.
-    metrics = {m: evaluate_method(est, window.reference, ev) for m, est in estimates.items()}
+    metrics = {
+        est.name: evaluate_method(est, window.reference, ev)
+        for est in (*vo.values(), *others)
+    }
     trial = _TrialColumns(name, cfg, odo, stats, gt, window, truncation)
     methods = [
-        MethodResult(m, estimates[m].poses, _summary_row(trial, m, mm))
-        for m, mm in metrics.items()
+        MethodResult(m, est.poses, _summary_row(trial, est.name, metrics[est.name], vo=True))
+        for m, est in vo.items()
+    ]
+    other_rows = [
+        MethodResult(None, est.poses, _summary_row(trial, est.name, metrics[est.name], vo=False))
+        for est in others
     ]
     info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
+    info["other_sources"] = [est.name for est in others]
     if truncation:
         info["truncation"] = truncation
     return TrialResult(
@@ -491,6 +584,7 @@ def evaluate_trial(
         series=_series(window.reference, metrics),
         notes=notes,
         info=info,
+        others=other_rows,
     )
 
 
@@ -510,18 +604,26 @@ class _TrialColumns:
     truncation: str
 
 
-def _summary_row(trial: _TrialColumns, method: Weighting, metrics: MethodMetrics) -> SummaryRow:
-    """One method's ``summary.csv`` row (:class:`vo_eval.schema.SummaryRow`)."""
+def _summary_row(
+    trial: _TrialColumns, method: str, metrics: MethodMetrics, vo: bool
+) -> SummaryRow:
+    """One method's ``summary.csv`` row (:class:`vo_eval.schema.SummaryRow`); a row of
+    another source (``vo`` False) leaves the VO's own columns empty (``vo_only``)."""
     errs, odo, window = metrics.errors, trial.odo, trial.window
     noise, plan = window.reference.noise, window.planarity
+    stats = trial.stats
+    weight_fallback = (
+        int(np.count_nonzero(odo.of_method("weight_fallback", Weighting(method))[1:]))
+        if vo else None
+    )  # fmt: skip
     return SummaryRow(
         trial=trial.name,
-        method=method.value,
-        prior=odo.prior_label,
+        method=method,
+        prior=odo.prior_label if vo else "",
         frames=len(odo),
         frames_evaluated=len(window.reference.track),
-        fallback_frames=trial.stats.fallback_frames,
-        mean_matches=trial.stats.mean_matches,
+        fallback_frames=stats.fallback_frames if vo else None,
+        mean_matches=stats.mean_matches if vo else math.nan,
         gt_distance_m=errs.gt_distance_m,
         gt_heading_rad=errs.gt_heading_rad,
         distance_error_pct=errs.distance_error_pct,
@@ -543,25 +645,27 @@ def _summary_row(trial: _TrialColumns, method: Weighting, metrics: MethodMetrics
         distance_r2=errs.distance_r2,
         heading_r2=errs.heading_r2,
         drift_pct=metrics.drift_pct,
-        weight_fallback_frames=int(np.count_nonzero(odo.of_method("weight_fallback", method)[1:])),
-        fallback_fraction=trial.stats.fallback_fraction,
+        weight_fallback_frames=weight_fallback,
+        fallback_fraction=stats.fallback_fraction if vo else math.nan,
         out_of_plane_m=plan.out_of_plane_range_m,
         tilt_rms_deg=plan.tilt_rms_deg,
-        detector=trial.cfg.features.detector.value,
-        correspondence=trial.cfg.matching.correspondence.value,
+        detector=trial.cfg.features.detector.value if vo else "",
+        correspondence=trial.cfg.matching.correspondence.value if vo else "",
         vertical=trial.gt.vertical.label,
         truncated=bool(trial.truncation),
-        notes="; ".join(n for n in (trial.truncation, *metrics.notes, trial.stats.note) if n),
+        notes="; ".join(
+            n for n in (trial.truncation, *metrics.notes, stats.note if vo else "") if n
+        ),
     )
 
 
 def _series(
-    ref: Reference, metrics: dict[Weighting, MethodMetrics]
+    ref: Reference, metrics: dict[str, MethodMetrics]
 ) -> dict[str, NDArray[np.int64] | NDArray[np.float64]]:
     """The ``series.csv`` columns (:mod:`vo_eval.schema`): per method, then the ground
     truth's (its part of every method's series is the same: the first's)."""
     per_method = {
-        method.value: MethodSeries(
+        method: MethodSeries(
             S_vo_m=mm.series.S_vo_m,
             Theta_vo_rad=mm.series.Theta_vo_rad,
             e_dt_m=mm.series.e_dt_m,

@@ -8,7 +8,10 @@ in order and whose annotations are the types a cell parses to (``str``, ``int``,
 - ``unit``: of the number ("%", "m", "rad", "m/s", "deg/s", "deg"; "" for none);
 - ``nullable``: a trial's row may leave the cell empty (a percentage below the
   evaluation floor, an RPE without a pair spanning ``rpe_delta_s``, …); a float left
-  empty is NaN, a flag None;
+  empty is NaN, a flag None. The bound columns and within flags are always empty in a
+  row of another source (:data:`OTHER_SOURCES`, an ``--estimate``): it predicts no bound;
+- ``vo_only``: a number about this VO's own run (matches, fallbacks): required in a row
+  of a paper method (:data:`METHOD_ORDER`), empty in any other row;
 - ``non_negative``: a magnitude, so a negative value is as impossible as an infinite one;
 - ``required``: every ``summary.csv`` ever written has the column, so the header must;
 - ``goal``: for the metrics that ``compare`` and ``check`` judge, which way is better.
@@ -39,6 +42,11 @@ from vo_eval.config import Weighting
 
 FAILED = "failed"  # the method of the placeholder row ``run`` writes for a trial that failed
 METHOD_ORDER: tuple[str, ...] = tuple(w.value for w in Weighting)  # the paper's order
+# The trial's wheel odometry as a method row (``evaluation.wheel_odometry_row``).
+WHEEL_ODOMETRY = "wheel_odometry"
+# Rows of other sources the tool itself adds, in this order after the paper's methods;
+# the user's ``--estimate`` rows follow in the order given.
+OTHER_SOURCES: tuple[str, ...] = (WHEEL_ODOMETRY,)
 
 
 class Goal(enum.StrEnum):
@@ -55,12 +63,13 @@ def _column(
     non_negative: bool = False,
     required: bool = False,
     goal: Goal | None = None,
+    vo_only: bool = False,
     default: Any = dataclasses.MISSING,
 ) -> Any:
     """A :class:`SummaryRow` field with the column's metadata (module docstring)."""
     meta = {
         "unit": unit, "nullable": nullable, "non_negative": non_negative,
-        "required": required, "goal": goal,
+        "required": required, "goal": goal, "vo_only": vo_only,
     }  # fmt: skip
     return dataclasses.field(default=default, metadata=meta)
 
@@ -75,12 +84,14 @@ class SummaryRow:
     """One trial × method of ``summary.csv`` (docs/ARCHITECTURE.md, "Results layout")."""
 
     trial: str = _required()
-    method: str = _required()  # a Weighting's value; "failed" only in failed_row()
-    prior: str = _required()
+    # A Weighting's value (the paper's methods), wheel_odometry, an --estimate's NAME;
+    # "failed" only in failed_row().
+    method: str = _required()
+    prior: str = _required()  # the VO's motion prior; "" in a row of another source
     frames: int = _required(non_negative=True)
     frames_evaluated: int = _required(non_negative=True)
-    fallback_frames: int = _required(non_negative=True)  # steps that took the prior
-    mean_matches: float = _required(non_negative=True)
+    fallback_frames: int | None = _required(non_negative=True, vo_only=True)  # took the prior
+    mean_matches: float = _required(non_negative=True, vo_only=True)
     gt_distance_m: float = _required("m", non_negative=True)  # S_gt(n)
     gt_heading_rad: float = _required("rad", non_negative=True)  # Ψ_gt(n)
     distance_error_pct: float = _required("%", nullable=True, goal=Goal.SMALLER_MAGNITUDE)
@@ -103,8 +114,8 @@ class SummaryRow:
     distance_r2: float = _column(nullable=True)
     heading_r2: float = _column(nullable=True)
     drift_pct: float = _column("%", nullable=True, goal=Goal.SMALLER_MAGNITUDE)
-    weight_fallback_frames: int = _column(non_negative=True)
-    fallback_fraction: float = _column()
+    weight_fallback_frames: int | None = _column(non_negative=True, vo_only=True)
+    fallback_fraction: float = _column(vo_only=True)
     out_of_plane_m: float = _column("m", non_negative=True)
     tilt_rms_deg: float = _column("deg", non_negative=True)
     detector: str = _column()
@@ -141,6 +152,7 @@ class Column:
     non_negative: bool
     required: bool
     goal: Goal | None
+    vo_only: bool
 
 
 def _columns() -> dict[str, Column]:
@@ -159,10 +171,12 @@ REQUIRED_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS.values() if c.
 
 
 def ordered_methods(methods: Iterable[object]) -> list[str]:
-    """The distinct methods among ``methods``: the known ones in the paper's order, then
-    any others as they come; ``failed`` (a trial that produced no row) left out."""
+    """The distinct methods among ``methods``: the paper's in its order, then the other
+    sources the tool adds (:data:`OTHER_SOURCES`), then any others (the ``--estimate``
+    rows) as they come; ``failed`` (a trial that produced no row) left out."""
     present = [m for m in dict.fromkeys(str(m) for m in methods) if m != FAILED]
-    return [m for m in METHOD_ORDER if m in present] + [m for m in present if m not in METHOD_ORDER]
+    known = (*METHOD_ORDER, *OTHER_SOURCES)
+    return [m for m in known if m in present] + [m for m in present if m not in known]
 
 
 # --------------------------------------------------------------------------- per-trial files

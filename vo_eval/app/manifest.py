@@ -11,6 +11,7 @@ config = ["configs/extra.toml"]          # optional: a string or a list of strin
 set = ["matching.k_b=1.4"]               # optional: --set style overrides
 prior = "ground_truth"                   # optional: shorthand for prior.kind
 topics = { rgb = "/cam/color", depth = "/cam/depth", gt = "/mocap/pose" }  # logs only
+estimates = { orb = "orb_slam.txt", vins = "/vins/odometry" }  # optional: --estimate rows
 ```
 
 Relative paths are relative to the manifest's folder. Every problem raises
@@ -27,6 +28,7 @@ from typing import Any
 
 from vo_eval.config import PriorKind, parse_override, read_toml
 from vo_eval.errors import ConfigError
+from vo_eval.estimates import EstimateSpec, parse_estimate
 from vo_eval.io.topics import ROLE_OPTION, TopicOptions
 from vo_eval.paths import check_input, file_problem
 
@@ -36,7 +38,7 @@ _TOPIC_KEYS: dict[str, str] = {
     **{k: k for k in ("gt_child_frame", "gt_parent_frame", "use_log_time", "gt_is_odometry")},
 }
 _TOPIC_BOOLS = frozenset({"use_log_time", "gt_is_odometry"})
-_TRIAL_KEYS = ("path", "name", "config", "set", "prior", "topics")
+_TRIAL_KEYS = ("path", "name", "config", "set", "prior", "topics", "estimates")
 _TOP_KEYS = ("trial", "config", "set")
 # A trial name becomes a folder under trials/ and '@' separates a sweep label.
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+=,-]*$")
@@ -51,6 +53,7 @@ class ManifestTrial:
     configs: tuple[Path, ...] = ()
     overrides: tuple[str, ...] = ()  # ``section.key=value``, the manifest's own first
     topics: TopicOptions | None = None
+    estimates: tuple[EstimateSpec, ...] = ()  # in the order the table lists them
 
 
 def is_manifest(path: Path) -> bool:
@@ -107,6 +110,18 @@ def _topics(value: Any, where: str) -> TopicOptions:
     return TopicOptions(**kwargs)
 
 
+def _estimates(value: Any, where: str, base: Path) -> tuple[EstimateSpec, ...]:
+    """``{NAME = "file" | "/topic"}`` → the estimates, files relative to ``base``."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where} must be a table of NAME = \"file or /topic\", got {value!r}")
+    out = []
+    for name, v in value.items():
+        if not isinstance(v, str):
+            raise ConfigError(f"{where}.{name} must be a string (a file or a /topic), got {v!r}")
+        out.append(parse_estimate(f"{name}={v}", where, base))
+    return tuple(out)
+
+
 def _trial(
     entry: Any, where: str, base: Path, common: tuple[tuple[Path, ...], tuple[str, ...]]
 ) -> ManifestTrial:
@@ -140,7 +155,11 @@ def _trial(
             raise ConfigError(f"{where}.prior = {prior!r} is not one of {allowed}")
         overrides += (f"prior.kind={prior}",)
     topics = _topics(entry["topics"], f"{where}.topics") if "topics" in entry else None
-    return ManifestTrial(path=path, name=name, configs=configs, overrides=overrides, topics=topics)
+    estimates = _estimates(entry.get("estimates", {}), f"{where}.estimates", base)
+    return ManifestTrial(
+        path=path, name=name, configs=configs, overrides=overrides, topics=topics,
+        estimates=estimates,
+    )
 
 
 def load_manifest(path: Path) -> list[ManifestTrial]:

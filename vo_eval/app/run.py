@@ -52,7 +52,9 @@ from vo_eval.config import (
     override_layer,
 )
 from vo_eval.errors import ConfigError, InputError
+from vo_eval.estimates import EstimateSpec, check_estimate_specs
 from vo_eval.frames import FrameSource, RGBDFrame
+from vo_eval.io.estimates import estimate_topics, load_estimates, read_estimate_file
 from vo_eval.io.files import ResultsFolder, atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import write_results_mcap, write_trial
@@ -86,6 +88,7 @@ class TrialSpec:
     topics: TopicOptions | None = None
     run_label: str = ""
     reads: tuple[Path, ...] = ()  # every file and folder the trial reads, path first
+    estimates: tuple[EstimateSpec, ...] = ()  # --estimate rows, in order (the manifest's first)
 
 
 @dataclass
@@ -169,26 +172,34 @@ class _BaseTrial:
     configs: tuple[Path, ...]
     overrides: tuple[str, ...]
     topics: TopicOptions | None
+    estimates: tuple[EstimateSpec, ...] = ()
 
 
 def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_BaseTrial]:
     """Manifests expanded, folders discovered; names unique (``_2``, ``_3`` … on clashes)."""
-    found: list[tuple[str | None, Path, tuple[Path, ...], tuple[str, ...], TopicOptions | None]]
+    found: list[
+        tuple[
+            str | None, Path, tuple[Path, ...], tuple[str, ...], TopicOptions | None,
+            tuple[EstimateSpec, ...],
+        ]
+    ]  # fmt: skip
     found = []
     for inp in inputs:
         inp = Path(inp)
         if is_manifest(inp):
             for t in load_manifest(inp):
-                found.append((t.name, t.path, t.configs, t.overrides, t.topics or topics))
+                found.append(
+                    (t.name, t.path, t.configs, t.overrides, t.topics or topics, t.estimates)
+                )
         else:
-            found.extend((None, p, (), (), topics) for p in discover_trials(inp))
+            found.extend((None, p, (), (), topics, ()) for p in discover_trials(inp))
     explicit = [name for name, *_ in found if name is not None]
     if len(set(explicit)) != len(explicit):
         dup = next(n for n in explicit if explicit.count(n) > 1)
         raise ConfigError(f"trial name {dup!r} is given by two manifests")
     taken = set(explicit)
     out: list[_BaseTrial] = []
-    for name, path, configs, overrides, tops in found:
+    for name, path, configs, overrides, tops, estimates in found:
         if name is None:
             # `x/..` and `.` have no name of their own: name them from where they lead
             named = path if path.name not in ("", "..") else Path(os.path.realpath(path))
@@ -198,7 +209,7 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
                 k += 1
                 name = f"{base}_{k}"
             taken.add(name)
-        out.append(_BaseTrial(name, path, configs, overrides, tops))
+        out.append(_BaseTrial(name, path, configs, overrides, tops, estimates))
     return out
 
 
@@ -208,17 +219,29 @@ def plan_trials(
     overrides: Sequence[str] = (),
     sensor: Path | None = None,
     topics: TopicOptions | None = None,
+    estimates: Sequence[EstimateSpec] = (),
 ) -> list[TrialSpec]:
     """Discover the trials, expand the sweeps and resolve each one's config.
 
     Precedence, lowest first: a trial folder's ``vo-eval.toml``, the manifest's
     ``config`` files, ``--config``, ``--sensor``, the manifest's ``set`` and ``prior``,
     then ``--set`` (the command line beats the manifest). Sweep combinations come in
-    the outer loop, trials in the inner one.
+    the outer loop, trials in the inner one. ``estimates`` (``--estimate``) apply to
+    every trial, after a manifest trial's own; a file estimate names one trial's
+    trajectory, so it needs the run to have one trial path.
     """
     bases = _base_trials(inputs, topics)
     if not bases:
         raise InputError("no trials given")
+    files = [e for e in estimates if e.path is not None]
+    if files and len({os.path.realpath(b.path) for b in bases}) > 1:
+        raise ConfigError(
+            f"--estimate {files[0].name}={files[0].path}: a trajectory file is one trial's; "
+            f"this run has {len(bases)} trials (name estimates per trial in a manifest)"
+        )
+    bases = [dataclasses.replace(b, estimates=(*b.estimates, *estimates)) for b in bases]
+    for b in bases:
+        check_estimate_specs(b.estimates, f"trial {b.name}")
     combos = sweep_combinations(overrides)
     # Each file is read and each layer validated once, before any combination is built:
     # a bad value at the end of a 40k-combination sweep is refused at once.
@@ -243,10 +266,11 @@ def plan_trials(
             cfg = config_from_tables([*base, *(layers[t] for t in combo)], checked=True)
             name = f"{b.name}@{folder}" if label else b.name
             gt_file = cfg.evaluation.gt_file
-            reads = (b.path, *b.configs, *([Path(gt_file)] if gt_file else []))
+            est_files = [e.path for e in b.estimates if e.path is not None]
+            reads = (b.path, *b.configs, *([Path(gt_file)] if gt_file else []), *est_files)
             specs.append(
                 TrialSpec(name=name, path=b.path, cfg=cfg, topics=b.topics, run_label=label,
-                          reads=reads)
+                          reads=reads, estimates=b.estimates)
             )
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
@@ -300,13 +324,21 @@ class _ExternalGroundTruth:
 
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
     """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says)."""
-    with open_source(spec.path, spec.cfg, spec.topics) as opened:
+    topics = spec.topics
+    if any(e.topic is not None for e in spec.estimates):
+        topics = dataclasses.replace(
+            topics or TopicOptions(), estimate_topics=estimate_topics(spec.estimates)
+        )
+    with open_source(spec.path, spec.cfg, topics) as opened:
         ev = spec.cfg.evaluation
         source: FrameSource = opened
+        external = load_estimates(spec.estimates, opened)
         if ev.gt_file:
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
-        return evaluate_trial(spec.name, source, spec.cfg, bar, decoded_frames(source))
+        return evaluate_trial(
+            spec.name, source, spec.cfg, bar, decoded_frames(source), external=external
+        )
 
 
 def run_info(
@@ -329,6 +361,8 @@ def run_info(
         }
         if s.run_label:
             entry["run_label"] = s.run_label
+        if s.estimates:
+            entry["estimates"] = [e.as_dict() for e in s.estimates]
         if s.name in info:
             entry.update({"info": info[s.name][0], "notes": info[s.name][1]})
         trials.append(entry)
@@ -368,6 +402,7 @@ def run(
     dask_scheduler: str | None = None,
     on_trial: TrialCallback | None = None,
     mcap_out: Path | None = None,
+    estimates: Sequence[EstimateSpec] = (),
 ) -> RunOutcome:
     """Run every trial (and every sweep combination) and write the results folder
     ``out`` (docs/ARCHITECTURE.md).
@@ -379,16 +414,21 @@ def run(
             failure (None on success), the number finished so far and the total.
         mcap_out: also write the trajectories as an MCAP for Foxglove (replaced only
             with ``force``).
+        estimates: ``--estimate`` trajectories evaluated as methods in every trial
+            (:func:`plan_trials`).
 
     A trial that fails is a ``failed`` row in the summary and an entry of
     ``RunOutcome.failures``; the run fails only when every trial does.
     """
-    specs = plan_trials(inputs, config_paths, overrides, sensor, topics)
+    specs = plan_trials(inputs, config_paths, overrides, sensor, topics, estimates)
     check_io(
         run_inputs(inputs, config_paths, sensor, specs),
         [Output("--out", Path(out), folder=True)]
         + ([Output("--mcap-out", Path(mcap_out), parent_must_exist=True)] if mcap_out else []),
     )
+    # A bad estimate file is refused before any trial runs.
+    for est in dict.fromkeys(e for s in specs for e in s.estimates if e.path is not None):
+        read_estimate_file(est)
     if mcap_out is not None and Path(mcap_out).exists() and not force:
         raise InputError(f"{mcap_out}: exists; pass --force to replace it")
     sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
@@ -422,7 +462,7 @@ def run(
                         outcome.warnings.append((spec.name, str(res.info["truncation"])))
                     rows[i] = [
                         dataclasses.replace(m.row, run_label=spec.run_label).cells()
-                        for m in res.methods
+                        for m in res.every_method
                     ]
                 if on_trial is not None:
                     on_trial(spec.name, errors.get(i), done, len(specs))

@@ -91,17 +91,18 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
         write_table_csv(trial_dir / name, cols)
         written.append(trial_dir / name)
     stamps = result.odometry.stamps_ns
-    for m in result.methods:
-        # Planar VO pose as a 3-D TUM pose: (X, Z) in the plane, z = 0, body x forward.
+    for m in result.every_method:
+        # Planar pose as a 3-D TUM pose: (X, Z) in the plane, z = 0, body x forward.
         xy, yaw = vo_pose_2d(m.poses)
         xyz = np.column_stack([xy, np.zeros(len(stamps))])
-        path = trial_dir / f"traj_{m.method.value}.txt"
+        path = trial_dir / f"traj_{m.name}.txt"
+        frame = "start frame" if m.method is not None else "its own frame"
         write_tum_trajectory(
             path,
             stamps,
             xyz,
             yaw_quat(yaw),
-            header=f"vo-eval {m.method.value} trajectory of {result.name} (planar, start frame)",
+            header=f"vo-eval {m.name} trajectory of {result.name} (planar, {frame})",
         )
         written.append(path)
     gt = result.gt_at_frames

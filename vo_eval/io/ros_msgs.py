@@ -135,6 +135,15 @@ geometry_msgs/TwistWithCovariance twist""",
     ("geometry_msgs/Vector3", _POINT),
 )
 
+POSE_WITH_COVARIANCE_STAMPED = _concat(
+    "std_msgs/Header header\ngeometry_msgs/PoseWithCovariance pose",
+    *_DEP_HEADER,
+    ("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance"),
+    ("geometry_msgs/Pose", _POSE),
+    ("geometry_msgs/Point", _POINT),
+    ("geometry_msgs/Quaternion", _QUATERNION),
+)
+
 IMU = _concat(
     """std_msgs/Header header
 geometry_msgs/Quaternion orientation
@@ -167,6 +176,7 @@ SCHEMAS: dict[str, str] = {
     "geometry_msgs/msg/TransformStamped": TRANSFORM_STAMPED,
     "tf2_msgs/msg/TFMessage": TF_MESSAGE,
     "nav_msgs/msg/Odometry": ODOMETRY,
+    "geometry_msgs/msg/PoseWithCovarianceStamped": POSE_WITH_COVARIANCE_STAMPED,
     "sensor_msgs/msg/Imu": IMU,
     "nav_msgs/msg/Path": PATH,
 }

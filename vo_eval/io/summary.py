@@ -10,13 +10,15 @@ needed. Lines end in ``\\n``.
 Finite values: a number in ``summary.csv`` is finite or missing (an empty cell), and not
 negative where the schema says it is a magnitude (``non_negative``). The ``nullable``
 columns may be missing in a trial's row (a percentage below the evaluation floor, an RPE
-without a pair spanning ``rpe_delta_s``); every other number of a trial that ran must be
-there (the ``failed`` placeholder row of a trial that did not run has only its name and
-note). ``inf``, ``-inf`` and ``nan`` written as text are never valid, and each (trial,
-method) appears once: :func:`read_summary_csv` refuses anything else naming the file,
-line and column, so no report, comparison or CI check is computed from it. It is the one
-reader: ``report``, ``compare`` and ``check`` (:func:`read_numbers`), ``--update-baseline``
-and the figures all read through it.
+without a pair spanning ``rpe_delta_s``); the ``vo_only`` ones (matches, fallbacks) are
+missing in a row of another source (wheel odometry, an ``--estimate``) and required in a
+row of a paper method; every other number of a trial that ran must be there (the
+``failed`` placeholder row of a trial that did not run has only its name and note).
+``inf``, ``-inf`` and ``nan`` written as text are never valid, and each (trial, method)
+appears once: :func:`read_summary_csv` refuses anything else naming the file, line and
+column, so no report, comparison or CI check is computed from it. It is the one reader:
+``report``, ``compare`` and ``check`` (:func:`read_numbers`), ``--update-baseline`` and
+the figures all read through it.
 """
 
 from __future__ import annotations
@@ -35,7 +37,14 @@ import pandas as pd
 from vo_eval.errors import ReportError
 from vo_eval.io.files import atomic_write_text, format_cell, is_missing
 from vo_eval.paths import open_input
-from vo_eval.schema import COLUMNS, FAILED, REQUIRED_COLUMNS, SUMMARY_COLUMNS, SummaryRow
+from vo_eval.schema import (
+    COLUMNS,
+    FAILED,
+    METHOD_ORDER,
+    REQUIRED_COLUMNS,
+    SUMMARY_COLUMNS,
+    SummaryRow,
+)
 
 SUMMARY_CSV = "summary.csv"
 SUMMARY_MD = "summary.md"
@@ -154,13 +163,17 @@ def _check_rows(path: Path, df: pd.DataFrame) -> None:
     # A string is never missing (an empty one is a value), so only numbers and flags count.
     required = [c for c in df.columns if c in COLUMNS and not COLUMNS[c].nullable]
     ran = (df["method"] != FAILED).to_numpy()
+    vo_row = df["method"].isin(METHOD_ORDER).to_numpy()
     for name in required:
-        missing = np.flatnonzero(ran & df[name].isna().to_numpy())
+        needed = ran & vo_row if COLUMNS[name].vo_only else ran
+        missing = np.flatnonzero(needed & df[name].isna().to_numpy())
         if missing.size:
-            raise ReportError(
-                f"{path}: line {int(missing[0]) + 2}, column {name!r}: a value is required "
-                f"(only {', '.join(_NULLABLE)} may be empty)"
+            why = (
+                f"a value is required in a row of a paper method ({', '.join(METHOD_ORDER)})"
+                if COLUMNS[name].vo_only
+                else f"a value is required (only {', '.join(_NULLABLE)} may be empty)"
             )
+            raise ReportError(f"{path}: line {int(missing[0]) + 2}, column {name!r}: {why}")
 
 
 def read_summary_csv(path: Path) -> pd.DataFrame:

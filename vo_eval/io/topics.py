@@ -20,6 +20,7 @@ IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+POSE_WITH_COVARIANCE_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
 TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -30,6 +31,8 @@ ROS1_RENAMED = {"tf/msg/tfMessage": TF_MESSAGE}
 
 IMAGE_TYPES = frozenset({IMAGE, COMPRESSED_IMAGE})
 POSE_TYPES = frozenset({POSE_STAMPED, TRANSFORM_STAMPED, TF_MESSAGE, ODOMETRY})
+# What an --estimate NAME=TOPIC may name.
+ESTIMATE_TYPES = POSE_TYPES | {POSE_WITH_COVARIANCE_STAMPED}
 
 ROLES = ("rgb", "depth", "camera_info", "gt", "odom", "imu")
 _ALLOWED: dict[str, frozenset[str]] = {
@@ -66,6 +69,9 @@ class TopicOptions:
         use_log_time: stamp messages with the log (record) time instead of
             ``header.stamp``.
         gt_is_odometry: accept ``nav_msgs/Odometry`` as ground truth when detecting.
+        estimate_topics: ``(topic, tf_parent, tf_child)`` of each ``--estimate NAME=TOPIC``
+            (frames None but for a TF topic); these topics, TF ones apart, are left out
+            of the detection of the ground truth and the wheel odometry.
     """
 
     rgb_topic: str | None = None
@@ -78,6 +84,7 @@ class TopicOptions:
     gt_parent_frame: str | None = None
     use_log_time: bool = False
     gt_is_odometry: bool = False
+    estimate_topics: tuple[tuple[str, str | None, str | None], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -321,12 +328,16 @@ def select_topics(types: Mapping[str, str], options: TopicOptions, source: str) 
         else:
             how["camera_info"] = "none beside the colour topic: intrinsics from the config"
 
+    # An estimate's own topic is neither the ground truth nor the wheel odometry (a TF
+    # topic carries other transforms too: the frames tell them apart).
+    estimates = {t for t, _, _ in options.estimate_topics if types.get(t) != TF_MESSAGE}
+    detectable = {t: v for t, v in types.items() if t not in estimates}
     gt_frames: tuple[str | None, str | None] = (None, None)
     if topics["gt"] is None:
-        gt_frames = _select_gt(types, options, topics, how, candidates)
+        gt_frames = _select_gt(detectable, options, topics, how, candidates)
 
     if topics["odom"] is None:
-        found = sorted(t for t, v in types.items() if v == ODOMETRY and t != topics["gt"])
+        found = sorted(t for t, v in detectable.items() if v == ODOMETRY and t != topics["gt"])
         if "/odom" in found:
             found = ["/odom"]
         topics["odom"], rest = _one_of(found)

@@ -1,7 +1,7 @@
 """Poses from decoded ROS messages: ``geometry_msgs/PoseStamped``,
-``geometry_msgs/TransformStamped``, ``tf2_msgs/TFMessage`` and ROS 1 ``tf/tfMessage``
-(with the choice of the child/parent frame pair) and ``nav_msgs/Odometry`` →
-:class:`Trajectory3D`.
+``geometry_msgs/PoseWithCovarianceStamped``, ``geometry_msgs/TransformStamped``,
+``tf2_msgs/TFMessage`` and ROS 1 ``tf/tfMessage`` (with the choice of the child/parent
+frame pair) and ``nav_msgs/Odometry`` → :class:`Trajectory3D`.
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ def _pose_samples(
     name = tp.message_kind(type_name)
     if name == tp.POSE_STAMPED:
         yield sample(msg, "", "pose.position", "pose.orientation")
+    elif name == tp.POSE_WITH_COVARIANCE_STAMPED:
+        yield sample(msg, "", "pose.pose.position", "pose.pose.orientation")
     elif name == tp.ODOMETRY:
         child = get_str(msg, "child_frame_id", where)
         yield sample(msg, child, "pose.pose.position", "pose.pose.orientation")
@@ -88,7 +90,13 @@ class PoseCollector:
             stamps.append(stamp)
             flat.extend(values)
 
-    def trajectory(self, where: str, notes: list[str]) -> Trajectory3D:
+    def trajectory(self, where: str, notes: list[str], choose: str = "") -> Trajectory3D:
+        """The samples gathered, as a trajectory.
+
+        Args:
+            choose: how to pick one of several qualifying transforms (default: the
+                ground truth's ``--gt-parent-frame`` / ``--gt-child-frame`` flags).
+        """
         if self.is_tf:
             pairs = sorted(self.samples)
             listed = [f"{p}->{c}" for p, c in pairs]
@@ -98,7 +106,7 @@ class PoseCollector:
                     + (f" and parent {self.parent!r}" if self.parent else "")
                 )
             if len(pairs) > 1:
-                flag = "--gt-parent-frame" if self.child else "--gt-child-frame"
+                flag = choose or ("--gt-parent-frame" if self.child else "--gt-child-frame")
                 raise InputError(f"{where}: transforms {listed!r} all qualify; choose with {flag}")
         if not self.samples:
             raise InputError(f"{where}: no pose messages")

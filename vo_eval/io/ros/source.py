@@ -60,6 +60,7 @@ class _Pass:
         where: topic → ``"<log>: topic '<topic>'"`` for messages.
         decoders: topic → its decoder.
         poses: ground-truth/odometry topic → its collector.
+        estimates: ``(topic, parent, child)`` of each ``--estimate`` topic → its collector.
         accel: the Imu collector (None: no usable Imu topic).
         stamps: colour/depth topic → the stamps of its messages, in log order (int ns).
         first: colour/depth topic → its first payload.
@@ -74,6 +75,9 @@ class _Pass:
     where: dict[str, str] = field(default_factory=dict)
     decoders: dict[str, TopicDecoder] = field(default_factory=dict)
     poses: dict[str, PoseCollector] = field(default_factory=dict)
+    estimates: dict[tuple[str, str | None, str | None], PoseCollector] = field(
+        default_factory=dict
+    )
     accel: ImuCollector | None = None
     stamps: dict[str, array[int]] = field(default_factory=dict)
     first: dict[str, bytes] = field(default_factory=dict)
@@ -161,6 +165,10 @@ class RosLogSource:
                 self._imu_failed(str(exc))
         self._associate(run)
         self._decoders = run.decoders
+        self._estimates = {
+            key: c.trajectory(run.where[key[0]], self.notes, "--estimate NAME=/topic:parent->child")
+            for key, c in run.estimates.items()
+        }
 
     def _choose_topics(self, log: LogContainer) -> _Pass:
         """The topic of each role, their decoders and the pose collectors."""
@@ -185,7 +193,25 @@ class RosLogSource:
         if run.odom:
             run.poses[run.odom] = PoseCollector(run.odom, sel.types[run.odom], opts, asked)
         run.stamps = {self._rgb: array("q"), self._depth: array("q")}
+        self._add_estimates(log, run)
         return run
+
+    def _add_estimates(self, log: LogContainer, run: _Pass) -> None:
+        """A collector per ``--estimate`` topic (``TopicOptions.estimate_topics``)."""
+        types = self.selection.types
+        for key in self.options.estimate_topics:
+            topic, parent, child = key
+            if types.get(topic) not in tp.ESTIMATE_TYPES:
+                near = sorted(t for t, v in types.items() if v in tp.ESTIMATE_TYPES)
+                what = f"has type {types[topic]!r}" if topic in types else "is not in the log"
+                raise InputError(
+                    f"{self.path}: estimate topic {topic!r} {what} (pose topics: {near!r})"
+                )
+            if topic not in run.decoders:
+                run.wanted.append(topic)
+                run.where[topic] = f"{self.path}: topic {topic!r}"
+                run.decoders[topic] = log.decoder(topic)
+            run.estimates[key] = PoseCollector(topic, types[topic], self.options, (parent, child))
 
     def _add_imu(self, log: LogContainer, run: _Pass) -> None:
         """The Imu topic, if any: a detected one that cannot be decoded is only noted."""
@@ -226,7 +252,12 @@ class RosLogSource:
                         self._imu_failed(str(exc))
                         run.accel = None
             else:
-                run.poses[topic].add(decoder.decode(data), log_time, run.where[topic])
+                msg = decoder.decode(data)
+                if topic in run.poses:
+                    run.poses[topic].add(msg, log_time, run.where[topic])
+                for (est_topic, _, _), collector in run.estimates.items():
+                    if est_topic == topic:
+                        collector.add(msg, log_time, run.where[topic])
         for topic in (self._rgb, self._depth):
             if not run.stamps[topic]:
                 raise InputError(f"{self.path}: topic {topic!r} has no messages")
@@ -340,6 +371,18 @@ class RosLogSource:
         if self._odom is None and "odom" in self.selection.candidates:
             self.selection.require("odom", str(self.path))
         return self._odom
+
+    def estimate(self, topic: str, parent: str | None, child: str | None) -> Trajectory3D:
+        """The poses of an ``--estimate`` topic (one of ``TopicOptions.estimate_topics``).
+
+        Raises:
+            InputError: the topic was not asked for when the log was opened.
+        """
+        self._opened()
+        key = (topic, parent, child)
+        if key not in self._estimates:
+            raise InputError(f"{self.path}: estimate topic {topic!r} was not read")
+        return self._estimates[key]
 
     def accelerometer(self) -> NDArray[np.float64] | None:
         """The Imu topic's ``linear_acceleration`` as (n, 4) ``t_s, fx, fy, fz`` in stamp

@@ -1,0 +1,265 @@
+"""Trajectories of other sources as method rows: the trial's wheel odometry and the user's
+``--estimate NAME=PATH|TOPIC`` (another VO's or SLAM's output).
+
+Each is a :class:`~vo_eval.trajectory.Trajectory3D` on the camera's clock. It becomes an
+:class:`~vo_eval.evaluation.Estimate` at the trial's N frame stamps — position
+interpolated linearly, rotation by slerp (scipy), between the two samples around each
+frame — projected on the floor with a given vertical and body forward axis
+(:func:`vo_eval.groundtruth.planar_track`, as the ground truth is), and evaluated by
+:func:`vo_eval.evaluation.evaluate_method` like a VO weighting, without bounds.
+
+A frame is *covered* when it lies within the trajectory's span (1 ms of slack at the ends,
+:data:`END_TOLERANCE_NS`) and its two neighbouring samples are at most
+``evaluation.estimate_max_gap_s`` apart (or a sample falls on it).
+Every frame from the first to the last evaluated one must be covered; frames outside
+that span take the nearest end's pose (their steps are not evaluated) and are counted in
+the notes. Another source plugs in by building its :class:`Estimate` directly
+(:func:`estimate_from_track` from a planar track, or the E15 convention of
+:class:`Estimate`) and adding it to the trial's list in ``vo_eval.runner``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation, Slerp
+
+from vo_eval.config import Vertical
+from vo_eval.errors import ConfigError, EvaluationError
+from vo_eval.evaluation import Estimate
+from vo_eval.groundtruth import PlanarTrack, choose_vertical, planar_track
+from vo_eval.schema import FAILED, METHOD_ORDER, OTHER_SOURCES
+from vo_eval.trajectory import Trajectory3D
+
+# An --estimate NAME names a summary row, per-method columns and a traj_<NAME>.txt file:
+# lower case (files on a case-insensitive disk must not collide), a letter first.
+ESTIMATE_NAME = re.compile(r"^[a-z][a-z0-9_]{0,47}$")
+_TOPIC = re.compile(r"^/[A-Za-z0-9_/~]*$")
+RESERVED_NAMES = frozenset({*METHOD_ORDER, *OTHER_SOURCES, FAILED})
+# Wheel odometry is a ROS base frame (REP 103): x forward, z up.
+WHEEL_FORWARD_AXIS = (1.0, 0.0, 0.0)
+# A frame at most this far beyond either end of a trajectory takes the end pose and counts
+# as covered: stamps written as float seconds (1.7e9 s in a double) are off by ~0.1 µs.
+END_TOLERANCE_NS = 1_000_000
+# An estimate whose own plane of motion tilts from the vertical used by more than this is
+# noted: it is probably in another convention (e.g. a camera-frame SLAM, y down).
+_PLANE_NOTE_DEG = 15.0
+
+
+@dataclass(frozen=True)
+class EstimateSpec:
+    """One ``--estimate NAME=PATH`` or ``NAME=TOPIC`` (a log's pose topic).
+
+    Attributes:
+        name: the summary's ``method``.
+        path: a TUM trajectory file (``timestamp tx ty tz qx qy qz qw``), or None.
+        topic: a pose topic of the trial's log (PoseStamped, PoseWithCovarianceStamped,
+            Odometry, TransformStamped, TF), or None.
+        tf_parent, tf_child: the transform of a TF topic (``/tf:parent->child``).
+    """
+
+    name: str
+    path: Path | None = None
+    topic: str | None = None
+    tf_parent: str | None = None
+    tf_child: str | None = None
+
+    @property
+    def source(self) -> str:
+        """The file or topic, as given, for messages."""
+        if self.path is not None:
+            return str(self.path)
+        frames = f":{self.tf_parent}->{self.tf_child}" if self.tf_child else ""
+        return f"{self.topic}{frames}"
+
+    def as_dict(self) -> dict[str, str]:
+        """For run.json."""
+        kind = "file" if self.path is not None else "topic"
+        return {"name": self.name, kind: self.source}
+
+
+def check_estimate_name(name: str, where: str) -> None:
+    """Raise :class:`ConfigError` unless ``name`` is a safe, free method name."""
+    if not ESTIMATE_NAME.match(name):
+        raise ConfigError(
+            f"{where}: estimate name {name!r} must be lower-case letters, digits and _, "
+            "starting with a letter (at most 48 characters)"
+        )
+    if name in RESERVED_NAMES:
+        raise ConfigError(
+            f"{where}: estimate name {name!r} is taken (reserved: "
+            f"{', '.join(sorted(RESERVED_NAMES))})"
+        )
+
+
+def parse_estimate(text: str, where: str = "--estimate", base: Path | None = None) -> EstimateSpec:
+    """``NAME=PATH`` (a TUM trajectory file, relative to ``base`` if given) or ``NAME=TOPIC``.
+
+    A value is a topic when it starts with ``/``, holds only the characters of a ROS name
+    (letters, digits, ``_``, ``/``, ``~``; ``/tf:parent->child`` picks a transform of a TF
+    topic) and names nothing on disk; anything else is a path.
+
+    Raises:
+        ConfigError: no ``=``, a bad or reserved name, an empty value, a bad TF pair.
+    """
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not value:
+        raise ConfigError(f"{where} {text!r}: expected NAME=PATH or NAME=/topic")
+    check_estimate_name(name, f"{where} {text!r}")
+    topic, colon, frames = value.partition(":")
+    path = Path(value) if base is None else base / value
+    if not _TOPIC.match(topic) or os.path.lexists(path):
+        return EstimateSpec(name, path=path)
+    if not colon:
+        return EstimateSpec(name, topic=topic)
+    parent, arrow, child = frames.partition("->")
+    if not arrow or not parent.strip() or not child.strip():
+        raise ConfigError(f"{where} {text!r}: a TF transform is given as /topic:parent->child")
+    return EstimateSpec(name, topic=topic, tf_parent=parent.strip(), tf_child=child.strip())
+
+
+def check_estimate_specs(specs: tuple[EstimateSpec, ...], where: str) -> None:
+    """Raise :class:`ConfigError` when two estimates share a name."""
+    names = [s.name for s in specs]
+    for name in names:
+        if names.count(name) > 1:
+            raise ConfigError(f"{where}: estimate name {name!r} is given twice")
+
+
+@dataclass(frozen=True)
+class NamedTrajectory:
+    """A trajectory to evaluate as the method ``name`` (a loaded :class:`EstimateSpec`)."""
+
+    name: str
+    trajectory: Trajectory3D
+
+
+def estimate_from_track(name: str, track: PlanarTrack) -> Estimate:
+    """A planar track at a trial's N frame stamps as an :class:`Estimate` without bounds:
+    poses ``[Θ, X, Z] = [ψ − π/2, x, y]`` (the inverse of
+    :func:`vo_eval.evaluation.vo_pose_2d`), steps of chord length and heading change."""
+    xy, yaw = track.xy_m, track.yaw_rad
+    return Estimate(
+        name=name,
+        poses=np.column_stack([yaw - math.pi / 2, xy]),
+        L_m=np.linalg.norm(np.diff(xy, axis=0), axis=1),
+        theta12_rad=np.diff(yaw),
+    )
+
+
+def interpolate_poses(
+    traj: Trajectory3D, stamps_ns: ArrayLike, max_gap_s: float
+) -> tuple[Trajectory3D, NDArray[np.bool_]]:
+    """``traj`` at ``stamps_ns``: position linear, rotation slerp between the samples around
+    each stamp; stamps outside the span take the nearest end's pose.
+
+    Args:
+        traj: at least one pose.
+        stamps_ns: (m,) int64, increasing.
+        max_gap_s: a stamp between two samples farther apart is not covered.
+
+    Returns:
+        The poses (m) and covered (m,) bool: within the span (give or take
+        :data:`END_TOLERANCE_NS`) and between samples at most ``max_gap_s`` apart (or on
+        a sample).
+    """
+    q = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
+    t = traj.stamp_ns
+    n = len(traj)
+    right = np.clip(np.searchsorted(t, q, side="left"), 0, n - 1)
+    on_sample = t[right] == q
+    left = np.clip(right - 1, 0, n - 1)
+    inside = (q >= t[0]) & (q <= t[-1]) & (t[right] - t[left] <= round(max_gap_s * 1e9))
+    near_end = (np.abs(q - t[0]) <= END_TOLERANCE_NS) | (np.abs(q - t[-1]) <= END_TOLERANCE_NS)
+    covered = on_sample | inside | near_end
+    # Relative times keep ns precision in float64 (absolute epoch ns would not).
+    tq = (np.clip(q, t[0], t[-1]) - t[0]).astype(np.float64)
+    tt = (t - t[0]).astype(np.float64)
+    position = np.column_stack([np.interp(tq, tt, col) for col in traj.position_m.T])
+    rotations = Rotation.from_quat(traj.quat_xyzw)
+    quat = rotations[np.zeros(q.shape[0], np.intp)].as_quat() if n == 1 else (
+        Slerp(tt, rotations)(tq).as_quat()
+    )
+    return Trajectory3D(q, position, quat, traj.source), covered
+
+
+def _seconds(stamp_ns: int) -> str:
+    return f"{stamp_ns * 1e-9:.3f} s"
+
+
+def trajectory_estimate(
+    name: str,
+    traj: Trajectory3D,
+    stamps_ns: NDArray[np.int64],
+    evaluated: NDArray[np.bool_],
+    up: ArrayLike,
+    forward_axis: ArrayLike,
+    max_gap_s: float,
+) -> tuple[Estimate, list[str]]:
+    """``traj`` associated with a trial's frames and projected on the floor (module
+    docstring), and notes saying what was done.
+
+    Args:
+        name: the method name.
+        traj: the trajectory, on the camera's clock.
+        stamps_ns: (N,) the trial's frame stamps.
+        evaluated: (N,) the frames with ground truth (at least 2).
+        up: (3,) the vertical in ``traj``'s world.
+        forward_axis: (3,) the body axis whose heading is the estimate's.
+        max_gap_s: ``evaluation.estimate_max_gap_s``.
+
+    Raises:
+        EvaluationError: a frame from the first to the last evaluated one is not covered.
+    """
+    at, covered = interpolate_poses(traj, stamps_ns, max_gap_s)
+    idx = np.flatnonzero(evaluated)
+    first, last = int(idx[0]), int(idx[-1])
+    gaps = np.flatnonzero(~covered[first : last + 1]) + first
+    if gaps.size:
+        k = int(gaps[0])
+        raise EvaluationError(
+            f"{traj.source}: estimate {name!r} does not cover {gaps.size} of the frames "
+            f"evaluated from {_seconds(int(stamps_ns[first]))} to "
+            f"{_seconds(int(stamps_ns[last]))} (first at {_seconds(int(stamps_ns[k]))}; it "
+            f"spans {_seconds(int(traj.stamp_ns[0]))} to {_seconds(int(traj.stamp_ns[-1]))}, "
+            f"samples at most evaluation.estimate_max_gap_s = {max_gap_s:g} s apart)"
+        )
+    track = planar_track(at, up, forward_axis)
+    notes = [
+        f"{name}: {traj.source} ({len(traj)} poses) interpolated at the {len(stamps_ns)} "
+        f"frame stamps (position linear, rotation slerp), projected on the plane normal to "
+        f"up = {_vector_text(up)} with forward body axis {_vector_text(forward_axis)}"
+    ]
+    outside = int(np.count_nonzero(~covered))
+    if outside:
+        notes.append(
+            f"{name}: {outside} frames outside its coverage, all outside the evaluated "
+            "span, hold its nearest pose"
+        )
+    if len(traj) >= 3:
+        own = choose_vertical(traj, Vertical.AUTO)
+        u = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+        tilt = math.degrees(math.acos(min(1.0, abs(float(own.up @ u)))))
+        if tilt > _PLANE_NOTE_DEG and "weak" not in own.label:
+            notes.append(
+                f"{name}: its own plane of motion is {tilt:.0f}° from the vertical used "
+                "(is it in another frame convention than the ground truth?)"
+            )
+    return estimate_from_track(name, track), notes
+
+
+def odometry_vertical(odom: Trajectory3D, vertical: Vertical) -> NDArray[np.float64]:
+    """The vertical of a wheel-odometry trajectory: ``evaluation.vertical`` chosen on the
+    odometry itself (its ``odom`` world need not be the mocap's)."""
+    return choose_vertical(odom, vertical).up
+
+
+def _vector_text(v: ArrayLike) -> str:
+    return "(" + ", ".join(f"{x:.3g}" for x in np.asarray(v, dtype=np.float64).tolist()) + ")"
