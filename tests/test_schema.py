@@ -29,6 +29,8 @@ from vo_eval.schema import (
     SERIES_GT_COLUMNS,
     SERIES_METHOD_COLUMNS,
     SUMMARY_COLUMNS,
+    WHEEL_ODOMETRY,
+    Column,
     Goal,
     SummaryRow,
     failed_row,
@@ -56,6 +58,10 @@ def _yes(flag: bool) -> str:
     return "yes" if flag else ""
 
 
+def _empty(c: Column) -> str:
+    return "yes" if c.nullable else "not paper" if c.vo_only else ""
+
+
 _BETTER = {Goal.SMALLER_MAGNITUDE: "smaller \\|value\\|", Goal.LOWER: "lower", None: ""}
 
 
@@ -70,7 +76,9 @@ def docs_columns() -> str:
         "",
         "`summary.csv`, one row per trial × method, in this order (columns a writer adds "
         "follow); *required*: every summary.csv has it; *empty*: a trial's row may leave it "
-        "empty; *≥ 0*: a magnitude; *better*: the metrics `compare` and `check` judge.",
+        "empty (*not paper*: empty in a row that is not a paper method's, wheel odometry "
+        "or an estimate, required in the others); *≥ 0*: a magnitude; *better*: the "
+        "metrics `compare` and `check` judge.",
         "",
         "| # | column | type | unit | required | empty | ≥ 0 | better |",
         "|---:|---|---|---|---|---|---|---|",
@@ -78,7 +86,7 @@ def docs_columns() -> str:
     for i, c in enumerate(COLUMNS.values(), start=1):
         lines.append(
             f"| {i} | `{c.name}` | {c.kind.__name__} | {c.unit} | {_yes(c.required)} | "
-            f"{_yes(c.nullable)} | {_yes(c.non_negative)} | {_BETTER[c.goal]} |"
+            f"{_empty(c)} | {_yes(c.non_negative)} | {_BETTER[c.goal]} |"
         )
     return "\n".join([BEGIN, *lines, END])
 
@@ -160,8 +168,16 @@ def test_a_run_writes_exactly_the_schema_columns() -> None:
             return next(csv.reader(fh))
 
     assert header("summary.csv") == list(SUMMARY_COLUMNS)
-    assert header("sim.frames.csv") == frames_header(methods)
-    assert header("sim.series.csv") == series_header(methods)
+    assert header("sim.frames.csv") == frames_header(methods)  # the VO's record only
+    # The simulated trial has wheel odometry: its row's series follow the paper's.
+    assert header("sim.series.csv") == series_header([*methods, WHEEL_ODOMETRY])
+    assert header("sample.series.csv") == series_header(methods)  # no wheel odometry
+
+
+def test_other_sources_order_after_the_paper_methods() -> None:
+    """The paper's methods in its order, then wheel odometry, then estimates as given."""
+    got = ordered_methods(["orb", WHEEL_ODOMETRY, "error_weighted", "vins", "unweighted"])
+    assert got == ["unweighted", "error_weighted", WHEEL_ODOMETRY, "orb", "vins"]
 
 
 def write_docs() -> None:

@@ -65,6 +65,11 @@ METHOD_COLORS: dict[str, str] = {
     "inverse_variance": "#2ca02c",
 }
 _EXTRA_COLORS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+# Rows of other sources (wheel odometry, estimates) also get a marker, in the same order
+# as their colours, so that lines stay apart where colours are close or lines overlap.
+_EXTRA_MARKERS = ("o", "s", "^", "D", "v", "P")
+# Legend entries per row beyond which a figure's legend goes below its panels.
+_LEGEND_COLUMNS = 4
 
 # Figure metadata that would otherwise embed the creation time (SVG/PDF), so
 # re-rendering an unchanged folder gives the same file.
@@ -75,13 +80,28 @@ _METADATA: dict[str, dict[str, Any]] = {
 }
 
 
+def _extra_index(method: str, methods: Sequence[str]) -> int:
+    """Position of a method without a fixed colour among those of ``methods``."""
+    others = [m for m in methods if m not in METHOD_COLORS] or [method]
+    return others.index(method) if method in others else 0
+
+
 def method_color(method: str, methods: Sequence[str] = ()) -> str:
-    """A fixed colour per method, so every figure of a run agrees."""
+    """A fixed colour per method, so every figure of a run agrees: the paper's own, the
+    others from a cycle in the order of ``methods`` (:func:`vo_eval.schema.ordered_methods`)."""
     if method in METHOD_COLORS:
         return METHOD_COLORS[method]
-    others = [m for m in methods if m not in METHOD_COLORS] or [method]
-    index = others.index(method) if method in others else 0
-    return _EXTRA_COLORS[index % len(_EXTRA_COLORS)]
+    return _EXTRA_COLORS[_extra_index(method, methods) % len(_EXTRA_COLORS)]
+
+
+def method_style(method: str, methods: Sequence[str] = ()) -> dict[str, Any]:
+    """Line keywords of a method: its colour, and for a row of another source a marker
+    (hollow, about ten along the line) from a cycle keyed like the colours."""
+    style: dict[str, Any] = {"color": method_color(method, methods)}
+    if method not in METHOD_COLORS:
+        marker = _EXTRA_MARKERS[_extra_index(method, methods) % len(_EXTRA_MARKERS)]
+        style.update(marker=marker, markevery=0.1, ms=4.0, mfc="white", mew=1.0)
+    return style
 
 
 def method_label(method: str) -> str:
@@ -159,7 +179,11 @@ def _time_axis(df: pd.DataFrame) -> tuple[np.ndarray[Any, np.dtype[np.float64]],
 
 
 def plot_cumulative(
-    ax_dist: Axes, ax_head: Axes, series_df: pd.DataFrame, methods: Sequence[str]
+    ax_dist: Axes,
+    ax_head: Axes,
+    series_df: pd.DataFrame,
+    methods: Sequence[str],
+    legend: bool = True,
 ) -> None:
     """Cumulative distance ΣL and heading Σθ12 of each method against mocap, over time.
 
@@ -168,6 +192,7 @@ def plot_cumulative(
         ax_head: gets ``Theta_vo_rad_<m>`` and ``Theta_gt_rad`` (rad, signed).
         series_df: a trial's ``series.csv``.
         methods: which ``<m>`` to draw.
+        legend: a legend in each Axes (a figure may draw one shared legend instead).
     """
     t, t_label = _time_axis(series_df)
     for ax, vo, gt, label in (
@@ -176,11 +201,12 @@ def plot_cumulative(
     ):
         ax.plot(t, _col(series_df, gt), color=MOCAP_COLOR, lw=2.2, alpha=0.8, label="mocap")
         for m in methods:
-            ax.plot(t, _col(series_df, method_column(vo, m)), color=method_color(m, methods),
+            ax.plot(t, _col(series_df, method_column(vo, m)), **method_style(m, methods),
                     lw=1.1, label=method_label(m))
         ax.set_xlabel(t_label)
         ax.set_ylabel(label)
-        ax.legend(loc="best")
+        if legend:
+            ax.legend(loc="best")
     ax_dist.set_title("(a) distance travelled")
     ax_head.set_title("(b) change in heading")
 
@@ -191,7 +217,8 @@ def plot_cumulative_errors(
     series_df: pd.DataFrame,
     methods: Sequence[str],
     slopes_pct: Mapping[str, tuple[float, float]] | None = None,
-) -> None:
+    legend: bool = True,
+) -> dict[str, list[str]]:
     """Errors e_dt against S_gt and e_h against Ψ_gt with the zero-intercept fit lines.
 
     Args:
@@ -202,7 +229,12 @@ def plot_cumulative_errors(
         slopes_pct: per method ``(distance_error_pct, heading_error_pct)`` from
             ``summary.csv``; a method missing here gets Σxy/Σx² of the drawn data.
             A NaN slope (below the evaluation floor) draws no line and says so.
+        legend: a legend in each Axes (a figure may draw one shared legend instead).
+
+    Returns:
+        Per method, its distance and heading fit as text (``+1.23 %`` or ``n/a``).
     """
+    fits: dict[str, list[str]] = {m: [] for m in methods}
     s_gt = _col(series_df, "S_gt_m")
     psi_gt = _col(series_df, "Psi_gt_rad")
     for i, (ax, x, field, x_label, y_label) in enumerate(
@@ -217,8 +249,9 @@ def plot_cumulative_errors(
         x_end = float(finite_x.max()) if finite_x.size else 1.0
         for m in methods:
             y = _col(series_df, method_column(field, m))
-            color = method_color(m, methods)
-            ax.plot(x, y, color=color, lw=1.1)
+            style = method_style(m, methods)
+            color = style["color"]
+            ax.plot(x, y, lw=1.1, **style)
             if slopes_pct is not None and m in slopes_pct:
                 slope = slopes_pct[m][i] / 100.0
             else:
@@ -226,10 +259,12 @@ def plot_cumulative_errors(
                 slope = zero_intercept_fit(x[ok], y[ok]).slope
             if math.isfinite(slope):
                 ax.plot([0.0, x_end], [0.0, slope * x_end], color=color, ls="--", lw=1.2)
-                text = f"{method_label(m)}: fit {100.0 * slope:+.2f} %"
+                fits[m].append(f"{100.0 * slope:+.2f} %")
+                text = f"{method_label(m)}: fit {fits[m][-1]}"
             else:
+                fits[m].append("n/a")
                 text = f"{method_label(m)}: fit n/a (too little motion)"
-            ax.plot([], [], color=color, label=text)
+            ax.plot([], [], **style, label=text)
         ax.axhline(0.0, color="0.4", lw=0.6)
         ax.set_xlim(left=0.0)
         ax.set_xlabel(x_label)
@@ -237,9 +272,11 @@ def plot_cumulative_errors(
         handles, labels = ax.get_legend_handles_labels()
         handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2))
         labels.append("zero-intercept fit")
-        ax.legend(handles, labels, loc="best")
+        if legend:
+            ax.legend(handles, labels, loc="best")
     ax_dist.set_title("(c) distance error, dashed: fit through the origin")
     ax_head.set_title("(d) heading error, dashed: fit through the origin")
+    return fits
 
 
 def cumulative_figure(
@@ -249,10 +286,22 @@ def cumulative_figure(
     title: str = "",
 ) -> Figure:
     """Fig. 5/7 for one trial: 2×2, cumulative series on top, errors with fits below."""
-    fig = Figure(figsize=(10.0, 7.6), layout="constrained")
+    many = len(methods) > 3
+    fig = Figure(figsize=(10.0, 8.4 if many else 7.6), layout="constrained")
     axes = fig.subplots(2, 2)
-    plot_cumulative(axes[0, 0], axes[0, 1], series_df, methods)
-    plot_cumulative_errors(axes[1, 0], axes[1, 1], series_df, methods, slopes_pct)
+    plot_cumulative(axes[0, 0], axes[0, 1], series_df, methods, legend=not many)
+    fits = plot_cumulative_errors(axes[1, 0], axes[1, 1], series_df, methods, slopes_pct,
+                                  legend=not many)  # fmt: skip
+    if many:  # legends inside the panels would hide the data: one below them, in columns
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        labels = [labels[0]] + [
+            f"{method_label(m)}: fit {fits[m][0]} distance, {fits[m][1]} heading"
+            for m in methods
+        ]
+        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2))
+        labels.append("zero-intercept fit")
+        fig.legend(handles, labels, loc="outside lower center", ncols=3, frameon=False,
+                   fontsize=7.5, columnspacing=1.0, handlelength=1.8)
     if title:
         fig.suptitle(title)
     return fig
@@ -330,8 +379,12 @@ def plot_percent_errors(
     off_scale: dict[int, list[float]] = {}
     for m, x, values, std, bounds in data:
         color = method_color(m, methods)
-        ax.bar(x, np.nan_to_num(values), width=width * 0.92, color=color,
-               label=method_label(m), zorder=2)
+        # Other sources' bars hatched as well: told apart without relying on colour.
+        hatch = None if m in METHOD_COLORS else ("//", "..", "xx", "\\\\", "--", "++")[
+            _extra_index(m, methods) % 6]
+        ax.bar(x, np.nan_to_num(values), width=width * 0.92, color=color, hatch=hatch,
+               edgecolor="white" if hatch else None, linewidth=0.0, label=method_label(m),
+               zorder=2)
         ax.errorbar(x[-1:], values[-1:], yerr=[std] if math.isfinite(std) else None,
                     fmt="none", ecolor="black", elinewidth=1.0, capsize=3, zorder=3)
         shown = np.where(bounds <= y_max, bounds, np.nan)
@@ -402,8 +455,8 @@ def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
     if title:
         fig.suptitle(title)
     handles, labels = percent_error_legend(ax_d)
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), frameon=False,
-               columnspacing=1.2)
+    fig.legend(handles, labels, loc="outside lower center",
+               ncols=min(len(labels), _LEGEND_COLUMNS + 1), frameon=False, columnspacing=1.2)
     return fig
 
 
@@ -429,7 +482,7 @@ def plot_trajectory(
             continue
         ax.plot(_col(series_df, method_column("vo_x_m", m)),
                 _col(series_df, method_column("vo_y_m", m)),
-                color=method_color(m, methods), lw=1.1, label=method_label(m))
+                **method_style(m, methods), lw=1.1, label=method_label(m))
     ok = np.isfinite(gx) & np.isfinite(gy)
     if ok.any():
         ax.plot(gx[ok][0], gy[ok][0], "o", color=MOCAP_COLOR, ms=6, label="start")
@@ -437,12 +490,16 @@ def plot_trajectory(
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x in the ground plane (m)")
     ax.set_ylabel("y in the ground plane (m)")
-    ax.legend(loc="best")
+    if len(methods) > 3:  # beside the plot: inside it would hide the track
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    else:
+        ax.legend(loc="best")
 
 
 def trajectory_figure(series_df: pd.DataFrame, title: str = "") -> Figure:
     """Top-view trajectory of one trial."""
-    fig = Figure(figsize=(6.4, 6.0), layout="constrained")
+    wide = len(series_methods(series_df)) > 3
+    fig = Figure(figsize=(8.4 if wide else 6.4, 6.0), layout="constrained")
     ax = fig.subplots()
     plot_trajectory(ax, series_df)
     ax.set_title(title or "top view, VO aligned to mocap by SE(2)")
