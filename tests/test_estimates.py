@@ -1,0 +1,220 @@
+"""Other sources as method rows (vo_eval/estimates.py, vo_eval/io/estimates.py): the
+``--estimate`` trajectories and the ``wheel_odometry`` row, against exact values.
+
+A small simulated trial with noise-free motion capture: the simulator's exact poses
+(``truth.txt``) passed as an estimate must read ~0 % distance and heading error; the same
+path scaled by 1.05 about its start +5 % distance and ~0 heading; the exact motion sampled
+at other times, every 0.1 s (a third of the frame rate), still ~0 through the
+interpolation. Wheel odometry with a 5 % wheel-radius error reads +5 % distance.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from vo_eval.cli import main
+
+from vo_eval.errors import ConfigError, EvaluationError
+from vo_eval.estimates import interpolate_poses, parse_estimate
+from vo_eval.sim.config import sim_config_from_table
+from vo_eval.sim.simulate import frame_stamps_ns, simulate, trial_motion
+from vo_eval.trajectory import Trajectory3D
+
+SIM = {
+    "simulation": {"name": "est", "seed": 5, "lead_in_s": 0.1, "max_frames": 40},
+    "trajectory": {"kind": "oval", "oval_straight_m": 0.0, "length_m": 2.5, "speed_m_s": 0.3},
+    "camera": {"width_px": 96, "height_px": 72, "fx": 90.0, "fy": 89.0, "cx": 48.2, "cy": 35.7},
+    "room": {"texel_m": 0.03, "tile_px": 48},
+    "groundtruth": {"position_noise_m": 0.0, "heading_noise_rad": 0.0},
+    # Both wheel radii 5 % large, the wheel base 5 % long: distance +5 %, heading exact.
+    "odometry": {"slip_noise_frac": 0.0, "scale_error_frac": 0.05, "wheel_base_error_frac": 0.05},
+}
+# Noise-free mocap needs no smoothing; smoothed, the truncated trial's stop at its last
+# frame would move the reference itself by ~0.05 % (the estimates are not in question).
+ONE_METHOD = ["--set", 'methods=["unweighted"]', "--set", "evaluation.smoothing=none",
+              "--no-figures"]
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("est") / "trial"
+    simulate(sim_config_from_table(SIM, "test"), out)
+    return out
+
+
+def _run(args: list[str]) -> tuple[int, str]:
+    res = CliRunner().invoke(main, args)
+    return res.exit_code, res.output
+
+
+def _rows(out: Path) -> dict[str, dict[str, str]]:
+    with open(out / "summary.csv", newline="") as fh:
+        return {r["method"]: r for r in csv.DictReader(fh)}
+
+
+def _write_tum(path: Path, stamps: list[str], xyz: np.ndarray, yaw: np.ndarray) -> None:
+    """Poses about +z, stamps as given (text: no float rounding of epoch seconds)."""
+    lines = ["# timestamp tx ty tz qx qy qz qw"]
+    for t, p, a in zip(stamps, xyz, yaw, strict=True):
+        q = (0.0, 0.0, np.sin(a / 2), np.cos(a / 2))
+        lines.append(f"{t} " + " ".join(f"{v:.9f}" for v in (*p, *q)))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _truth(trial: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    rows = [ln.split() for ln in (trial / "truth.txt").read_text().splitlines()
+            if ln and not ln.startswith("#")]
+    stamps = [r[0] for r in rows]
+    values = np.array([[float(v) for v in r[1:]] for r in rows])
+    yaw = 2 * np.arctan2(values[:, 5], values[:, 6])
+    return stamps, values[:, :3], yaw
+
+
+def test_exact_truth_scaled_and_resampled_estimates(trial: Path, tmp_path: Path) -> None:
+    stamps, xyz, yaw = _truth(trial)
+    scaled = xyz[0] + 1.05 * (xyz - xyz[0])  # about the start: every distance × 1.05
+    _write_tum(tmp_path / "scaled.txt", stamps, scaled, yaw)
+    # The exact motion at other times: every 0.1 s (3 frame periods) from 13 ms before the
+    # first frame (at rest), and at the last frame (the truncated motion stops there).
+    cfg = sim_config_from_table(SIM, "test")
+    motion = trial_motion(cfg)
+    frames_ns = frame_stamps_ns(cfg, motion)
+    end = motion.frame_t_s[-1]
+    t_s = np.append(np.arange(motion.frame_t_s[0] - 0.013, end, 0.1), end)
+    pose = motion.pose_at(t_s)
+    sample_ns = frames_ns[0] + np.round((t_s - motion.frame_t_s[0]) * 1e9).astype(np.int64)
+    sample_stamps = [f"{n // 10**9}.{n % 10**9:09d}" for n in sample_ns.tolist()]
+    _write_tum(tmp_path / "resampled.txt", sample_stamps,
+               np.column_stack([pose[:, :2], np.zeros(len(t_s))]), pose[:, 2])
+    out = tmp_path / "out"
+    code, text = _run(["run", str(trial), "--out", str(out), *ONE_METHOD,
+                       "--estimate", f"truth={trial / 'truth.txt'}",
+                       "--estimate", f"scaled={tmp_path / 'scaled.txt'}",
+                       "--estimate", f"resampled={tmp_path / 'resampled.txt'}"])
+    assert code == 0, text
+    rows = _rows(out)
+    assert list(rows) == ["unweighted", "wheel_odometry", "truth", "scaled", "resampled"]
+    assert abs(float(rows["truth"]["distance_error_pct"])) < 0.05
+    assert abs(float(rows["truth"]["heading_error_pct"])) < 0.05
+    # Linear (slerp) between samples 0.1 s apart while the robot speeds up and starts to
+    # turn from rest: 0.05 % and 0.08 %, against 1.4 % when the last sample is wrong.
+    assert abs(float(rows["resampled"]["distance_error_pct"])) < 0.1
+    assert abs(float(rows["resampled"]["heading_error_pct"])) < 0.1
+    assert abs(float(rows["scaled"]["distance_error_pct"]) - 5.0) < 0.1
+    assert abs(float(rows["scaled"]["heading_error_pct"])) < 0.05
+    for name in ("truth", "scaled", "resampled", "wheel_odometry"):
+        row = rows[name]  # no bound, none of the VO's own counts
+        assert row["distance_bound_pct"] == row["within_distance_bound"] == ""
+        assert row["mean_matches"] == row["fallback_frames"] == row["prior"] == ""
+        assert row["frames_evaluated"] == rows["unweighted"]["frames_evaluated"]
+    assert float(rows["truth"]["ate_rmse_m"]) < 1e-3
+    assert "interpolated at the 40 frame stamps" in rows["truth"]["notes"] or (
+        "interpolated" in (out / "summary.md").read_text()
+    )
+    # Wheel odometry with 5 % large wheels and a 5 % long wheel base (the simulator's
+    # systematic errors): +5 % distance, exact heading changes.
+    assert abs(float(rows["wheel_odometry"]["distance_error_pct"]) - 5.0) < 0.1
+    assert abs(float(rows["wheel_odometry"]["heading_error_pct"])) < 0.05
+    assert (out / "trials" / "trial" / "traj_truth.txt").is_file()
+    # compare sees the estimate like any method
+    code, text = _run(["compare", str(out), str(out)])
+    assert code == 0 and "scaled" in text, text
+
+
+def test_wheel_odometry_row_is_switchable(trial: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    code, text = _run(["run", str(trial), "--out", str(out), *ONE_METHOD,
+                       "--no-wheel-odometry-row"])
+    assert code == 0, text
+    assert list(_rows(out)) == ["unweighted"]
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _refused(args: list[str], *needles: str) -> None:
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("vo-eval: error:"), res.output
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_hostile_estimates_are_refused_in_one_line(trial: Path, tmp_path: Path) -> None:
+    before = _digest(trial / "truth.txt")
+    base = ["run", str(trial), *ONE_METHOD]
+    out = ["--out", str(tmp_path / "out")]
+    missing = tmp_path / "nope.txt"
+    _refused([*base, *out, "--estimate", f"x={missing}"], str(missing))
+    fifo = tmp_path / "fifo.txt"
+    os.mkfifo(fifo)
+    _refused([*base, *out, "--estimate", f"x={fifo}"], str(fifo))
+    nan = tmp_path / "nan.txt"
+    nan.write_text((trial / "truth.txt").read_text().replace(" 0.000000000 ", " nan ", 1))
+    _refused([*base, *out, "--estimate", f"x={nan}"], str(nan), "non-finite")
+    lines = (trial / "truth.txt").read_text().splitlines()
+    unsorted = tmp_path / "unsorted.txt"
+    unsorted.write_text("\n".join([*lines[:5], lines[8], *lines[5:8], *lines[9:]]) + "\n")
+    _refused([*base, *out, "--estimate", f"x={unsorted}"], str(unsorted), "increasing")
+    for bad in ("Orb", "unweighted", "failed", "wheel_odometry", "1x", "a-b"):
+        _refused([*base, *out, "--estimate", f"{bad}={trial / 'truth.txt'}"], repr(bad))
+    truth = f"x={trial / 'truth.txt'}"
+    _refused([*base, *out, "--estimate", truth, "--estimate", truth], "given twice")
+    # --out may not hold an input: here the estimate's own folder
+    _refused([*base, "--out", str(trial), "--force", "--estimate", truth], str(trial))
+    # a topic for a TUM folder
+    _refused([*base, *out, "--estimate", "x=/odom"], "/odom", "not a ROS log")
+    # too short: the first 20 poses only
+    short = tmp_path / "short.txt"
+    short.write_text("\n".join(lines[:23]) + "\n")
+    _refused([*base, *out, "--estimate", f"x={short}"], str(short), "does not cover")
+    assert _digest(trial / "truth.txt") == before
+    assert not (tmp_path / "out").exists()
+
+
+def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
+    assert parse_estimate("a=/odometry/filtered").topic == "/odometry/filtered"
+    tf = parse_estimate("a=/tf:odom->base_link")
+    assert (tf.topic, tf.tf_parent, tf.tf_child) == ("/tf", "odom", "base_link")
+    assert parse_estimate("a=/tmp/x.txt").path == Path("/tmp/x.txt")  # '.': not a ROS name
+    (tmp_path / "traj").write_text("")
+    assert parse_estimate(f"a={tmp_path / 'traj'}").path == tmp_path / "traj"  # on disk
+    assert parse_estimate("a=x.txt", base=tmp_path).path == tmp_path / "x.txt"
+    for bad in ("a", "a=", "=x.txt", "a=/tf:odom"):
+        with pytest.raises(ConfigError):
+            parse_estimate(bad)
+
+
+def test_interpolation_is_linear_and_slerp_and_marks_coverage() -> None:
+    """Against hand values: halfway between two poses 0.2 s apart, a third of the way
+    between poses turned by 0 and 90° about z (slerp: 30°), a gap too long, the ends."""
+    stamps = np.array([0, 200_000_000, 400_000_000, 2_400_000_000], dtype=np.int64)
+    position = np.array([[0.0, 0, 0], [1.0, 2, 0], [1.0, 2, 0], [3.0, 2, 0]])
+    half = np.sqrt(0.5)
+    quat = np.array([[0, 0, 0, 1.0], [0, 0, 0, 1.0], [0, 0, half, half], [0, 0, half, half]])
+    traj = Trajectory3D(stamps, position, quat, "hand")
+    query = np.array([-2_000_000, 100_000_000, 266_666_667, 1_000_000_000, 2_400_500_000])
+    at, covered = interpolate_poses(traj, query, max_gap_s=0.5)
+    assert covered.tolist() == [False, True, True, False, True]
+    np.testing.assert_allclose(at.position_m[1], [0.5, 1.0, 0.0])
+    yaw = 2 * np.arctan2(at.quat_xyzw[:, 2], at.quat_xyzw[:, 3])
+    np.testing.assert_allclose(np.degrees(yaw[2]), 30.0, atol=1e-5)
+    np.testing.assert_allclose(at.position_m[0], [0.0, 0.0, 0.0])  # held before the start
+    np.testing.assert_allclose(at.position_m[4], [3.0, 2.0, 0.0])  # 0.5 ms past: the end
+
+
+def test_an_uncovered_evaluated_frame_is_an_error() -> None:
+    from vo_eval.estimates import trajectory_estimate
+
+    stamps = np.array([0, 100, 200], dtype=np.int64) * 10**7
+    traj = Trajectory3D(stamps[:2], np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), "f.txt")
+    with pytest.raises(EvaluationError, match="f.txt.*does not cover 1 of the frames"):
+        trajectory_estimate("x", traj, stamps, np.ones(3, bool), (0, 0, 1), (1, 0, 0), 0.5)
