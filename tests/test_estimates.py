@@ -114,8 +114,11 @@ def test_exact_truth_scaled_and_resampled_estimates(trial: Path, tmp_path: Path)
         assert row["mean_matches"] == row["fallback_frames"] == row["prior"] == ""
         assert row["frames_evaluated"] == rows["unweighted"]["frames_evaluated"]
     assert float(rows["truth"]["ate_rmse_m"]) < 1e-3
-    assert "interpolated at the 40 frame stamps" in rows["truth"]["notes"] or (
-        "interpolated" in (out / "summary.md").read_text()
+    assert "interpolated at the 40 frame stamps (position linear, rotation slerp)" in (
+        rows["truth"]["notes"]
+    )
+    assert "plane normal to up = (0, 0, 1) with forward body axis (1, 0, 0)" in (
+        rows["truth"]["notes"]
     )
     # Wheel odometry with 5 % large wheels and a 5 % long wheel base (the simulator's
     # systematic errors): +5 % distance, exact heading changes.
@@ -216,5 +219,5 @@ def test_an_uncovered_evaluated_frame_is_an_error() -> None:
 
     stamps = np.array([0, 100, 200], dtype=np.int64) * 10**7
     traj = Trajectory3D(stamps[:2], np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), "f.txt")
-    with pytest.raises(EvaluationError, match="f.txt.*does not cover 1 of the frames"):
+    with pytest.raises(EvaluationError, match=r"f\.txt.*does not cover 1 of the frames"):
         trajectory_estimate("x", traj, stamps, np.ones(3, bool), (0, 0, 1), (1, 0, 0), 0.5)

@@ -438,8 +438,9 @@ def other_estimates(
     stamps_ns: NDArray[np.int64],
     window: Window,
     estimates: Sequence[NamedTrajectory] = (),
-) -> tuple[list[Estimate], list[str]]:
-    """The other sources' estimates at the frames (:mod:`vo_eval.estimates`), and notes.
+) -> tuple[list[tuple[Estimate, list[str]]], list[str]]:
+    """The other sources' estimates at the frames (:mod:`vo_eval.estimates`), each with
+    the notes saying how it was made, and the trial's notes (a row left out, and why).
 
     The wheel odometry (``evaluation.wheel_odometry_row``) is projected with its own
     vertical (as for the prior) and the base frame's x forward; a trial without it, or
@@ -452,27 +453,23 @@ def other_estimates(
     """
     ev = cfg.evaluation
     valid = window.reference.valid
-    out: list[Estimate] = []
+    out: list[tuple[Estimate, list[str]]] = []
     notes: list[str] = []
     if ev.wheel_odometry_row:
         try:
             odom = source.odometry()
             if odom is not None:
                 up = odometry_vertical(odom, ev.vertical)
-                est, said = trajectory_estimate(WHEEL_ODOMETRY, odom, stamps_ns, valid, up,
-                                                WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s)
-                out.append(est)
-                notes.extend(said)
+                out.append(trajectory_estimate(WHEEL_ODOMETRY, odom, stamps_ns, valid, up,
+                                               WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s))
         except (InputError, EvaluationError) as exc:
             notes.append(f"no {WHEEL_ODOMETRY} row: {exc}")
     if estimates:
         up = gt.vertical.up
         forward = heading_axis(gt.raw, up, gt.forward)
         for named in estimates:
-            est, said = trajectory_estimate(named.name, named.trajectory, stamps_ns, valid, up,
-                                            forward, ev.estimate_max_gap_s)
-            out.append(est)
-            notes.extend(said)
+            out.append(trajectory_estimate(named.name, named.trajectory, stamps_ns, valid, up,
+                                           forward, ev.estimate_max_gap_s))
     return out, notes
 
 
@@ -555,12 +552,12 @@ def evaluate_trial(
     note(*window.notes)
     others, other_notes = other_estimates(name, source, cfg, gt, odo.stamps_ns, window,
                                           external)  # fmt: skip
-    note(*other_notes)
+    note(*other_notes, *(n for _, said in others for n in said))
     stats = odometry_stats(odo)
     # Every method against the same ground truth.
     metrics = {
         est.name: evaluate_method(est, window.reference, ev)
-        for est in (*vo.values(), *others)
+        for est in (*vo.values(), *(e for e, _ in others))
     }
     trial = _TrialColumns(name, cfg, odo, stats, gt, window, truncation)
     methods = [
@@ -568,11 +565,12 @@ def evaluate_trial(
         for m, est in vo.items()
     ]
     other_rows = [
-        MethodResult(None, est.poses, _summary_row(trial, est.name, metrics[est.name], vo=False))
-        for est in others
-    ]
+        MethodResult(None, est.poses,
+                     _summary_row(trial, est.name, metrics[est.name], vo=False, said=said))
+        for est, said in others
+    ]  # fmt: skip
     info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
-    info["other_sources"] = [est.name for est in others]
+    info["other_sources"] = [est.name for est, _ in others]
     if truncation:
         info["truncation"] = truncation
     return TrialResult(
@@ -605,10 +603,11 @@ class _TrialColumns:
 
 
 def _summary_row(
-    trial: _TrialColumns, method: str, metrics: MethodMetrics, vo: bool
+    trial: _TrialColumns, method: str, metrics: MethodMetrics, vo: bool, said: Sequence[str] = ()
 ) -> SummaryRow:
     """One method's ``summary.csv`` row (:class:`vo_eval.schema.SummaryRow`); a row of
-    another source (``vo`` False) leaves the VO's own columns empty (``vo_only``)."""
+    another source (``vo`` False) leaves the VO's own columns empty (``vo_only``) and
+    notes how its estimate was made (``said``)."""
     errs, odo, window = metrics.errors, trial.odo, trial.window
     noise, plan = window.reference.noise, window.planarity
     stats = trial.stats
@@ -654,7 +653,7 @@ def _summary_row(
         vertical=trial.gt.vertical.label,
         truncated=bool(trial.truncation),
         notes="; ".join(
-            n for n in (trial.truncation, *metrics.notes, stats.note if vo else "") if n
+            n for n in (trial.truncation, *metrics.notes, stats.note if vo else "", *said) if n
         ),
     )
 
