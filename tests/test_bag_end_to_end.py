@@ -96,7 +96,9 @@ def test_wheel_odometry_on_pose_gives_the_folders_rows(
     config = sample_copy / "vo-eval.toml"
     prior = ("--prior", "wheel_odometry")
     folder = _run(sample_copy, tmp_path / "folder", config, *prior)
-    assert {r["prior"] for r in folder} == {"wheel_odometry"}
+    # the paper's methods took the wheel prior; the wheel_odometry row is no VO: no prior
+    assert {r["prior"] for r in folder if r["method"] != "wheel_odometry"} == {"wheel_odometry"}
+    assert [r["prior"] for r in folder if r["method"] == "wheel_odometry"] == [""]
     bag = tum_folder_bag(sample_copy, tmp_path / ("s.bag" if kind == "ros1" else "s_ros2"), kind)
     info = CliRunner().invoke(main, ["inspect", str(bag)])
     assert f"odom         {ODOM}  (by type)" in info.output, info.output

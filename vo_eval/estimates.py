@@ -233,7 +233,7 @@ def trajectory_estimate(
         )
     track = planar_track(at, up, forward_axis)
     notes = [
-        f"{name}: {traj.source} ({len(traj)} poses) interpolated at the {len(stamps_ns)} "
+        f"{name}: {len(traj)} poses interpolated at the {len(stamps_ns)} "
         f"frame stamps (position linear, rotation slerp), projected on the plane normal to "
         f"up = {_vector_text(up)} with forward body axis {_vector_text(forward_axis)}"
     ]

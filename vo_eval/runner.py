@@ -438,9 +438,10 @@ def other_estimates(
     stamps_ns: NDArray[np.int64],
     window: Window,
     estimates: Sequence[NamedTrajectory] = (),
-) -> tuple[list[tuple[Estimate, list[str]]], list[str]]:
+) -> tuple[list[tuple[Estimate, list[str], str]], list[str]]:
     """The other sources' estimates at the frames (:mod:`vo_eval.estimates`), each with
-    the notes saying how it was made, and the trial's notes (a row left out, and why).
+    the notes saying how it was made and its file or topic, and the trial's notes (a row
+    left out, and why).
 
     The wheel odometry (``evaluation.wheel_odometry_row``) is projected with its own
     vertical (as for the prior) and the base frame's x forward; a trial without it, or
@@ -453,23 +454,25 @@ def other_estimates(
     """
     ev = cfg.evaluation
     valid = window.reference.valid
-    out: list[tuple[Estimate, list[str]]] = []
+    out: list[tuple[Estimate, list[str], str]] = []
     notes: list[str] = []
     if ev.wheel_odometry_row:
         try:
             odom = source.odometry()
             if odom is not None:
                 up = odometry_vertical(odom, ev.vertical)
-                out.append(trajectory_estimate(WHEEL_ODOMETRY, odom, stamps_ns, valid, up,
-                                               WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s))
+                est, said = trajectory_estimate(WHEEL_ODOMETRY, odom, stamps_ns, valid, up,
+                                                WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s)
+                out.append((est, said, odom.source))
         except (InputError, EvaluationError) as exc:
             notes.append(f"no {WHEEL_ODOMETRY} row: {exc}")
     if estimates:
         up = gt.vertical.up
         forward = heading_axis(gt.raw, up, gt.forward)
         for named in estimates:
-            out.append(trajectory_estimate(named.name, named.trajectory, stamps_ns, valid, up,
-                                           forward, ev.estimate_max_gap_s))
+            est, said = trajectory_estimate(named.name, named.trajectory, stamps_ns, valid, up,
+                                            forward, ev.estimate_max_gap_s)
+            out.append((est, said, named.trajectory.source))
     return out, notes
 
 
@@ -552,12 +555,12 @@ def evaluate_trial(
     note(*window.notes)
     others, other_notes = other_estimates(name, source, cfg, gt, odo.stamps_ns, window,
                                           external)  # fmt: skip
-    note(*other_notes, *(n for _, said in others for n in said))
+    note(*other_notes, *(n for _, said, _ in others for n in said))
     stats = odometry_stats(odo)
     # Every method against the same ground truth.
     metrics = {
         est.name: evaluate_method(est, window.reference, ev)
-        for est in (*vo.values(), *(e for e, _ in others))
+        for est in (*vo.values(), *(e for e, _, _ in others))
     }
     trial = _TrialColumns(name, cfg, odo, stats, gt, window, truncation)
     methods = [
@@ -567,10 +570,10 @@ def evaluate_trial(
     other_rows = [
         MethodResult(None, est.poses,
                      _summary_row(trial, est.name, metrics[est.name], vo=False, said=said))
-        for est, said in others
+        for est, said, _ in others
     ]  # fmt: skip
     info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
-    info["other_sources"] = [est.name for est, _ in others]
+    info["other_sources"] = {est.name: where for est, _, where in others}
     if truncation:
         info["truncation"] = truncation
     return TrialResult(
