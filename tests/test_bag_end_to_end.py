@@ -103,3 +103,31 @@ def test_wheel_odometry_on_pose_gives_the_folders_rows(
     info = CliRunner().invoke(main, ["inspect", str(bag)])
     assert f"odom         {ODOM}  (by type)" in info.output, info.output
     _same_rows(folder, _run(bag, tmp_path / "bag", config, *prior), kind)
+
+
+@pytest.mark.parametrize("kind", ["ros1", "ros2"])
+def test_estimate_topics_read_like_the_same_files(
+    sample_copy: Path, tmp_path: Path, kind: str
+) -> None:
+    """``--estimate NAME=/topic`` (Odometry on /pose; the TF transform /world -> /kinect)
+    gives the rows that the same poses as TUM files give in the folder."""
+    gt = read_tum_trajectory(sample_copy / "groundtruth.txt")
+    rng = np.random.default_rng(3)
+    position = gt.position_m * 1.02 + rng.normal(0.0, 0.001, gt.position_m.shape)
+    write_tum_trajectory(sample_copy / "odometry.txt", gt.stamp_ns, position, gt.quat_xyzw)
+    config = sample_copy / "vo-eval.toml"
+    files = ("--estimate", f"odo={sample_copy / 'odometry.txt'}",
+             "--estimate", f"mocap={sample_copy / 'groundtruth.txt'}")
+    folder = _run(sample_copy, tmp_path / "folder", config, *files)
+    bag = tum_folder_bag(sample_copy, tmp_path / ("s.bag" if kind == "ros1" else "s_ros2"), kind)
+    topics = ("--estimate", f"odo={ODOM}", "--estimate", f"mocap={TF}:/world->/kinect")
+    rows = _run(bag, tmp_path / "bag", config, *topics)
+    # /pose is the estimate's, so it is no wheel odometry here: no wheel_odometry row
+    assert [r["method"] for r in rows][-2:] == ["odo", "mocap"]
+    assert "wheel_odometry" in [r["method"] for r in folder]
+    pick = [r for r in folder if r["method"] in ("odo", "mocap")]
+    _same_rows(pick, [r for r in rows if r["method"] in ("odo", "mocap")], kind)
+    # 12 frames travel too little for a percentage; the mocap itself lies on the smoothed
+    # mocap within a millimetre, the noisy 1.02 × copy farther
+    ate = {r["method"]: float(r["ate_rmse_m"]) for r in pick}
+    assert ate["mocap"] < 1e-3 < ate["odo"]

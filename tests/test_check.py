@@ -236,3 +236,33 @@ def test_baseline_file_is_reproducible(setup: tuple[Path, Path], tmp_path: Path)
     assert doc["format"] == "vo-eval-baseline" and len(doc["rows"]) == 6
     assert doc["rows"][3]["heading_error_pct"] is None
     assert json.loads(baseline.read_text())["rows"] == doc["rows"]
+
+
+def test_a_method_the_baseline_lacks_is_new_not_a_failure(
+    setup: tuple[Path, Path]
+) -> None:
+    """A wheel_odometry or --estimate row the baseline has never seen passes as new."""
+    root, baseline = setup
+    rows = summary_rows(read_summary_csv(root / "summary.csv"))
+    extra = {**rows[0], "method": "wheel_odometry", "prior": "", "mean_matches": None,
+             "fallback_frames": None, "weight_fallback_frames": None,
+             "fallback_fraction": None, "distance_bound_pct": None, "heading_bound_pct": None,
+             "within_distance_bound": None, "within_heading_bound": None}
+    write_summary_csv(root / "summary.csv", [*rows, extra])
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 0, result.output
+    res = check_results(root, baseline)
+    new = {(c.trial, c.method) for c in res.cases if c.status is Status.NEW}
+    assert new == {(rows[0]["trial"], "wheel_odometry")}
+
+
+def test_vo_only_columns_are_required_in_paper_rows_only(
+    setup: tuple[Path, Path]
+) -> None:
+    root, _ = setup
+    rows = summary_rows(read_summary_csv(root / "summary.csv"))
+    rows[0]["mean_matches"] = None
+    write_summary_csv(root / "summary.csv", rows)
+    with pytest.raises(ReportError, match="'mean_matches': a value is required in a row of a "
+                                          "paper method"):
+        read_summary_csv(root / "summary.csv")

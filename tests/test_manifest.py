@@ -84,6 +84,10 @@ def test_names_do_not_clash_with_folders_of_the_same_name(root: Path) -> None:
         ("trial = [3]\n", "trial[0] must be a table, got 3"),
         ('path = "data/a"\n', "unknown key 'path'"),
         ("[[trial]\n", "invalid TOML"),
+        ('[[trial]]\npath = "data/a"\nestimates = "x.txt"\n', "trial[0].estimates must be a"),
+        ('[[trial]]\npath = "data/a"\nestimates = {orb = 1}\n', "trial[0].estimates.orb must"),
+        ('[[trial]]\npath = "data/a"\nestimates = {Orb = "x.txt"}\n', "estimate name 'Orb'"),
+        ('[[trial]]\npath = "data/a"\nestimates = {unweighted = "x"}\n', "is taken"),
     ],
 )
 def test_errors_name_the_manifest_and_the_key(root: Path, text: str, fragment: str) -> None:
@@ -98,3 +102,28 @@ def test_a_bad_value_in_a_trial_set_names_its_origin(root: Path) -> None:
     path = _write(root, '[[trial]]\npath = "data/a"\nset = ["matching.k_b=-1"]\n')
     with pytest.raises(ConfigError, match=r"matching.k_b must be > 0"):
         plan_trials([path])
+
+
+def test_estimates_per_trial_and_from_the_command_line(root: Path) -> None:
+    """A trial's ``estimates`` (files relative to the manifest, topics as they are) come
+    first, then every ``--estimate``; a name given twice is refused."""
+    from vo_eval.estimates import parse_estimate
+
+    path = _write(
+        root,
+        '[[trial]]\npath = "data/a"\nestimates = {orb = "orb.txt", ekf = "/odometry/filtered"}\n'
+        '[[trial]]\npath = "data/b"\n',
+    )
+    a, b = load_manifest(path)
+    assert [(e.name, e.path, e.topic) for e in a.estimates] == [
+        ("orb", root / "orb.txt", None), ("ekf", None, "/odometry/filtered"),
+    ]
+    assert b.estimates == ()
+    specs = plan_trials([path], estimates=[parse_estimate("tf=/tf:odom->base_link")])
+    assert [e.name for e in specs[0].estimates] == ["orb", "ekf", "tf"]
+    assert [e.name for e in specs[1].estimates] == ["tf"]
+    assert root / "orb.txt" in specs[0].reads  # checked by the input guard
+    with pytest.raises(ConfigError, match="'orb' is given twice"):
+        plan_trials([path], estimates=[parse_estimate("orb=/odom")])
+    with pytest.raises(ConfigError, match="a trajectory file is one trial's"):
+        plan_trials([path], estimates=[parse_estimate("x=x.txt")])
