@@ -125,6 +125,9 @@ def test_exact_truth_scaled_and_resampled_estimates(trial: Path, tmp_path: Path)
     assert abs(float(rows["wheel_odometry"]["distance_error_pct"]) - 5.0) < 0.1
     assert abs(float(rows["wheel_odometry"]["heading_error_pct"])) < 0.05
     assert (out / "trials" / "trial" / "traj_truth.txt").is_file()
+    aggregate = [ln for ln in (out / "summary.md").read_text().splitlines()
+                 if ln.startswith("| truth | 1 |")]
+    assert len(aggregate) == 1 and aggregate[0].count("| – |") >= 2  # no within verdict
     # compare sees the estimate like any method
     code, text = _run(["compare", str(out), str(out)])
     assert code == 0 and "scaled" in text, text

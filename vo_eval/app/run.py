@@ -440,7 +440,16 @@ def run(
         fn = functools.partial(run_trial, progress=progress)
     elif isinstance(executor, DaskExecutor):
         # Workers may have another working directory: send absolute paths.
-        specs_sent = [dataclasses.replace(s, path=s.path.absolute()) for s in specs]
+        specs_sent = [
+            dataclasses.replace(
+                s, path=s.path.absolute(),
+                estimates=tuple(
+                    dataclasses.replace(e, path=e.path.absolute()) if e.path else e
+                    for e in s.estimates
+                ),
+            )
+            for s in specs
+        ]  # fmt: skip
     outcome = RunOutcome(out=Path(out), trials=[s.name for s in specs])
     with ResultsFolder(Path(out), force) as dest:
         tmp = dest.tmp

@@ -250,7 +250,9 @@ def summary_markdown(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
                 cells += [
                     mean if "n/a" in (mean, std) else f"{mean} ± {std}",
                     _fmt(a[f"{q}_mean_abs_pct"], 2),
-                    f"{a[f'{q}_within']}/{a[f'{q}_evaluated']}",
+                    # a source without bounds (wheel odometry, an estimate): no verdict
+                    "–" if is_missing(a[f"{q}_bound_mean_pct"])
+                    else f"{a[f'{q}_within']}/{a[f'{q}_evaluated']}",
                     _fmt(a[f"{q}_improvement_pct"], 1, "–"),
                 ]
             cells.append(_fmt(a["ate_mean_m"], 4))
