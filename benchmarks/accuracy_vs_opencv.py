@@ -9,14 +9,17 @@ Without trial folders, each ``--sim`` config is simulated once into a temporary 
 decoded frames, in one process, one core:
 
 - ours: ``vo_eval.runner.evaluate_trial`` (the unweighted and error-weighted rows);
-- ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) frame to frame; the relative transforms
-  are chained into camera poses, turned into level-base-frame poses with the trial's
-  ``[camera.extrinsic]`` and projected onto the plane, then evaluated against the same
-  ground truth at the same frames with the same functions (``vo_eval.evaluation``).
+- ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) frame to frame, by the library's
+  ``vo_eval.baselines.OpenCvOdometry`` (what ``baselines.opencv_rgbd = true`` adds to a
+  run as the ``opencv_rgbd`` row): the relative transforms are chained into camera poses,
+  turned into level-base-frame poses with the trial's ``[camera.extrinsic]`` and
+  projected onto the plane, then scored by ``vo_eval.evaluation.evaluate_method`` against
+  the reference ``evaluate_trial`` used (the same ground truth at the same frames).
 
 Per method × trial: SE(2) ATE, RPE at ``evaluation.rpe_delta_s``, distance and heading
-errors (zero-intercept fits of the cumulative series), VO-stage time per frame (decode
-excluded) and its ratio to ours measured in the same run.
+errors (zero-intercept fits of the cumulative series), VO-stage CPU time per frame pair
+(``time.process_time``, decode excluded, one thread) and its ratio to ours measured in
+the same run.
 """
 
 from __future__ import annotations
@@ -39,26 +42,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from vo_eval.config import (
-    CameraConfig,
-    Config,
-    ExtrinsicConfig,
-    SensorConfig,
-    Weighting,
-    load_config,
-)
-from vo_eval.evaluation import (
-    ate_rmse_m,
-    cumulative_series,
-    percent_errors,
-    rpe,
-    sum_steps_between_valid,
-    vo_pose_2d,
-)
-from vo_eval.features import camera_to_base_rotation
+from vo_eval.baselines import OdometryKind, OpenCvOdometry
+from vo_eval.config import CameraConfig, Config, Weighting, load_config
+from vo_eval.evaluation import MethodMetrics, evaluate_method
 from vo_eval.frames import RGBDFrame
 from vo_eval.io.tum import TumSource
-from vo_eval.runner import TrialResult, evaluate_trial
+from vo_eval.runner import TrialResult, evaluate_trial, logged_camera
 from vo_eval.trajectory import Trajectory3D
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,7 +55,7 @@ DEFAULT_SIMS = (
     ROOT / "configs" / "benchmarks" / "slalom.toml",
     ROOT / "configs" / "benchmarks" / "paper_oval.toml",
 )
-CV2_KINDS = (("cv2 RGB_DEPTH", cv2.OdometryType_RGB_DEPTH), ("cv2 DEPTH", cv2.OdometryType_DEPTH))
+CV2_KINDS = (("cv2 RGB_DEPTH", OdometryKind.RGB_DEPTH), ("cv2 DEPTH", OdometryKind.DEPTH))
 
 
 @dataclass(frozen=True)
@@ -80,13 +69,14 @@ class Row:
     rpe_deg_s: float
     distance_pct: float
     heading_pct: float
-    s_per_frame: float  # VO stage, decode excluded, per frame pair
+    s_per_frame: float  # VO stage CPU time, decode excluded, per frame pair
     failed_frames: int  # cv2.Odometry.compute returned False (ours: fallback frames)
 
 
 class DecodedSource:
     """A TUM source whose frames were decoded beforehand, so that ``evaluate_trial`` times
-    the VO stage only; ``vo_start_s`` is when ``frames()`` began to be consumed."""
+    the VO stage only; ``vo_start_s`` is the process CPU time when ``frames()`` began to
+    be consumed."""
 
     def __init__(self, src: TumSource, frames: list[RGBDFrame]) -> None:
         self._src = src
@@ -97,7 +87,7 @@ class DecodedSource:
         return len(self._frames)
 
     def frames(self) -> Iterator[RGBDFrame]:
-        self.vo_start_s = time.perf_counter()
+        self.vo_start_s = time.process_time()
         yield from self._frames
 
     def ground_truth(self) -> Trajectory3D | None:
@@ -124,104 +114,29 @@ def simulate(config: Path, out: Path, frames: int) -> Path:
 
 
 def run_ours(name: str, source: DecodedSource, cfg: Config) -> tuple[TrialResult, float]:
-    """``evaluate_trial`` on pre-decoded frames; returns it and the VO stage s/frame pair
-    (from the first frame handed out to the end of the last odometry step)."""
+    """``evaluate_trial`` on pre-decoded frames; returns it and the VO stage CPU s/frame
+    pair (from the first frame handed out to the end of the last odometry step)."""
     last = [math.nan]
 
     def progress(_: int) -> None:
-        last[0] = time.perf_counter()
+        last[0] = time.process_time()
 
     result = evaluate_trial(name, source, cfg, progress)
     return result, (last[0] - source.vo_start_s) / (len(source) - 1)
 
 
-def cv2_relative_motions(
-    frames: list[RGBDFrame], camera: CameraConfig, sensor: SensorConfig, kind: int
-) -> tuple[NDArray[np.float64], int, float]:
-    """Frame-to-frame ``cv2.Odometry`` transforms, with our depth range (``sensor``)
-    instead of OpenCV's default 0–4 m (the simulated rooms reach 5 m).
-
-    Returns:
-        (n − 1, 4, 4) Rt with Rt · p_prev = p_cur (OpenCV: "Rt * src = dst", points in the
-        camera optical frame, m), identity where ``compute`` failed (as OpenCV's
-        odometry_evaluation sample does); the number of failures; seconds per pair.
-    """
-    k = np.array(
-        [[camera.fx, 0, camera.cx], [0, camera.fy, camera.cy], [0, 0, 1]], dtype=np.float32
-    )
-    settings = cv2.OdometrySettings()
-    settings.setCameraMatrix(k)
-    settings.setMinDepth(sensor.depth_min_m)
-    settings.setMaxDepth(sensor.depth_max_m)
-    odo = cv2.Odometry(kind, settings, cv2.OdometryAlgoType_COMMON)
-    depths = [np.nan_to_num(f.depth_m, nan=0.0).astype(np.float32) for f in frames]
-    out = np.tile(np.eye(4), (len(frames) - 1, 1, 1))
-    failed = 0
-    t = time.perf_counter()
-    gray_prev = cv2.cvtColor(frames[0].bgr, cv2.COLOR_BGR2GRAY)
-    for i in range(len(frames) - 1):
-        gray = cv2.cvtColor(frames[i + 1].bgr, cv2.COLOR_BGR2GRAY)
-        if kind == cv2.OdometryType_RGB_DEPTH:
-            ok, rt = odo.compute(depths[i], gray_prev, depths[i + 1], gray)
-        else:
-            ok, rt = odo.compute(depths[i], depths[i + 1])
-        if ok and rt is not None and bool(np.all(np.isfinite(rt))):
-            out[i] = rt
-        else:
-            failed += 1
-        gray_prev = gray
-    return out, failed, (time.perf_counter() - t) / (len(frames) - 1)
-
-
-def planar_poses(rel: NDArray[np.float64], extrinsic: ExtrinsicConfig) -> NDArray[np.float64]:
-    """E15-style poses ``[Θ, X, Z]`` (n, 3) of the level base frame from chained camera
-    motions ``rel`` (n − 1, 4, 4), the world being the first base frame.
-
-    Camera pose C_k = C_{k−1} Rt_k⁻¹ (p_world = C_k p_cam); with E = [R(pitch, roll) |
-    offset] (p_base = E p_cam) the base pose is B_k = E C_k E⁻¹. X, Z are its x (right)
-    and z (forward) translation; Θ the heading of its forward axis f in the x–z plane,
-    f = (−sin Θ, ·, cos Θ) as in E15 (left turn positive), unwrapped.
-    """
-    e = np.eye(4)
-    e[:3, :3] = camera_to_base_rotation(extrinsic)
-    e[:3, 3] = extrinsic.offset_m
-    e_inv = np.linalg.inv(e)
-    cam = np.eye(4)
-    base = [np.eye(4)]
-    for rt in rel:
-        cam = cam @ np.linalg.inv(rt)
-        base.append(e @ cam @ e_inv)
-    b = np.stack(base)
-    heading = np.unwrap(np.arctan2(-b[:, 0, 2], b[:, 2, 2]))
-    return np.column_stack([heading, b[:, 0, 3], b[:, 2, 3]])
-
-
-def evaluate_poses(
-    poses: NDArray[np.float64], ours: TrialResult, cfg: Config
-) -> tuple[float, float, float, float, float]:
-    """ATE, RPE (m/s, deg/s), distance and heading error % of planar poses (n, 3), against
-    the ground truth ``evaluate_trial`` used at the same frames (same valid frames)."""
-    ev = cfg.evaluation
-    idx = np.flatnonzero(ours.valid)
-    gt_v = ours.gt_at_frames.take(idx)
-    step = np.diff(poses, axis=0)
-    length = np.hypot(step[:, 1], step[:, 2])  # chord of the planar step
-    theta = step[:, 0]  # its heading change θ12
-    ser = cumulative_series(
-        gt_v,
-        sum_steps_between_valid(theta, ours.valid),
-        sum_steps_between_valid(length, ours.valid),
-    )
-    errs = percent_errors(ser, math.nan, math.nan, ev)  # no predicted bounds for cv2
-    est_xy, est_yaw = vo_pose_2d(poses[idx])
-    rpe_t, rpe_r = rpe(gt_v.stamp_ns, est_xy, est_yaw, gt_v.xy_m, gt_v.yaw_rad, ev.rpe_delta_s)
-    return (
-        ate_rmse_m(est_xy, gt_v.xy_m),
-        rpe_t,
-        rpe_r,
-        errs.distance_error_pct,
-        errs.heading_error_pct,
-    )
+def opencv_on_frames(
+    frames: list[RGBDFrame], ours: TrialResult, cfg: Config, kind: OdometryKind
+) -> tuple[MethodMetrics, OpenCvOdometry]:
+    """``cv2.Odometry`` of ``kind`` over ``frames`` (``vo_eval.baselines``: chained, taken
+    to the level base frame with the trial's extrinsic, on the plane), scored by
+    ``evaluate_method`` against the reference ``evaluate_trial`` used on the same frames.
+    ``cfg`` is the trial's config with the log's intrinsics (``logged_camera``)."""
+    odo = OpenCvOdometry(cfg.camera, cfg.sensor, kind)
+    for frame in frames:
+        odo.add(frame)
+    est = odo.estimate(cfg.camera.extrinsic)
+    return evaluate_method(est, ours.reference, cfg.evaluation), odo
 
 
 def benchmark_trial(path: Path, frames: int) -> tuple[list[Row], list[str]]:
@@ -251,12 +166,16 @@ def benchmark_trial(path: Path, frames: int) -> tuple[list[Row], list[str]]:
         for m in ours.methods
     ]
     notes = [f"{name}: {n}" for n in ours.notes]
-    camera = src.camera() or cfg.camera
+    cfg, _ = logged_camera(src, cfg)
     for label, kind in CV2_KINDS:
-        rel, failed, sec = cv2_relative_motions(decoded, camera, cfg.sensor, kind)
-        poses = planar_poses(rel, extrinsic)
-        ate, rpe_t, rpe_r, dist, head = evaluate_poses(poses, ours, cfg)
-        rows.append(Row(name, label, ate, rpe_t, rpe_r, dist, head, sec, failed))
+        mm, odo = opencv_on_frames(decoded, ours, cfg, kind)
+        errs = mm.errors
+        rows.append(Row(
+            name, label, mm.ate_rmse_m, mm.rpe_trans_m_s, mm.rpe_rot_deg_s,
+            errs.distance_error_pct, errs.heading_error_pct, odo.cpu_s / (len(decoded) - 1),
+            sum(odo.failed),
+        ))  # fmt: skip
+        notes += [f"{name} {label}: {n}" for n in odo.notes()]
     return rows, notes
 
 
@@ -305,7 +224,7 @@ def main() -> None:
     )
     print_table(rows)
     print(
-        "ms/frame: VO stage per frame pair, decode excluded (ours: features + matching + "
+        "ms/frame: VO stage CPU time per frame pair, decode excluded (ours: features + matching + "
         "bounds + both weightings; cv2: grey conversion + compute); failed: ours = prior "
         "fallback frames, cv2 = compute() returned False (identity used)"
     )

@@ -87,6 +87,9 @@ Examples:
 @click.option("--gt-body", help="Rigid body of a Motive CSV (sets evaluation.gt_body).")
 @click.option("--mcap-out", type=click.Path(path_type=Path),
               help="Also write the ground truth and VO trajectories as an MCAP for Foxglove.")
+@click.option("--opencv-baseline", is_flag=True,
+              help="Also evaluate cv2.Odometry (RGB_DEPTH) on the same frames, as the row "
+                   "opencv_rgbd (shorthand for --set baselines.opencv_rgbd=true).")
 @topic_options
 @handle_errors
 def run(
@@ -104,6 +107,7 @@ def run(
     mcap_out: Path | None,
     gt_file: Path | None,
     gt_body: str | None,
+    opencv_baseline: bool,
     **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
@@ -130,6 +134,8 @@ def run(
         sets.append(f"evaluation.gt_file={json.dumps(str(gt_file.absolute()))}")
     if gt_body:
         sets.append(f"evaluation.gt_body={json.dumps(gt_body)}")
+    if opencv_baseline:
+        sets.append("baselines.opencv_rgbd=true")
     parallel = jobs > 1 or dask_scheduler is not None
     tty = sys.stderr.isatty()
     outcome = run_trials(

@@ -7,7 +7,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vo_eval.kinematics import integrate_poses, predict_features, solve_one_point
+from vo_eval.kinematics import integrate_poses, pose_steps, predict_features, solve_one_point
 
 UP = np.array([0.0, -1.0, 0.0])  # camera y points down
 
@@ -155,3 +155,13 @@ def test_e15_agrees_with_the_motion_model() -> None:
     c, s = np.cos(pose[0]), np.sin(pose[0])
     assert _observe(p_world, L, theta)[0] == pytest.approx([c * d[0] + s * d[1],
                                                             -s * d[0] + c * d[1]], abs=1e-12)
+
+
+def test_pose_steps_inverts_integrate_poses() -> None:
+    rng = np.random.default_rng(11)
+    theta = rng.uniform(-0.3, 0.3, 50)
+    length = rng.uniform(-0.05, 0.05, 50)  # backwards too
+    theta[::7], length[::5] = 0.0, 0.0  # straight steps and turns in place
+    got_l, got_theta = pose_steps(integrate_poses(theta, length))
+    np.testing.assert_allclose(got_l, length, atol=1e-15)
+    np.testing.assert_allclose(got_theta, theta, atol=1e-15)

@@ -145,6 +145,11 @@ def test_names_of_per_method_columns() -> None:
     assert ordered_methods(["mine", "inverse_variance", FAILED, "unweighted", "mine"]) == [
         "unweighted", "inverse_variance", "mine",
     ]
+    # Other sources after the paper's methods: wheel odometry, the OpenCV baseline, then
+    # any other name (an external estimate) as it comes.
+    assert ordered_methods(
+        ["orb_slam", "opencv_rgbd", "error_weighted", "wheel_odometry", "aaa", "unweighted"]
+    ) == ["unweighted", "error_weighted", "wheel_odometry", "opencv_rgbd", "orb_slam", "aaa"]
     assert failed_row("t", "boom") == {
         "trial": "t", "method": FAILED, "notes": "error: boom", "run_label": "",
     }

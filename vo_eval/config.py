@@ -242,6 +242,14 @@ class InputConfig:
 
 
 @dataclass(frozen=True)
+class BaselinesConfig:
+    """Other odometry run on the same frames as the VO, each a row beside the methods."""
+
+    # cv2.Odometry RGB_DEPTH frame to frame (vo_eval.baselines), method "opencv_rgbd".
+    opencv_rgbd: bool = False
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything one trial needs, validated."""
 
@@ -253,6 +261,7 @@ class Config:
     association: AssociationConfig = field(default_factory=AssociationConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     input: InputConfig = field(default_factory=InputConfig)
+    baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     methods: tuple[Weighting, ...] = (
         Weighting.UNWEIGHTED,
         Weighting.ERROR_WEIGHTED,

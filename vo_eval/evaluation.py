@@ -28,6 +28,7 @@ from vo_eval.bounds import accumulate_bounds
 from vo_eval.config import EvaluationConfig
 from vo_eval.errors import EvaluationError
 from vo_eval.groundtruth import GroundTruthNoise, PlanarTrack
+from vo_eval.kinematics import pose_steps
 
 
 @dataclass(frozen=True)
@@ -513,8 +514,9 @@ class Estimate:
         theta12_rad: (N−1,) heading change of step k−1 → k, rad.
         d_L_m, d_theta12_rad: (N−1,) per-step bounds (E26/E27 inputs), or None for a
             source that predicts none (its bound columns are then NaN).
-        fallback: (N−1,) steps that took the motion prior (their bound is the prior box),
-            or None.
+        fallback: (N−1,) steps the source did not measure: the VO's that took the motion
+            prior (their bound is the prior box), a baseline's that held its pose; or None.
+        notes: what the summary row's notes say about the source.
     """
 
     name: str
@@ -524,6 +526,25 @@ class Estimate:
     d_L_m: NDArray[np.float64] | None = None
     d_theta12_rad: NDArray[np.float64] | None = None
     fallback: NDArray[np.bool_] | None = None
+    notes: tuple[str, ...] = ()
+
+
+def pose_estimate(
+    name: str,
+    poses: NDArray[np.float64],
+    fallback: NDArray[np.bool_] | None = None,
+    notes: tuple[str, ...] = (),
+) -> Estimate:
+    """An estimate known by its planar poses only (no bounds): its steps are the motions
+    that integrate to them (E15 inverted, :func:`vo_eval.kinematics.pose_steps`: L the
+    displacement along the mid-heading, as the VO's L is).
+
+    Args:
+        poses: (N, 3) ``[Θ, X, Z]`` (E15 convention), Θ unwrapped.
+    """
+    p = np.asarray(poses, dtype=np.float64)
+    length_m, theta_rad = pose_steps(p)
+    return Estimate(name, p, length_m, theta_rad, fallback=fallback, notes=notes)
 
 
 @dataclass(frozen=True)

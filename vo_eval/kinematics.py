@@ -122,3 +122,24 @@ def integrate_poses(theta12: ArrayLike, L: ArrayLike) -> FloatArray:
     x = np.concatenate([[0.0], np.cumsum(-dl * np.sin(mid))])
     z = np.concatenate([[0.0], np.cumsum(dl * np.cos(mid))])
     return np.stack([heading, x, z], axis=1)
+
+
+def pose_steps(poses: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Per-frame motions of world poses: the inverse of :func:`integrate_poses` (E15).
+
+    ``θ12,k = Θ_k − Θ_{k−1}``; ``L_k`` the displacement projected on the mid-heading
+    direction ``(−sin m, cos m)``, ``m = Θ_{k−1} + θ12,k/2`` (signed, the 1-pt model's
+    chord; a sideways part, which the model has no room for, is dropped rather than
+    added to the length as ``|Δp|`` would).
+
+    Args:
+        poses: (n + 1, 3) ``[Θ, X, Z]`` in rad, m, m; Θ unwrapped.
+
+    Returns:
+        L (n,) m and θ12 (n,) rad.
+    """
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    dth = np.diff(p[:, 0])
+    mid = p[:-1, 0] + dth / 2.0
+    d = np.diff(p[:, 1:3], axis=0)
+    return -d[:, 0] * np.sin(mid) + d[:, 1] * np.cos(mid), dth

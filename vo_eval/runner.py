@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vo_eval.baselines import OpenCvOdometry
 from vo_eval.config import Config, EvaluationConfig, ExtrinsicConfig, PriorKind, Weighting
 from vo_eval.errors import EvaluationError
 from vo_eval.evaluation import Estimate, MethodMetrics, Reference, evaluate_method
@@ -67,7 +68,7 @@ LEVELLING_SAMPLES = 200
 class MethodResult:
     """One method's trajectory and metrics on one trial."""
 
-    method: Weighting
+    method: Weighting | None  # None: not a weighting of this VO (a baseline); see row.method
     poses: NDArray[np.float64]  # (n, 3) [Θ, X, Z] per frame (E15)
     row: SummaryRow
 
@@ -81,6 +82,7 @@ class TrialResult:
     methods: list[MethodResult]
     valid: NDArray[np.bool_]  # (n,) frames with ground truth within max_gap
     gt_at_frames: PlanarTrack  # ground truth interpolated at all frame stamps
+    reference: Reference  # what every method was scored against (evaluate_method)
     # series.csv columns (evaluated frames): "stamp_ns" int64 (exact ns, as frames.csv),
     # the rest float64.
     series: dict[str, NDArray[np.int64] | NDArray[np.float64]]
@@ -461,8 +463,12 @@ def evaluate_trial(
     prior, prior_source = make_trial_prior(name, source, cfg, gt)
     extrinsic, level_note = levelled_extrinsic(name, source, cfg)
     note(level_note)
-    odo = run_vo(name, source.frames() if frames is None else frames, cfg, prior, extrinsic,
-                 progress)  # fmt: skip
+    frames = source.frames() if frames is None else frames
+    # Baselines see the frames on their way to the VO (one pass, nothing held).
+    opencv = OpenCvOdometry(cfg.camera, cfg.sensor) if cfg.baselines.opencv_rgbd else None
+    if opencv is not None:
+        frames = opencv.tee(frames)
+    odo = run_vo(name, frames, cfg, prior, extrinsic, progress)
     estimates = {m: vo_estimate(odo, m) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
     # config's: reordering `methods` must not change anything.
@@ -472,12 +478,16 @@ def evaluate_trial(
     window = evaluation_window(name, gt, odo.stamps_ns, ev)
     note(*window.notes)
     stats = odometry_stats(odo)
-    # Every method against the same ground truth.
-    metrics = {m: evaluate_method(est, window.reference, ev) for m, est in estimates.items()}
+    # Every method against the same ground truth; other sources after the paper's methods
+    # (schema.ordered_methods).
+    rows: list[tuple[Weighting | None, Estimate]] = list(estimates.items())
+    if opencv is not None:
+        rows.append((None, opencv.estimate(extrinsic)))
+    metrics = {est.name: evaluate_method(est, window.reference, ev) for _, est in rows}
     trial = _TrialColumns(name, cfg, odo, stats, gt, window, truncation)
     methods = [
-        MethodResult(m, estimates[m].poses, _summary_row(trial, m, mm))
-        for m, mm in metrics.items()
+        MethodResult(m, est.poses, _summary_row(trial, est, m, metrics[est.name]))
+        for m, est in rows
     ]
     info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
     if truncation:
@@ -488,6 +498,7 @@ def evaluate_trial(
         methods=methods,
         valid=window.reference.valid,
         gt_at_frames=window.at_frames,
+        reference=window.reference,
         series=_series(window.reference, metrics),
         notes=notes,
         info=info,
@@ -510,17 +521,26 @@ class _TrialColumns:
     truncation: str
 
 
-def _summary_row(trial: _TrialColumns, method: Weighting, metrics: MethodMetrics) -> SummaryRow:
-    """One method's ``summary.csv`` row (:class:`vo_eval.schema.SummaryRow`)."""
+def _summary_row(
+    trial: _TrialColumns, est: Estimate, method: Weighting | None, metrics: MethodMetrics
+) -> SummaryRow:
+    """One estimate's ``summary.csv`` row (:class:`vo_eval.schema.SummaryRow`); ``method``
+    is its weighting of the VO, None for another source (its fallback frames are its own
+    unmeasured steps, ``mean_matches`` stays the VO's, no weight fallbacks)."""
     errs, odo, window = metrics.errors, trial.odo, trial.window
     noise, plan = window.reference.noise, window.planarity
+    stats = trial.stats
+    if method is None:
+        held = est.fallback if est.fallback is not None else np.zeros(len(odo) - 1, dtype=bool)
+        n_held = int(np.count_nonzero(held))
+        stats = OdometryStats(n_held, n_held / len(held), stats.mean_matches, "")
     return SummaryRow(
         trial=trial.name,
-        method=method.value,
+        method=est.name,
         prior=odo.prior_label,
         frames=len(odo),
         frames_evaluated=len(window.reference.track),
-        fallback_frames=trial.stats.fallback_frames,
+        fallback_frames=stats.fallback_frames,
         mean_matches=trial.stats.mean_matches,
         gt_distance_m=errs.gt_distance_m,
         gt_heading_rad=errs.gt_heading_rad,
@@ -543,25 +563,29 @@ def _summary_row(trial: _TrialColumns, method: Weighting, metrics: MethodMetrics
         distance_r2=errs.distance_r2,
         heading_r2=errs.heading_r2,
         drift_pct=metrics.drift_pct,
-        weight_fallback_frames=int(np.count_nonzero(odo.of_method("weight_fallback", method)[1:])),
-        fallback_fraction=trial.stats.fallback_fraction,
+        weight_fallback_frames=0 if method is None else int(
+            np.count_nonzero(odo.of_method("weight_fallback", method)[1:])
+        ),
+        fallback_fraction=stats.fallback_fraction,
         out_of_plane_m=plan.out_of_plane_range_m,
         tilt_rms_deg=plan.tilt_rms_deg,
         detector=trial.cfg.features.detector.value,
         correspondence=trial.cfg.matching.correspondence.value,
         vertical=trial.gt.vertical.label,
         truncated=bool(trial.truncation),
-        notes="; ".join(n for n in (trial.truncation, *metrics.notes, trial.stats.note) if n),
+        notes="; ".join(
+            n for n in (trial.truncation, *metrics.notes, *est.notes, stats.note) if n
+        ),
     )
 
 
 def _series(
-    ref: Reference, metrics: dict[Weighting, MethodMetrics]
+    ref: Reference, metrics: dict[str, MethodMetrics]
 ) -> dict[str, NDArray[np.int64] | NDArray[np.float64]]:
     """The ``series.csv`` columns (:mod:`vo_eval.schema`): per method, then the ground
     truth's (its part of every method's series is the same: the first's)."""
     per_method = {
-        method.value: MethodSeries(
+        method: MethodSeries(
             S_vo_m=mm.series.S_vo_m,
             Theta_vo_rad=mm.series.Theta_vo_rad,
             e_dt_m=mm.series.e_dt_m,

@@ -39,6 +39,11 @@ from vo_eval.config import Weighting
 
 FAILED = "failed"  # the method of the placeholder row ``run`` writes for a trial that failed
 METHOD_ORDER: tuple[str, ...] = tuple(w.value for w in Weighting)  # the paper's order
+WHEEL_ODOMETRY = "wheel_odometry"  # the robot's wheel odometry as a row
+OPENCV_RGBD = "opencv_rgbd"  # cv2.Odometry RGB_DEPTH on the VO's frames (vo_eval.baselines)
+# Rows and legends: the paper's methods, then the other sources the tool itself runs or
+# reads; any other name (an external estimate) after these, as it comes.
+ROW_ORDER: tuple[str, ...] = (*METHOD_ORDER, WHEEL_ODOMETRY, OPENCV_RGBD)
 
 
 class Goal(enum.StrEnum):
@@ -159,10 +164,10 @@ REQUIRED_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS.values() if c.
 
 
 def ordered_methods(methods: Iterable[object]) -> list[str]:
-    """The distinct methods among ``methods``: the known ones in the paper's order, then
+    """The distinct methods among ``methods``: the known ones in :data:`ROW_ORDER`, then
     any others as they come; ``failed`` (a trial that produced no row) left out."""
     present = [m for m in dict.fromkeys(str(m) for m in methods) if m != FAILED]
-    return [m for m in METHOD_ORDER if m in present] + [m for m in present if m not in METHOD_ORDER]
+    return [m for m in ROW_ORDER if m in present] + [m for m in present if m not in ROW_ORDER]
 
 
 # --------------------------------------------------------------------------- per-trial files

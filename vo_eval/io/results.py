@@ -95,13 +95,13 @@ def write_trial(result: TrialResult, trial_dir: Path) -> list[Path]:
         # Planar VO pose as a 3-D TUM pose: (X, Z) in the plane, z = 0, body x forward.
         xy, yaw = vo_pose_2d(m.poses)
         xyz = np.column_stack([xy, np.zeros(len(stamps))])
-        path = trial_dir / f"traj_{m.method.value}.txt"
+        path = trial_dir / f"traj_{m.row.method}.txt"
         write_tum_trajectory(
             path,
             stamps,
             xyz,
             yaw_quat(yaw),
-            header=f"vo-eval {m.method.value} trajectory of {result.name} (planar, start frame)",
+            header=f"vo-eval {m.row.method} trajectory of {result.name} (planar, start frame)",
         )
         written.append(path)
     gt = result.gt_at_frames
