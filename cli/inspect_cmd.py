@@ -45,8 +45,17 @@ _TOPIC_FLAGS = (
         "imu_topic",
         "Imu topic (sensor_msgs/Imu) whose linear acceleration levels the camera.",
     ),
-    ("--gt-child-frame", "gt_child_frame", "TF frame of the tracked body."),
-    ("--gt-parent-frame", "gt_parent_frame", "TF frame of the mocap world."),
+    (
+        "--gt-child-frame",
+        "gt_child_frame",
+        "TF frame whose pose is the ground truth: the tracked body, or a frame below it "
+        "through static transforms (e.g. the camera's optical frame), composed.",
+    ),
+    (
+        "--gt-parent-frame",
+        "gt_parent_frame",
+        "TF frame of the mocap world (default: the root above the child frame).",
+    ),
 )
 
 
@@ -116,6 +125,11 @@ def render_inspection(result: LogInspection) -> str:
         found = result.selection.candidates.get(role, ())
         shown = topic or ("ambiguous: " + ", ".join(found) if found else "-")
         lines.append(f"  {role:<12} {shown}  ({how})")
+    if result.tf:
+        lines.append("")
+        lines.append("TF tree (parent -> child, kind, transforms; constant: taken as static):")
+        for depth, parent, child, kind, count in result.tf:
+            lines.append(f"  {'  ' * depth}{parent} -> {child}  {kind}  {count}")
     lines.extend(f"note: {n}" for n in result.notes)
     return "\n".join(lines)
 

@@ -306,10 +306,15 @@ def test_tum_layout_reads_without_topic_options(tmp_path: Path, kind: str) -> No
 @pytest.mark.parametrize("kind", KINDS)
 def test_tf_frame_choice_and_missing_transform(tmp_path: Path, kind: str) -> None:
     bag = small_bag(tmp_path, kind)
-    opts = TopicOptions(gt_child_frame="openni_rgb_frame")  # a static frame, by choice
+    # A static frame's own transform, by naming its parent too: published once.
+    opts = TopicOptions(gt_child_frame="openni_rgb_frame", gt_parent_frame="openni_camera")
     with BagSource(bag, Config(), opts) as src:
         gt = src.ground_truth()
     assert gt is not None and len(gt) == 1  # published once, on the first message
+    # The child alone: its pose in the world, composed below the mocap (tests/test_tf_chain.py).
+    with BagSource(bag, Config(), TopicOptions(gt_child_frame="openni_rgb_frame")) as src:
+        gt = src.ground_truth()
+    assert gt is not None and len(gt) == 3
     with pytest.raises(InputError, match=r"no transform with child frame 'nobody'"):
         BagSource(bag, Config(), TopicOptions(gt_child_frame="nobody")).open()
 

@@ -27,6 +27,7 @@ from vo_eval.errors import InputError
 from vo_eval.frames import RGBDFrame
 from vo_eval.io import topics as tp
 from vo_eval.io.images import ImageLimit
+from vo_eval.io.ros import poses
 from vo_eval.io.ros.container import LogContainer, TopicDecoder, header_stamp_ns
 from vo_eval.io.ros.fields import get_int, get_stamp_ns
 from vo_eval.io.ros.images import camera_from_info, decode_colour, decode_depth
@@ -56,6 +57,8 @@ class _Pass:
 
     Attributes:
         info, gt, odom, imu: the topics of those roles (None: not used).
+        static_tf: ``/tf_static``, read into the ground truth's TF tree when that is a TF
+            topic (None: not read).
         wanted: every topic read, in role order.
         where: topic → ``"<log>: topic '<topic>'"`` for messages.
         decoders: topic → its decoder.
@@ -70,6 +73,7 @@ class _Pass:
     gt: str | None
     odom: str | None
     imu: str | None = None
+    static_tf: str | None = None
     wanted: list[str] = field(default_factory=list)
     where: dict[str, str] = field(default_factory=dict)
     decoders: dict[str, TopicDecoder] = field(default_factory=dict)
@@ -182,6 +186,13 @@ class RosLogSource:
         preset = (opts.gt_parent_frame or sel.gt_frames[0], opts.gt_child_frame or sel.gt_frames[1])
         if run.gt:
             run.poses[run.gt] = PoseCollector(run.gt, sel.types[run.gt], opts, preset)
+            static = poses.TF_STATIC
+            if sel.types[run.gt] == tp.TF_MESSAGE and sel.types.get(static) == tp.TF_MESSAGE:
+                if static != run.gt:  # its static frames join the ground truth's TF tree
+                    run.static_tf = static
+                    run.wanted.append(static)
+                    run.where[static] = f"{src}: topic {static!r}"
+                    run.decoders[static] = log.decoder(static)
         if run.odom:
             run.poses[run.odom] = PoseCollector(run.odom, sel.types[run.odom], opts, asked)
         run.stamps = {self._rgb: array("q"), self._depth: array("q")}
@@ -225,6 +236,8 @@ class RosLogSource:
                     except InputError as exc:
                         self._imu_failed(str(exc))
                         run.accel = None
+            elif topic == run.static_tf and run.gt is not None:
+                run.poses[run.gt].add(decoder.decode(data), log_time, run.where[topic], True)
             else:
                 run.poses[topic].add(decoder.decode(data), log_time, run.where[topic])
         for topic in (self._rgb, self._depth):
