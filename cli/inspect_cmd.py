@@ -130,6 +130,8 @@ def render_inspection(result: LogInspection) -> str:
         lines.append("TF tree (parent -> child, kind, transforms; constant: taken as static):")
         for depth, parent, child, kind, count in result.tf:
             lines.append(f"  {'  ' * depth}{parent} -> {child}  {kind}  {count}")
+        if result.gt_chain:
+            lines.append(f"ground truth frame: {result.gt_chain}")
     lines.extend(f"note: {n}" for n in result.notes)
     return "\n".join(lines)
 

@@ -123,6 +123,13 @@ def test_inspect_shows_the_tf_tree(tmp_path: Path, kind: str) -> None:
     out = CliRunner().invoke(main, ["inspect", str(bag)])
     assert out.exit_code == 0, out.output
     assert f"    openni_camera -> openni_rgb_optical_frame  {static}  {n}" in out.output
+    assert "ground truth frame: world -> kinect (moving)" in out.output  # the TUM preset
+    opts = ["--gt-child-frame", "openni_rgb_optical_frame"]
+    out = CliRunner().invoke(main, ["inspect", str(bag), *opts])
+    assert (
+        "ground truth frame: world -> kinect -> openni_camera -> openni_rgb_optical_frame "
+        f"(moving, {static}, {static})"
+    ) in out.output
 
 
 def test_tree_errors_name_the_frames() -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 from vo_eval.errors import InputError
 from vo_eval.io import topics as tp
 from vo_eval.io.ros.container import LogContainer, TopicStats
-from vo_eval.io.ros.poses import TF_STATIC, TfTree
+from vo_eval.io.ros.poses import TF_STATIC, TfTree, frame_name
 
 
 @dataclass(frozen=True)
@@ -25,6 +25,8 @@ class LogInspection:
         notes: truncation and similar.
         tf: the TF tree of ``/tf`` and ``/tf_static`` (the TF topics), in tree order:
             (depth, parent, child, kind — static, constant or moving —, count).
+        gt_chain: the TF chain the ground truth composes, with each transform's kind
+            ("" when the ground truth is not a TF frame; "not usable: ..." why not).
     """
 
     path: Path
@@ -35,28 +37,45 @@ class LogInspection:
     selection: tp.TopicSelection
     notes: tuple[str, ...]
     tf: tuple[tuple[int, str, str, str, int], ...] = ()
+    gt_chain: str = ""
 
 
 def _tf_tree(
-    log: LogContainer, types: dict[str, str], path: Path, notes: list[str]
-) -> tuple[tuple[int, str, str, str, int], ...]:
-    """The transforms of the log's TF topics (decoded: the only payloads inspect reads)."""
-    topics = [t for t, v in sorted(types.items()) if tp.message_kind(v) == tp.TF_MESSAGE]
+    log: LogContainer, selection: tp.TopicSelection, options: tp.TopicOptions, path: Path,
+    notes: list[str],
+) -> tuple[tuple[tuple[int, str, str, str, int], ...], str]:
+    """The transforms of the log's TF topics (decoded: the only payloads inspect reads), and
+    the chain the ground truth would take (``""`` when it is not a TF child frame)."""
+    types = selection.types
+    topics = [t for t, v in sorted(types.items()) if v == tp.TF_MESSAGE]
     if not topics:
-        return ()
-    tree = TfTree()
+        return (), ""
+    gt = selection.get("gt")
+    child = options.gt_child_frame or selection.gt_frames[1]
+    parent = options.gt_parent_frame or selection.gt_frames[0]
+    tree, gt_tree = TfTree(), TfTree()  # the ground truth's: its topic and /tf_static
     try:
         decoders = {t: log.decoder(t) for t in topics}
         for topic, _, data in log.messages(topics):
             where = f"{path}: topic {topic!r}"
             msg = decoders[topic].decode(data)
             tree.add_message(msg, tp.TF_MESSAGE, where, topic == TF_STATIC)
+            if topic in (gt, TF_STATIC):
+                gt_tree.add_message(msg, tp.TF_MESSAGE, where, topic == TF_STATIC)
     except InputError as exc:
         notes.append(f"TF tree not read: {exc}")
-        return ()
-    return tuple(
-        (depth, e.parent, e.child, e.kind, len(e.stamps)) for depth, e in tree.ordered()
-    )
+        return (), ""
+    chain = ""
+    if gt in topics and child:
+        try:
+            edges = gt_tree.chain(frame_name(child), frame_name(parent) if parent else None,
+                                  f"{path}: topic {gt!r}")  # fmt: skip
+            chain = " -> ".join([edges[0].parent, *(e.child for e in edges)])
+            chain += f" ({', '.join(e.kind for e in edges)})"
+        except InputError as exc:
+            chain = f"not usable: {exc}"
+    rows = tuple((depth, e.parent, e.child, e.kind, len(e.stamps)) for depth, e in tree.ordered())
+    return rows, chain
 
 
 def inspect_log(
@@ -68,10 +87,10 @@ def inspect_log(
     try:
         stats = tuple(log.stats())
         used = [s for s in stats if s.count]
-        types = log.types()
-        selection = tp.select_topics(types, topics or tp.TopicOptions(), str(path))
+        options = topics or tp.TopicOptions()
+        selection = tp.select_topics(log.types(), options, str(path))
         notes = list(log.notes)
-        tf = _tf_tree(log, types, Path(path), notes)
+        tf, gt_chain = _tf_tree(log, selection, options, Path(path), notes)
         return LogInspection(
             path=Path(path),
             topics=stats,
@@ -81,6 +100,7 @@ def inspect_log(
             selection=selection,
             notes=tuple(notes),
             tf=tf,
+            gt_chain=gt_chain,
         )
     finally:
         log.close()
