@@ -189,14 +189,23 @@ class RosLogSource:
             static = poses.TF_STATIC
             if sel.types[run.gt] == tp.TF_MESSAGE and sel.types.get(static) == tp.TF_MESSAGE:
                 if static != run.gt:  # its static frames join the ground truth's TF tree
-                    run.static_tf = static
-                    run.wanted.append(static)
-                    run.where[static] = f"{src}: topic {static!r}"
-                    run.decoders[static] = log.decoder(static)
+                    self._add_static_tf(log, run, static)
         if run.odom:
             run.poses[run.odom] = PoseCollector(run.odom, sel.types[run.odom], opts, asked)
         run.stamps = {self._rgb: array("q"), self._depth: array("q")}
         return run
+
+    def _add_static_tf(self, log: LogContainer, run: _Pass, topic: str) -> None:
+        """``/tf_static`` beside a TF ground truth; one whose type cannot be decoded is
+        only noted (a chain through it then names the frame it cannot find)."""
+        try:
+            run.decoders[topic] = log.decoder(topic)
+        except InputError as exc:
+            self.notes.append(f"{exc} (its static transforms are not used)")
+            return
+        run.static_tf = topic
+        run.wanted.append(topic)
+        run.where[topic] = f"{self.path}: topic {topic!r}"
 
     def _add_imu(self, log: LogContainer, run: _Pass) -> None:
         """The Imu topic, if any: a detected one that cannot be decoded is only noted."""
