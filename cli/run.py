@@ -95,6 +95,9 @@ Examples:
                    "topic of the log (/tf:parent->child for a TF transform); repeatable.")
 @click.option("--no-wheel-odometry-row", is_flag=True,
               help="No wheel_odometry row (sets evaluation.wheel_odometry_row = false).")
+@click.option("--opencv-baseline", is_flag=True,
+              help="Also evaluate cv2.Odometry (RGB_DEPTH) on the same frames, as the row "
+                   "opencv_rgbd (shorthand for --set baselines.opencv_rgbd=true).")
 @topic_options
 @handle_errors
 def run(
@@ -114,6 +117,7 @@ def run(
     gt_body: str | None,
     estimates: tuple[str, ...],
     no_wheel_odometry_row: bool,
+    opencv_baseline: bool,
     **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
@@ -143,6 +147,8 @@ def run(
         sets.append(f"evaluation.gt_body={json.dumps(gt_body)}")
     if no_wheel_odometry_row:
         sets.append("evaluation.wheel_odometry_row=false")
+    if opencv_baseline:
+        sets.append("baselines.opencv_rgbd=true")
     specs = tuple(parse_estimate(text) for text in estimates)
     parallel = jobs > 1 or dask_scheduler is not None
     tty = sys.stderr.isatty()

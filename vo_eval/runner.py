@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vo_eval.baselines import OpenCvOdometry
 from vo_eval.config import Config, EvaluationConfig, ExtrinsicConfig, PriorKind, Weighting
 from vo_eval.errors import EvaluationError, InputError
 from vo_eval.estimates import (
@@ -108,6 +109,7 @@ class TrialResult:
     methods: list[MethodResult]  # the VO's weightings
     valid: NDArray[np.bool_]  # (n,) frames with ground truth within max_gap
     gt_at_frames: PlanarTrack  # ground truth interpolated at all frame stamps
+    reference: Reference  # what every method was scored against (evaluate_method)
     # series.csv columns (evaluated frames): "stamp_ns" int64 (exact ns, as frames.csv),
     # the rest float64.
     series: dict[str, NDArray[np.int64] | NDArray[np.float64]]
@@ -543,8 +545,12 @@ def evaluate_trial(
     prior, prior_source = make_trial_prior(name, source, cfg, gt)
     extrinsic, level_note = levelled_extrinsic(name, source, cfg)
     note(level_note)
-    odo = run_vo(name, source.frames() if frames is None else frames, cfg, prior, extrinsic,
-                 progress)  # fmt: skip
+    frames = source.frames() if frames is None else frames
+    # Baselines see the frames on their way to the VO (one pass, nothing held).
+    opencv = OpenCvOdometry(cfg.camera, cfg.sensor) if cfg.baselines.opencv_rgbd else None
+    if opencv is not None:
+        frames = opencv.tee(frames)
+    odo = run_vo(name, frames, cfg, prior, extrinsic, progress)
     vo = {m: vo_estimate(odo, m) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
     # config's: reordering `methods` must not change anything. Never from other sources.
@@ -555,6 +561,10 @@ def evaluate_trial(
     note(*window.notes)
     others, other_notes = other_estimates(name, source, cfg, gt, odo.stamps_ns, window,
                                           external)  # fmt: skip
+    if opencv is not None:  # after the wheel odometry (schema.OTHER_SOURCES)
+        cv_est = opencv.estimate(extrinsic)
+        at = sum(e.name == WHEEL_ODOMETRY for e, _, _ in others)
+        others.insert(at, (cv_est, list(cv_est.notes), "cv2.Odometry RGB_DEPTH on the frames"))
     note(*other_notes, *(n for _, said, _ in others for n in said))
     stats = odometry_stats(odo)
     # Every method against the same ground truth.
@@ -582,6 +592,7 @@ def evaluate_trial(
         methods=methods,
         valid=window.reference.valid,
         gt_at_frames=window.at_frames,
+        reference=window.reference,
         series=_series(window.reference, metrics),
         notes=notes,
         info=info,

@@ -46,7 +46,9 @@ METHOD_ORDER: tuple[str, ...] = tuple(w.value for w in Weighting)  # the paper's
 WHEEL_ODOMETRY = "wheel_odometry"
 # Rows of other sources the tool itself adds, in this order after the paper's methods;
 # the user's ``--estimate`` rows follow in the order given.
-OTHER_SOURCES: tuple[str, ...] = (WHEEL_ODOMETRY,)
+OPENCV_RGBD = "opencv_rgbd"  # cv2.Odometry RGB_DEPTH on the VO's frames (vo_eval.baselines)
+OTHER_SOURCES: tuple[str, ...] = (WHEEL_ODOMETRY, OPENCV_RGBD)
+ROW_ORDER: tuple[str, ...] = (*METHOD_ORDER, *OTHER_SOURCES)  # rows and legends
 
 
 class Goal(enum.StrEnum):

@@ -6,8 +6,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from vo_eval.errors import InputError
 from vo_eval.io import topics as tp
 from vo_eval.io.ros.container import LogContainer, TopicStats
+from vo_eval.io.ros.poses import TF_STATIC, TfTree, frame_name
 
 
 @dataclass(frozen=True)
@@ -21,6 +23,10 @@ class LogInspection:
         indexed: the log was read through its index (else by scanning).
         selection: the topics ``run`` would use and why.
         notes: truncation and similar.
+        tf: the TF tree of ``/tf`` and ``/tf_static`` (the TF topics), in tree order:
+            (depth, parent, child, kind — static, constant or moving —, count).
+        gt_chain: the TF chain the ground truth composes, with each transform's kind
+            ("" when the ground truth is not a TF frame; "not usable: ..." why not).
     """
 
     path: Path
@@ -30,17 +36,61 @@ class LogInspection:
     indexed: bool
     selection: tp.TopicSelection
     notes: tuple[str, ...]
+    tf: tuple[tuple[int, str, str, str, int], ...] = ()
+    gt_chain: str = ""
+
+
+def _tf_tree(
+    log: LogContainer, selection: tp.TopicSelection, options: tp.TopicOptions, path: Path,
+    notes: list[str],
+) -> tuple[tuple[tuple[int, str, str, str, int], ...], str]:
+    """The transforms of the log's TF topics (decoded: the only payloads inspect reads), and
+    the chain the ground truth would take (``""`` when it is not a TF child frame)."""
+    types = selection.types
+    topics = [t for t, v in sorted(types.items()) if v == tp.TF_MESSAGE]
+    if not topics:
+        return (), ""
+    gt = selection.get("gt")
+    child = options.gt_child_frame or selection.gt_frames[1]
+    parent = options.gt_parent_frame or selection.gt_frames[0]
+    tree, gt_tree = TfTree(), TfTree()  # the ground truth's: its topic and /tf_static
+    try:
+        decoders = {t: log.decoder(t) for t in topics}
+        for topic, _, data in log.messages(topics):
+            where = f"{path}: topic {topic!r}"
+            msg = decoders[topic].decode(data)
+            tree.add_message(msg, tp.TF_MESSAGE, where, topic == TF_STATIC)
+            if topic in (gt, TF_STATIC):
+                gt_tree.add_message(msg, tp.TF_MESSAGE, where, topic == TF_STATIC)
+    except InputError as exc:
+        notes.append(f"TF tree not read: {exc}")
+        return (), ""
+    chain = ""
+    if gt in topics and child:
+        try:
+            edges = gt_tree.chain(frame_name(child), frame_name(parent) if parent else None,
+                                  f"{path}: topic {gt!r}")  # fmt: skip
+            chain = " -> ".join([edges[0].parent, *(e.child for e in edges)])
+            chain += f" ({', '.join(e.kind for e in edges)})"
+        except InputError as exc:
+            chain = f"not usable: {exc}"
+    rows = tuple((depth, e.parent, e.child, e.kind, len(e.stamps)) for depth, e in tree.ordered())
+    return rows, chain
 
 
 def inspect_log(
     container: Callable[[Path], LogContainer], path: Path, topics: tp.TopicOptions | None = None
 ) -> LogInspection:
-    """Summarise a log without decoding its payloads; never fails on ambiguous topics."""
+    """Summarise a log, decoding only its TF messages (for the tree); never fails on
+    ambiguous topics or an unreadable TF topic (a note says so)."""
     log = container(Path(path))
     try:
         stats = tuple(log.stats())
         used = [s for s in stats if s.count]
-        selection = tp.select_topics(log.types(), topics or tp.TopicOptions(), str(path))
+        options = topics or tp.TopicOptions()
+        selection = tp.select_topics(log.types(), options, str(path))
+        notes = list(log.notes)
+        tf, gt_chain = _tf_tree(log, selection, options, Path(path), notes)
         return LogInspection(
             path=Path(path),
             topics=stats,
@@ -48,7 +98,9 @@ def inspect_log(
             end_ns=max((s.last_ns for s in used), default=0),
             indexed=log.indexed,
             selection=selection,
-            notes=tuple(log.notes),
+            notes=tuple(notes),
+            tf=tf,
+            gt_chain=gt_chain,
         )
     finally:
         log.close()

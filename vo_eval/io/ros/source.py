@@ -27,6 +27,7 @@ from vo_eval.errors import InputError
 from vo_eval.frames import RGBDFrame
 from vo_eval.io import topics as tp
 from vo_eval.io.images import ImageLimit
+from vo_eval.io.ros import poses
 from vo_eval.io.ros.container import LogContainer, TopicDecoder, header_stamp_ns
 from vo_eval.io.ros.fields import get_int, get_stamp_ns
 from vo_eval.io.ros.images import camera_from_info, decode_colour, decode_depth
@@ -56,6 +57,8 @@ class _Pass:
 
     Attributes:
         info, gt, odom, imu: the topics of those roles (None: not used).
+        static_tf: ``/tf_static``, read into the ground truth's TF tree when that is a TF
+            topic (None: not read).
         wanted: every topic read, in role order.
         where: topic → ``"<log>: topic '<topic>'"`` for messages.
         decoders: topic → its decoder.
@@ -71,6 +74,7 @@ class _Pass:
     gt: str | None
     odom: str | None
     imu: str | None = None
+    static_tf: str | None = None
     wanted: list[str] = field(default_factory=list)
     where: dict[str, str] = field(default_factory=dict)
     decoders: dict[str, TopicDecoder] = field(default_factory=dict)
@@ -190,6 +194,10 @@ class RosLogSource:
         preset = (opts.gt_parent_frame or sel.gt_frames[0], opts.gt_child_frame or sel.gt_frames[1])
         if run.gt:
             run.poses[run.gt] = PoseCollector(run.gt, sel.types[run.gt], opts, preset)
+            static = poses.TF_STATIC
+            if sel.types[run.gt] == tp.TF_MESSAGE and sel.types.get(static) == tp.TF_MESSAGE:
+                if static != run.gt:  # its static frames join the ground truth's TF tree
+                    self._add_static_tf(log, run, static)
         if run.odom:
             run.poses[run.odom] = PoseCollector(run.odom, sel.types[run.odom], opts, asked)
         run.stamps = {self._rgb: array("q"), self._depth: array("q")}
@@ -212,6 +220,18 @@ class RosLogSource:
                 run.where[topic] = f"{self.path}: topic {topic!r}"
                 run.decoders[topic] = log.decoder(topic)
             run.estimates[key] = PoseCollector(topic, types[topic], self.options, (parent, child))
+
+    def _add_static_tf(self, log: LogContainer, run: _Pass, topic: str) -> None:
+        """``/tf_static`` beside a TF ground truth; one whose type cannot be decoded is
+        only noted (a chain through it then names the frame it cannot find)."""
+        try:
+            run.decoders[topic] = log.decoder(topic)
+        except InputError as exc:
+            self.notes.append(f"{exc} (its static transforms are not used)")
+            return
+        run.static_tf = topic
+        run.wanted.append(topic)
+        run.where[topic] = f"{self.path}: topic {topic!r}"
 
     def _add_imu(self, log: LogContainer, run: _Pass) -> None:
         """The Imu topic, if any: a detected one that cannot be decoded is only noted."""
@@ -251,6 +271,8 @@ class RosLogSource:
                     except InputError as exc:
                         self._imu_failed(str(exc))
                         run.accel = None
+            elif topic == run.static_tf and run.gt is not None:
+                run.poses[run.gt].add(decoder.decode(data), log_time, run.where[topic], True)
             else:
                 msg = decoder.decode(data)
                 if topic in run.poses:
