@@ -8,15 +8,16 @@ decodes them in a background thread).
 :func:`evaluate_trial` runs these stages in order, each a function with a typed result:
 
 1. :func:`logged_camera` — a log's CameraInfo overrides the config's intrinsics;
-2. :func:`prepare_ground_truth` → :class:`GroundTruth`: the vertical, the floor track,
-   smoothed;
+2. :func:`~vo_eval.reference.prepare_ground_truth` → ``GroundTruth``: the vertical,
+   the floor track, smoothed (stages 2, 6 and 7: :mod:`vo_eval.reference`);
 3. :func:`make_trial_prior` → the motion prior (ground truth, wheel odometry, the VO);
 4. :func:`levelled_extrinsic` → pitch and roll from the accelerometer, if asked;
 5. :func:`run_vo` → :class:`~vo_eval.odometry.OdometryResult`, then one
    :class:`~vo_eval.evaluation.Estimate` per method (:func:`vo_estimate`);
-6. :func:`synchronise` → :class:`ClockSync`: the clock offset, the ground truth shifted;
-7. :func:`evaluation_window` → :class:`Window`: the ground truth at the evaluated
-   frames, its noise and planarity;
+6. :func:`~vo_eval.reference.synchronise` → ``ClockSync``: the clock offset, the ground
+   truth shifted;
+7. :func:`~vo_eval.reference.evaluation_window` → ``Window``: the ground truth at the
+   evaluated frames, its noise and planarity;
 8. :func:`other_estimates` → the rows of other sources (:mod:`vo_eval.estimates`): the
    trial's wheel odometry (``evaluation.wheel_odometry_row``) and the ``--estimate``
    trajectories, at the frames;
@@ -49,20 +50,21 @@ from vo_eval.features import FeatureExtractor, Features, level_from_gravity
 from vo_eval.frames import FrameSource, RGBDFrame
 from vo_eval.groundtruth import (
     GroundTruthNoise,
-    Planarity,
     PlanarTrack,
-    VerticalChoice,
-    choose_vertical,
-    ground_truth_noise,
     heading_axis,
     interpolate_track,
-    is_planar,
     planar_track,
-    planarity,
-    smooth_track,
 )
 from vo_eval.kinematics import integrate_poses
 from vo_eval.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
+from vo_eval.reference import (
+    ClockSync,
+    GroundTruth,
+    Window,
+    evaluation_window,
+    prepare_ground_truth,
+    synchronise,
+)
 from vo_eval.schema import (
     WHEEL_ODOMETRY,
     GroundTruthSeries,
@@ -70,8 +72,6 @@ from vo_eval.schema import (
     SummaryRow,
     series_columns,
 )
-from vo_eval.timesync import OffsetEstimate, estimate_time_offset
-from vo_eval.trajectory import Trajectory3D
 
 # A trial is noted when more than this fraction of its frames fell back to the prior.
 FALLBACK_NOTE_FRACTION = 0.05
@@ -143,71 +143,6 @@ def logged_camera(source: FrameSource, cfg: Config) -> tuple[Config, str]:
             f"{list(logged.distortion)}"
         )
     return dataclasses.replace(cfg, camera=logged), note
-
-
-@dataclass(frozen=True)
-class GroundTruth:
-    """The trial's mocap trajectory, ready to compare with.
-
-    Attributes:
-        raw: as read, its stamps shifted by the clock offsets applied so far.
-        vertical: the world's up and how it was chosen.
-        forward: the body axis the VO heading refers to (``evaluation.gt_forward_axis``),
-            or None to choose one.
-        planar: ``raw`` projected on the floor (the mocap noise is read from it).
-        track: ``planar`` smoothed before differencing: what the metrics use.
-    """
-
-    raw: Trajectory3D
-    vertical: VerticalChoice
-    forward: tuple[float, float, float] | None
-    planar: PlanarTrack
-    track: PlanarTrack
-
-
-def _shift(traj: Trajectory3D, offset_s: float) -> Trajectory3D:
-    if offset_s == 0.0:
-        return traj
-    return Trajectory3D(
-        stamp_ns=traj.stamp_ns + np.int64(round(offset_s * 1e9)),
-        position_m=traj.position_m,
-        quat_xyzw=traj.quat_xyzw,
-        source=traj.source,
-    )
-
-
-def _on_the_floor(
-    raw: Trajectory3D,
-    vertical: VerticalChoice,
-    forward: tuple[float, float, float] | None,
-    ev: EvaluationConfig,
-) -> GroundTruth:
-    planar = planar_track(raw, vertical.up, forward)
-    return GroundTruth(
-        raw, vertical, forward, planar, smooth_track(planar, ev.smoothing_window_s, ev.smoothing)
-    )
-
-
-def prepare_ground_truth(name: str, source: FrameSource, ev: EvaluationConfig) -> GroundTruth:
-    """The source's ground truth shifted by ``evaluation.time_offset_s``, its vertical
-    chosen, projected on the floor and smoothed (SPEC, "Ground truth").
-
-    Raises:
-        EvaluationError: the source has no ground truth.
-    """
-    raw = source.ground_truth()
-    if raw is None:
-        raise EvaluationError(
-            f"{name}: no ground truth (groundtruth.txt or a pose topic) to evaluate against"
-        )
-    raw = _shift(raw, ev.time_offset_s)
-    forward = ev.gt_forward_axis if any(ev.gt_forward_axis) else None
-    return _on_the_floor(raw, choose_vertical(raw, ev.vertical), forward, ev)
-
-
-def shift_ground_truth(gt: GroundTruth, offset_s: float, ev: EvaluationConfig) -> GroundTruth:
-    """``gt`` with its stamps moved by ``offset_s`` more (the vertical is kept)."""
-    return _on_the_floor(_shift(gt.raw, offset_s), gt.vertical, gt.forward, ev)
 
 
 def _step_function(
@@ -328,107 +263,6 @@ def vo_estimate(odo: OdometryResult, method: Weighting) -> Estimate:
         d_L_m=d_length_m,
         d_theta12_rad=d_theta_rad,
         fallback=odo.column("fallback")[1:],
-    )
-
-
-@dataclass(frozen=True)
-class ClockSync:
-    """The mocap/camera clock offset from the yaw rates (``vo_eval.timesync``).
-
-    Attributes:
-        estimate: what the correlation found.
-        applied: whether the ground truth was shifted by it
-            (``evaluation.apply_time_offset`` and a reliable estimate).
-        text: the estimate in words, for run.json.
-        notes: what the trial's notes say about it.
-    """
-
-    estimate: OffsetEstimate
-    applied: bool
-    text: str
-    notes: tuple[str, ...]
-
-
-def synchronise(
-    stamps_ns: NDArray[np.int64], heading_rad: NDArray[np.float64], gt: GroundTruth, cfg: Config
-) -> tuple[ClockSync, GroundTruth]:
-    """Estimate the clock offset between the VO's ``heading_rad`` at ``stamps_ns`` and the
-    ground truth; the ground truth shifted by it when ``evaluation.apply_time_offset``."""
-    ev = cfg.evaluation
-    sync = estimate_time_offset(stamps_ns, heading_rad, gt.track.stamp_ns, gt.track.yaw_rad)
-    applied = ev.apply_time_offset and sync.reliable
-    if applied:
-        gt = shift_ground_truth(gt, sync.offset_s, ev)
-    text = (
-        f"clock offset estimate {sync.offset_s:+.4f} s (yaw-rate correlation "
-        f"{sync.correlation:.3f}), {'applied' if applied else 'not applied'}"
-        if sync.reliable
-        else f"no reliable clock offset estimate ({sync.reason})"
-    )
-    notes = [text] if applied or (ev.apply_time_offset and not sync.reliable) else []
-    if applied and cfg.prior.kind is PriorKind.GROUND_TRUTH:
-        notes.append("the ground-truth prior used the ground truth before the offset")
-    return ClockSync(sync, applied, text, tuple(notes)), gt
-
-
-@dataclass(frozen=True)
-class Window:
-    """The frames evaluated and the ground truth over them.
-
-    Attributes:
-        at_frames: the ground truth at every frame stamp (NaN where not valid).
-        reference: the ground truth at the evaluated frames, with its noise.
-        planarity: the ground truth's departure from the plane over the window.
-        planar: whether that is within ``evaluation.planar_max_*``.
-        planar_text: why the trial is not planar ("" when it is).
-        notes: frames excluded, the noise not estimated, not planar.
-    """
-
-    at_frames: PlanarTrack
-    reference: Reference
-    planarity: Planarity
-    planar: bool
-    planar_text: str
-    notes: tuple[str, ...]
-
-
-def evaluation_window(
-    name: str, gt: GroundTruth, stamps_ns: NDArray[np.int64], ev: EvaluationConfig
-) -> Window:
-    """The frames with ground truth within ``evaluation.max_gap_s``, the ground truth
-    there, the mocap noise it carries and its planarity between the first and the last.
-
-    Raises:
-        EvaluationError: fewer than 2 frames have ground truth.
-    """
-    at, valid = interpolate_track(gt.track, stamps_ns, ev.max_gap_s)
-    idx = np.flatnonzero(valid)
-    if len(idx) < 2:
-        raise EvaluationError(
-            f"{name}: ground truth {gt.raw.source!r} overlaps only {len(idx)} of "
-            f"{len(stamps_ns)} frames within evaluation.max_gap_s = {ev.max_gap_s} s"
-        )
-    notes = []
-    excluded = len(stamps_ns) - len(idx)
-    if excluded:
-        notes.append(f"{excluded} frames excluded: no ground truth within {ev.max_gap_s} s")
-    evaluated = at.take(idx)
-    # Mocap noise from the trial's own smoothing residual, and the path it alone makes at
-    # the evaluated frames (SPEC, "Ground truth near its noise").
-    noise = ground_truth_noise(
-        gt.planar, evaluated.stamp_ns, ev.smoothing_window_s, ev.smoothing, ev.max_gap_s
-    )
-    if noise.n_samples == 0:
-        notes.append(
-            f"mocap noise not estimated (smoothing window {ev.smoothing_window_s:g} s gives "
-            "no residual to read it from): percentages are not checked against it"
-        )
-    plan = planarity(gt.raw, gt.vertical.up, int(stamps_ns[idx[0]]), int(stamps_ns[idx[-1]]))
-    planar_ok, planar_text = is_planar(plan, ev)
-    if not planar_ok:
-        notes.append(planar_text)
-    return Window(
-        at, Reference(valid, evaluated, noise), plan, planar_ok, planar_text, tuple(notes)
     )
 
 
