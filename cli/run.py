@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -87,6 +88,8 @@ Examples:
 @click.option("--gt-body", help="Rigid body of a Motive CSV (sets evaluation.gt_body).")
 @click.option("--mcap-out", type=click.Path(path_type=Path),
               help="Also write the ground truth and VO trajectories as an MCAP for Foxglove.")
+@click.option("--timing", is_flag=True,
+              help="Print the wall time of each stage on stderr (also in run.json timing_s).")
 @topic_options
 @handle_errors
 def run(
@@ -104,6 +107,7 @@ def run(
     mcap_out: Path | None,
     gt_file: Path | None,
     gt_body: str | None,
+    timing: bool,
     **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
@@ -116,7 +120,9 @@ def run(
     OUT/trials/<trial>@<label>/) and OUT/figures/. A trial that fails is a "failed"
     row in the summary; the others complete and the exit code is 2.
     """
+    started = time.perf_counter()
     from vo_eval.app.run import run as run_trials
+    from vo_eval.app.run import timing_lines
     from vo_eval.io.summary import read_summary_csv
     from vo_eval.report.tables import render_console
 
@@ -137,12 +143,14 @@ def run(
         progress=_progress if tty else None,
         figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
         on_trial=_TrialBar() if parallel and tty else None,
-        topics=topics, mcap_out=mcap_out,
+        topics=topics, mcap_out=mcap_out, started=started,
     )
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     click.echo(f"results: {outcome.out}")
     if mcap_out is not None:
         click.echo(f"trajectories for Foxglove: {mcap_out}")
+    if timing:
+        click.echo("\n".join(timing_lines(outcome)), err=True)
     for name, text in outcome.warnings:
         click.echo(
             f"vo-eval: warning: trial {name}: {text}; its rows are marked truncated = true",

@@ -255,7 +255,7 @@ def test_an_environment_error_anywhere_is_one_line(
 
     import vo_eval.app.run as app_run
 
-    def full(path: Path) -> None:
+    def full(path: Path, *_: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device", str(path / "summary.md"))
 
     monkeypatch.setattr(app_run, "write_derived_tables", full)

@@ -3,7 +3,8 @@ results as one process, and one broken trial does not stop the others."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -132,26 +133,34 @@ def test_a_bug_in_one_trial_keeps_the_others_and_shows_its_traceback(
     assert [r[0] for r in rows[2:]] == ["last"] * 3
 
 
-def _thread_state(_: int) -> tuple[int, bool]:
+class _ThreadRecordingSource:
+    """A frame source stand-in whose loaders return the name of the thread that ran them."""
+
+    def frame_loaders(self) -> Iterator[Callable[[], str]]:
+        return (threading.current_thread for _ in range(6))
+
+
+def _thread_state(_: int) -> tuple[int, set[str]]:
     import cv2
 
-    from vo_eval.app import executors
+    from vo_eval.app.executors import decoded_frames
+    from vo_eval.config import InputConfig
 
-    return cv2.getNumThreads(), executors._background_decode
+    loaders = decoded_frames(_ThreadRecordingSource(), InputConfig())  # type: ignore[arg-type]
+    return cv2.getNumThreads(), {t.name for t in loaders}  # type: ignore[attr-defined]
 
 
 def test_worker_processes_run_single_threaded() -> None:
-    """With a worker per core, a worker's decode thread and OpenCV's thread pool only
-    contend with the other workers: each worker decodes in its VO thread, OpenCV on
-    one thread. This process (``--jobs 1``) keeps both."""
+    """With a worker per core, decode threads and OpenCV's thread pool only contend with
+    the other workers: each worker decodes in its VO thread, OpenCV on one thread. This
+    process (``--jobs 1``) keeps both: its frames decode on the pool's threads."""
     from vo_eval.app.executors import ProcessExecutor
 
-    with ProcessExecutor[int, tuple[int, bool]](2) as pool:
+    with ProcessExecutor[int, tuple[int, set[str]]](2) as pool:
         states = dict(pool.imap(_thread_state, [0, 1]))
-    assert states == {0: (1, False), 1: (1, False)}
-    from vo_eval.app import executors
-
-    assert executors._background_decode
+    assert states == {0: (1, {"MainThread"}), 1: (1, {"MainThread"})}
+    threads, names = _thread_state(0)
+    assert names and all(n.startswith("vo-eval-decode") for n in names)
 
 
 def test_no_more_workers_than_trials(manifest: Path, tmp_path: Path) -> None:

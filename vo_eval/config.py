@@ -239,6 +239,12 @@ class InputConfig:
     # rgb.txt / depth.txt entries that are absolute or climb out of the dataset folder
     # with '..' are refused unless this is set (symlinks inside the folder are followed).
     allow_paths_outside: bool = False
+    # Frames decode on this many threads while the VO runs (PNG/JPEG decoding releases
+    # the GIL); `--jobs N` worker processes decode in their VO thread instead.
+    decode_threads: int = 2
+    # At most this many frames are being decoded or wait decoded for the VO: the memory
+    # bound of the look-ahead (a 640 x 480 frame is about 2 MB).
+    prefetch_frames: int = 4
 
 
 @dataclass(frozen=True)
@@ -311,6 +317,8 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "evaluation.time_offset_s": (-_DAY_S, _DAY_S, False),
     "evaluation.gt_forward_axis": (-1, 1, False),
     "input.max_image_pixels": (1, 1 << 28, False),
+    "input.decode_threads": (1, 64, False),
+    "input.prefetch_frames": (1, 256, False),
 }
 
 

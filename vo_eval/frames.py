@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -31,6 +31,16 @@ class RGBDFrame:
     bgr: NDArray[np.uint8]
     depth_m: NDArray[np.float32]
     source: str = ""
+
+
+# Reads or decodes one frame when called; safe to call from any thread, in any order.
+FrameLoader = Callable[[], RGBDFrame]
+
+
+def load_each(loaders: Iterable[FrameLoader]) -> Iterator[RGBDFrame]:
+    """The frames of ``loaders``, each decoded when the caller reaches it."""
+    for load in loaders:
+        yield load()
 
 
 class FrameSource(Protocol):
@@ -64,6 +74,13 @@ class FrameSource(Protocol):
 
     def frames(self) -> Iterator[RGBDFrame]:
         """The frames, lazily (one decoded at a time), in time order."""
+        ...
+
+    def frame_loaders(self) -> Iterator[FrameLoader]:
+        """The frames in time order as loaders: iterating reads the input in order (a
+        log's container, sequentially); each loader decodes its frame's images, and the
+        loaders may run on other threads (``app.executors.decode_in_order``). An error
+        of a frame is raised by its loader, as ``frames()`` raises it."""
         ...
 
     def ground_truth(self) -> Trajectory3D | None:

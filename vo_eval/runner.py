@@ -54,6 +54,7 @@ from vo_eval.kinematics import integrate_poses
 from vo_eval.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
 from vo_eval.schema import GroundTruthSeries, MethodSeries, SummaryRow, series_columns
 from vo_eval.timesync import OffsetEstimate, estimate_time_offset
+from vo_eval.timing import Laps
 from vo_eval.trajectory import Trajectory3D
 
 # A trial is noted when more than this fraction of its frames fell back to the prior.
@@ -86,6 +87,7 @@ class TrialResult:
     series: dict[str, NDArray[np.int64] | NDArray[np.float64]]
     notes: list[str] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+    timing_s: dict[str, float] = field(default_factory=dict)  # stage → wall time (s)
 
 
 # --------------------------------------------------------------------------- stages
@@ -448,6 +450,7 @@ def evaluate_trial(
         frames: the source's frames as the caller iterates them (e.g. decoded in a
             background thread); by default ``source.frames()``.
     """
+    laps = Laps()
     ev = cfg.evaluation
     notes: list[str] = list(getattr(source, "notes", []))  # e.g. a truncated log
     truncation: str = getattr(source, "truncation", "")
@@ -461,8 +464,10 @@ def evaluate_trial(
     prior, prior_source = make_trial_prior(name, source, cfg, gt)
     extrinsic, level_note = levelled_extrinsic(name, source, cfg)
     note(level_note)
+    laps.lap("prepare")
     odo = run_vo(name, source.frames() if frames is None else frames, cfg, prior, extrinsic,
                  progress)  # fmt: skip
+    laps.lap("frames")
     estimates = {m: vo_estimate(odo, m) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
     # config's: reordering `methods` must not change anything.
@@ -482,6 +487,7 @@ def evaluate_trial(
     info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
     if truncation:
         info["truncation"] = truncation
+    laps.lap("evaluation")
     return TrialResult(
         name=name,
         odometry=odo,
@@ -491,6 +497,7 @@ def evaluate_trial(
         series=_series(window.reference, metrics),
         notes=notes,
         info=info,
+        timing_s=laps.seconds,
     )
 
 

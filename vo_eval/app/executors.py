@@ -16,8 +16,8 @@ import threading
 import time
 import traceback
 import uuid
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Generator, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
 from types import TracebackType
@@ -26,6 +26,7 @@ from typing import Any, Generic, TypeVar
 import cv2
 
 from vo_eval import __version__
+from vo_eval.config import InputConfig
 from vo_eval.errors import VoEvalError
 from vo_eval.frames import FrameSource, RGBDFrame
 
@@ -106,42 +107,44 @@ class SerialExecutor(Executor[T, R]):
 # --------------------------------------------------------------------------- threads
 
 _DONE = object()
-_background_decode = True
+_one_thread = False
 
 
 def use_one_thread() -> None:
     """Run trials on one core from now on: frames decode in the VO's thread and OpenCV
     runs single-threaded. Worker processes (``--jobs N``) call this: with one worker per
-    core, a decode thread and OpenCV's thread pool only contend for the same cores."""
-    global _background_decode
-    _background_decode = False
+    core, decode threads and OpenCV's thread pool only contend for the same cores."""
+    global _one_thread
+    _one_thread = True
     cv2.setNumThreads(1)
 
 
-def prefetch(items: Iterator[T], depth: int = 3) -> Iterator[T]:
+def prefetch(items: Iterator[T], depth: int = 3) -> Generator[T, None, None]:
     """Iterate ``items`` in a background thread, at most ``depth`` ahead.
 
-    Image decoding (OpenCV, zlib) releases the GIL, so the next frames decode on the
-    other core while this one runs the VO; memory stays bounded by ``depth`` frames.
-    An exception raised by ``items`` is re-raised here, in order.
+    An exception raised by ``items`` is re-raised here, in order. Closing this iterator
+    (or an exception in the caller) stops the thread.
     """
     slots: queue.Queue[Any] = queue.Queue(maxsize=depth)
     stop = threading.Event()
 
+    def offer(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                slots.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
     def produce() -> None:
         try:
             for item in items:
-                while not stop.is_set():
-                    try:
-                        slots.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
+                if not offer(item):
                     return
-            slots.put(_DONE)
+            offer(_DONE)
         except BaseException as exc:  # handed to the consumer, who re-raises it
-            slots.put(exc)
+            offer(exc)
 
     worker = threading.Thread(target=produce, name="vo-eval-prefetch", daemon=True)
     worker.start()
@@ -158,11 +161,101 @@ def prefetch(items: Iterator[T], depth: int = 3) -> Iterator[T]:
         worker.join(timeout=5.0)
 
 
-def decoded_frames(source: FrameSource) -> Iterator[RGBDFrame]:
-    """``source.frames()``, decoded in a background thread unless this process runs
-    single-threaded (:func:`use_one_thread`)."""
-    frames = source.frames()
-    return prefetch(frames) if _background_decode else frames
+@dataclass
+class DecodeTiming:
+    """Where the frames of a trial spent their time (``run.json`` ``timing_s``).
+
+    Attributes:
+        decode_cpu_s: CPU time of the frame loaders (reading and decoding the images),
+            summed over the threads that ran them, s.
+        wait_s: wall time the VO spent waiting for its next frame, s: the decoding that
+            did not overlap the VO (with one thread, all of it plus the reading).
+        frames: frames handed over.
+    """
+
+    decode_cpu_s: float = 0.0
+    wait_s: float = 0.0
+    frames: int = 0
+
+
+def _timed(load: Callable[[], T]) -> tuple[T, float]:
+    start = time.thread_time()
+    value = load()
+    return value, time.thread_time() - start
+
+
+def decode_in_order(
+    loaders: Iterator[Callable[[], T]],
+    threads: int,
+    in_flight: int,
+    timing: DecodeTiming | None = None,
+) -> Generator[T, None, None]:
+    """Call every loader on a pool of ``threads`` threads; the results in loader order.
+
+    PNG/JPEG decoding (OpenCV, zlib) releases the GIL, so frames decode on the other
+    cores while the caller runs the VO. ``loaders`` itself is iterated in one background
+    thread, in order (a log's container is read sequentially). At most ``in_flight``
+    loaders are submitted and not yet handed over, which bounds the memory to as many
+    frames. A loader's exception is raised here at its place in the sequence, after the
+    items before it. Closing this iterator (the caller's error, Ctrl-C) stops the
+    reading, cancels the loaders not started and waits for those running (one frame
+    each), so no thread outlives it.
+    """
+    free = threading.Semaphore(in_flight)
+    stop = threading.Event()
+
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="vo-eval-decode") as pool:
+
+        def submitted() -> Iterator[Future[tuple[T, float]]]:
+            for load in loaders:
+                while not free.acquire(timeout=0.1):
+                    if stop.is_set():
+                        return
+                yield pool.submit(_timed, load)
+
+        futures = prefetch(submitted(), depth=in_flight)  # never full: `free` bounds it
+        try:
+            while True:
+                start = time.perf_counter()
+                fut = next(futures, None)
+                if fut is None:
+                    return
+                item, cpu_s = fut.result()
+                free.release()
+                if timing is not None:
+                    timing.wait_s += time.perf_counter() - start
+                    timing.decode_cpu_s += cpu_s
+                    timing.frames += 1
+                yield item
+        finally:
+            stop.set()
+            futures.close()
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _in_turn(
+    loaders: Iterator[Callable[[], T]], timing: DecodeTiming | None
+) -> Generator[T, None, None]:
+    for load in loaders:
+        start = time.perf_counter()
+        item, cpu_s = _timed(load)
+        if timing is not None:
+            timing.wait_s += time.perf_counter() - start
+            timing.decode_cpu_s += cpu_s
+            timing.frames += 1
+        yield item
+
+
+def decoded_frames(
+    source: FrameSource, cfg: InputConfig, timing: DecodeTiming | None = None
+) -> Generator[RGBDFrame, None, None]:
+    """``source``'s frames in order, decoded by ``cfg.decode_threads`` threads at most
+    ``cfg.prefetch_frames`` ahead (:func:`decode_in_order`), or one after the other in
+    the caller's thread when this process runs single-threaded (:func:`use_one_thread`)."""
+    loaders = source.frame_loaders()
+    if _one_thread:
+        return _in_turn(loaders, timing)
+    return decode_in_order(loaders, cfg.decode_threads, cfg.prefetch_frames, timing)
 
 
 # --------------------------------------------------------------------------- processes

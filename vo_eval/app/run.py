@@ -14,6 +14,7 @@ first, so ``summary.csv`` is the same whichever ran them.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import itertools
@@ -30,11 +31,13 @@ from typing import Any, Self
 
 import cv2
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from vo_eval import __version__
 from vo_eval.app.executors import (
     DaskExecutor,
+    DecodeTiming,
     SerialExecutor,
     TrialFailure,
     decoded_frames,
@@ -52,10 +55,10 @@ from vo_eval.config import (
     override_layer,
 )
 from vo_eval.errors import ConfigError, InputError
-from vo_eval.frames import FrameSource, RGBDFrame
+from vo_eval.frames import FrameLoader, FrameSource, RGBDFrame
 from vo_eval.io.files import ResultsFolder, atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
-from vo_eval.io.results import write_results_mcap, write_trial
+from vo_eval.io.results import frames_columns, series_columns, write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
 from vo_eval.io.summary import write_summary_csv
 from vo_eval.io.topics import TopicOptions
@@ -64,6 +67,7 @@ from vo_eval.paths import Output, check_io
 from vo_eval.report.tables import write_derived_tables
 from vo_eval.runner import TrialResult, evaluate_trial
 from vo_eval.schema import failed_row
+from vo_eval.timing import Laps
 from vo_eval.trajectory import Trajectory3D
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
@@ -99,6 +103,8 @@ class RunOutcome:
     warnings: list[tuple[str, str]] = field(default_factory=list)  # (trial, e.g. a truncated log)
     trials: list[str] = field(default_factory=list)
     executor: str = ""
+    timing_s: dict[str, float] = field(default_factory=dict)  # stage → wall time (run.json)
+    trial_timing_s: dict[str, dict[str, float]] = field(default_factory=dict)  # per trial
 
 
 def split_sweep(text: str) -> tuple[str, list[str]]:
@@ -285,6 +291,9 @@ class _ExternalGroundTruth:
     def frames(self) -> Iterator[RGBDFrame]:
         return self._source.frames()
 
+    def frame_loaders(self) -> Iterator[FrameLoader]:
+        return self._source.frame_loaders()
+
     def ground_truth(self) -> Trajectory3D:
         return self._gt
 
@@ -299,14 +308,31 @@ class _ExternalGroundTruth:
 
 
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
-    """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says)."""
+    """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says);
+    its ``timing_s``: ``open``, ``prepare``, ``vo`` (the frame loop less ``decode_wait``,
+    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding, on
+    whichever threads) and ``evaluation``."""
+    laps = Laps()
+    decoding = DecodeTiming()
     with open_source(spec.path, spec.cfg, spec.topics) as opened:
         ev = spec.cfg.evaluation
         source: FrameSource = opened
         if ev.gt_file:
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
-        return evaluate_trial(spec.name, source, spec.cfg, bar, decoded_frames(source))
+        laps.lap("open")
+        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding)) as frames:
+            res = evaluate_trial(spec.name, source, spec.cfg, bar, frames)
+    t = res.timing_s
+    timing = {
+        "open": laps.seconds["open"],
+        "prepare": t["prepare"],
+        "decode_cpu": decoding.decode_cpu_s,
+        "decode_wait": decoding.wait_s,
+        "vo": t["frames"] - decoding.wait_s,
+        "evaluation": t["evaluation"],
+    }
+    return dataclasses.replace(res, timing_s=timing)
 
 
 def run_info(
@@ -368,6 +394,7 @@ def run(
     dask_scheduler: str | None = None,
     on_trial: TrialCallback | None = None,
     mcap_out: Path | None = None,
+    started: float | None = None,
 ) -> RunOutcome:
     """Run every trial (and every sweep combination) and write the results folder
     ``out`` (docs/ARCHITECTURE.md).
@@ -379,10 +406,15 @@ def run(
             failure (None on success), the number finished so far and the total.
         mcap_out: also write the trajectories as an MCAP for Foxglove (replaced only
             with ``force``).
+        started: ``time.perf_counter()`` when the command started (before it imported
+            the library), for the ``import`` stage of ``run.json`` ``timing_s``.
 
     A trial that fails is a ``failed`` row in the summary and an entry of
     ``RunOutcome.failures``; the run fails only when every trial does.
     """
+    laps = Laps(started)
+    if started is not None:
+        laps.lap("import")
     specs = plan_trials(inputs, config_paths, overrides, sensor, topics)
     check_io(
         run_inputs(inputs, config_paths, sensor, specs),
@@ -406,10 +438,14 @@ def run(
         tmp = dest.tmp
         rows: list[list[dict[str, Any]]] = [[] for _ in specs]
         info: dict[str, tuple[dict[str, Any], list[str]]] = {}
+        trial_timing: dict[str, dict[str, float]] = {}
         errors: dict[int, TrialFailure] = {}
+        draw = _FigureWriter(tmp / "figures", laps) if figures else None
+        laps.lap("plan")
         with executor:
             outcome.executor = executor.description
             for done, (i, res) in enumerate(executor.imap(fn, specs_sent), start=1):
+                laps.lap("trials")
                 spec = specs[i]
                 if isinstance(res, TrialFailure):
                     errors[i] = res
@@ -418,12 +454,16 @@ def run(
                     # Written as it arrives: a long sweep never holds every result at once.
                     write_trial(res, tmp / "trials" / spec.name)
                     info[spec.name] = (res.info, res.notes)
+                    trial_timing[spec.name] = res.timing_s
                     if res.info.get("truncation"):
                         outcome.warnings.append((spec.name, str(res.info["truncation"])))
                     rows[i] = [
                         dataclasses.replace(m.row, run_label=spec.run_label).cells()
                         for m in res.methods
                     ]
+                    laps.lap("writing")
+                    if draw is not None:  # from the arrays in hand, while workers run on
+                        draw.trial(res, rows[i])
                 if on_trial is not None:
                     on_trial(spec.name, errors.get(i), done, len(specs))
         for i in sorted(errors):
@@ -440,17 +480,67 @@ def run(
                 message if len(specs) == 1 else f"every trial failed; first: {name}: {message}"
             )
         doc = run_info(specs, info, argv or sys.argv, sweep)
-        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
         write_summary_csv(tmp / "summary.csv", outcome.rows)
-        write_derived_tables(tmp)
-        if figures:
-            from vo_eval.report.figures import write_figures
-
-            write_figures(tmp)
+        # As the tables would read it back from run.json (sorted keys, lists), less timing_s.
+        write_derived_tables(tmp, json.loads(json.dumps(doc, sort_keys=True)))
+        laps.lap("writing")
+        if draw is not None:
+            draw.run(outcome.rows)
         if mcap_out is not None:
             write_results_mcap(tmp, Path(mcap_out), overwrite=force)
+            laps.lap("mcap")
+        outcome.timing_s = {**laps.seconds, "total": sum(laps.seconds.values())}
+        outcome.trial_timing_s = trial_timing
+        doc["timing_s"] = {"run": outcome.timing_s, "trials": trial_timing}
+        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
         dest.commit()
     return outcome
+
+
+def timing_lines(outcome: RunOutcome) -> list[str]:
+    """``run --timing``: the run's stages, then each trial's (wall s; ``decode_cpu`` is
+    CPU s on the decode threads, ``decode_wait`` the part of it the VO waited for)."""
+
+    def stages(timing: Mapping[str, float]) -> str:
+        return ", ".join(f"{k} {v:.2f}" for k, v in timing.items())
+
+    lines = [f"timing (s): {stages(outcome.timing_s)}"]
+    lines += [f"  trial {name}: {stages(t)}" for name, t in outcome.trial_timing_s.items()]
+    return lines
+
+
+class _FigureWriter:
+    """The run's figures from the results it holds (no file is read back): a trial's as
+    it arrives, ``percent_errors`` from the rows at the end; matplotlib is imported on
+    first use (its time goes to the ``import`` stage, the drawing to ``figures``)."""
+
+    def __init__(self, out_dir: Path, laps: Laps) -> None:
+        self.out_dir = out_dir
+        self.laps = laps
+        self._figures: Any = None
+
+    def _module(self) -> Any:
+        if self._figures is None:
+            from vo_eval.report import figures
+
+            self._figures = figures
+            self.laps.lap("import")
+        return self._figures
+
+    def trial(self, res: TrialResult, rows: list[dict[str, Any]]) -> None:
+        figures = self._module()
+        with figures.figure_style():
+            figures.write_trial_figures(
+                self.out_dir, res.name, pd.DataFrame(series_columns(res)),
+                pd.DataFrame(frames_columns(res)), pd.DataFrame(rows),
+            )
+        self.laps.lap("figures")
+
+    def run(self, rows: list[dict[str, Any]]) -> None:
+        figures = self._module()
+        with figures.figure_style():
+            figures.write_run_figures(self.out_dir, pd.DataFrame(rows))
+        self.laps.lap("figures")
 
 
 def run_inputs(

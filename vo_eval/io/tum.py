@@ -8,6 +8,7 @@ Layout (Sturm et al. 2012): colour PNGs, 16-bit depth PNGs with ``value / 5000``
 
 from __future__ import annotations
 
+import functools
 import io
 import math
 import os
@@ -22,7 +23,7 @@ from numpy.typing import NDArray
 
 from vo_eval.config import CameraConfig, Config
 from vo_eval.errors import InputError, ReportError
-from vo_eval.frames import RGBDFrame
+from vo_eval.frames import FrameLoader, RGBDFrame, load_each
 from vo_eval.io.files import atomic_file
 from vo_eval.io.images import ImageLimit, decode_image
 from vo_eval.paths import file_problem, open_input
@@ -237,6 +238,25 @@ def read_image(path: Path, flags: int, limit: ImageLimit) -> NDArray[np.generic]
     return decode_image(data, flags, str(path), limit)
 
 
+def _load_frame(
+    stamp_ns: int, rgb_path: Path, depth_path: Path, scale: float, limit: ImageLimit
+) -> RGBDFrame:
+    """One TUM frame: its colour and depth PNG read, checked and decoded."""
+    import cv2  # here, not at the top: `vo-eval inspect` decodes no image
+
+    bgr = read_image(rgb_path, cv2.IMREAD_COLOR, limit)
+    depth = read_depth_png(depth_path, scale, limit)
+    if depth.shape != bgr.shape[:2]:
+        raise InputError(
+            f"{depth_path}: depth size {depth.shape[::-1]} differs from colour "
+            f"size {bgr.shape[1::-1]} of {rgb_path.name}"
+        )
+    return RGBDFrame(
+        stamp_ns=stamp_ns, bgr=bgr.astype(np.uint8, copy=False), depth_m=depth,
+        source=str(rgb_path),
+    )
+
+
 def is_tum_folder(path: Path) -> bool:
     """A folder with an ``rgb.txt``."""
     return path.is_dir() and (path / "rgb.txt").exists()
@@ -303,26 +323,18 @@ class TumSource:
 
     def frames(self) -> Iterator[RGBDFrame]:
         """Decode the associated frames one at a time, in time order."""
-        import cv2  # here, not at the top: `vo-eval inspect` decodes no image
+        return load_each(self.frame_loaders())
 
+    def frame_loaders(self) -> Iterator[FrameLoader]:
+        """One loader per associated frame, in time order; each reads and decodes its
+        colour and depth PNG (:class:`~vo_eval.frames.FrameSource`)."""
         scale = self.cfg.camera.depth_scale
         limit = ImageLimit(self.cfg.input.max_image_pixels)
         for stamp, rgb_rel, depth_rel in zip(
             self._stamps.tolist(), self._rgb, self._depth, strict=True
         ):
-            rgb_path, depth_path = self.path / rgb_rel, self.path / depth_rel
-            bgr = read_image(rgb_path, cv2.IMREAD_COLOR, limit)
-            depth = read_depth_png(depth_path, scale, limit)
-            if depth.shape != bgr.shape[:2]:
-                raise InputError(
-                    f"{depth_path}: depth size {depth.shape[::-1]} differs from colour "
-                    f"size {bgr.shape[1::-1]} of {rgb_path.name}"
-                )
-            yield RGBDFrame(
-                stamp_ns=int(stamp),
-                bgr=bgr.astype(np.uint8, copy=False),
-                depth_m=depth,
-                source=str(rgb_path),
+            yield functools.partial(
+                _load_frame, int(stamp), self.path / rgb_rel, self.path / depth_rel, scale, limit
             )
 
     def ground_truth(self) -> Trajectory3D | None:

@@ -29,6 +29,7 @@ import matplotlib as mpl
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -467,8 +468,8 @@ def plot_matches(ax: Axes, frames_df: pd.DataFrame) -> None:
         ax.axhline(mean, color="#1f77b4", ls="--", lw=1.0, label=f"mean {mean:.1f}")
     fallback = _as_bool(frames_df["fallback"]) if "fallback" in frames_df.columns else None
     if fallback is not None and fallback.any():
-        for ti in t[fallback]:
-            ax.axvline(float(ti), color="#d62728", lw=0.8, alpha=0.6, zorder=0)
+        ax.vlines(t[fallback], 0.0, 1.0, transform=ax.get_xaxis_transform(), colors="#d62728",
+                  lw=0.8, alpha=0.6, zorder=0)
         ax.plot(t[fallback], np.ones(int(fallback.sum())), "v", color="#d62728", ms=5,
                 transform=ax.get_xaxis_transform(), clip_on=False,
                 label=f"no match: fell back to the prior ({int(fallback.sum())} frames)")
@@ -498,6 +499,9 @@ def save_figure(fig: Figure, path: Path, fmt: str) -> Path:
     """Render ``fig`` atomically to ``path`` in ``fmt`` (png, svg, pdf) with Agg."""
     if fmt not in FORMATS:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
+
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)  # no pyplot, no backend switching; svg and pdf print from it too
 
     def write(fh: BinaryIO) -> None:
         fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
@@ -534,42 +538,67 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
     results_dir = Path(results_dir)
     summary = read_summary_csv(results_dir / SUMMARY_CSV)
-    # A trial that failed has only a placeholder row and no trial folder.
-    summary = summary[summary["method"] != FAILED].reset_index(drop=True)
     out_dir = results_dir / "figures"
     written: list[Path] = []
     with figure_style():
-        for trial in dict.fromkeys(str(t) for t in summary["trial"]):
+        for trial in dict.fromkeys(str(t) for t in summary["trial"][summary["method"] != FAILED]):
             trial_dir = results_dir / "trials" / trial
-            stem = _stem(trial)
             series = read_trial_csv(trial_dir / "series.csv", _SERIES_REQUIRED)
-            rows = summary[summary["trial"] == trial]
-            slopes = {
-                str(r["method"]): (float(r["distance_error_pct"]), float(r["heading_error_pct"]))
-                for _, r in rows.iterrows()
-            }
-            methods = [
-                m for m in ordered_methods(rows["method"])
-                if method_column("S_vo_m", m) in series.columns
-            ]
-            if len(series):
-                fig = cumulative_figure(
-                    series, methods, slopes, title=f"{trial}: VO against mocap (cf. Fig. 5/7)"
-                )
-                written.append(save_figure(fig, out_dir / f"{stem}_cumulative.{fmt}", fmt))
-                fig = trajectory_figure(series, title=f"{trial}: top view (VO aligned by SE(2))")
-                written.append(save_figure(fig, out_dir / f"{stem}_trajectory.{fmt}", fmt))
             frames = read_trial_csv(trial_dir / "frames.csv", _FRAMES_REQUIRED)
-            tracked = "correspondence" in rows and (rows["correspondence"] == "tracked").any()
-            what = "tracked correspondences" if tracked else "3-D spatial matches"
-            fig = matches_figure(frames, title=f"{trial}: {what} per frame")
-            written.append(save_figure(fig, out_dir / f"{stem}_matches.{fmt}", fmt))
-        if len(summary):
-            fig = percent_errors_figure(
-                summary, title="Percent errors against the predicted bounds (cf. Fig. 6/8)"
-            )
-            written.append(save_figure(fig, out_dir / f"percent_errors.{fmt}", fmt))
+            rows = summary[summary["trial"] == trial]
+            written += write_trial_figures(out_dir, trial, series, frames, rows, fmt)
+        written += write_run_figures(out_dir, summary, fmt)
     return written
+
+
+def write_trial_figures(
+    out_dir: Path,
+    trial: str,
+    series: pd.DataFrame,
+    frames: pd.DataFrame,
+    rows: pd.DataFrame,
+    fmt: str = "png",
+) -> list[Path]:
+    """One trial's figures (:func:`write_figures`) from its ``series.csv`` and
+    ``frames.csv`` columns and its ``summary.csv`` rows, read or as the run holds them;
+    call inside :func:`figure_style`."""
+    stem = _stem(trial)
+    written: list[Path] = []
+    slopes = {
+        str(r["method"]): (_number(r["distance_error_pct"]), _number(r["heading_error_pct"]))
+        for _, r in rows.iterrows()
+    }
+    methods = [
+        m for m in ordered_methods(rows["method"]) if method_column("S_vo_m", m) in series.columns
+    ]
+    if len(series):
+        fig = cumulative_figure(
+            series, methods, slopes, title=f"{trial}: VO against mocap (cf. Fig. 5/7)"
+        )
+        written.append(save_figure(fig, out_dir / f"{stem}_cumulative.{fmt}", fmt))
+        fig = trajectory_figure(series, title=f"{trial}: top view (VO aligned by SE(2))")
+        written.append(save_figure(fig, out_dir / f"{stem}_trajectory.{fmt}", fmt))
+    tracked = "correspondence" in rows and (rows["correspondence"] == "tracked").any()
+    what = "tracked correspondences" if tracked else "3-D spatial matches"
+    fig = matches_figure(frames, title=f"{trial}: {what} per frame")
+    written.append(save_figure(fig, out_dir / f"{stem}_matches.{fmt}", fmt))
+    return written
+
+
+def write_run_figures(out_dir: Path, summary: pd.DataFrame, fmt: str = "png") -> list[Path]:
+    """``percent_errors`` over the trials of ``summary`` (its ``failed`` rows left out);
+    call inside :func:`figure_style`."""
+    summary = summary[summary["method"] != FAILED].reset_index(drop=True)
+    if not len(summary):
+        return []
+    fig = percent_errors_figure(
+        summary, title="Percent errors against the predicted bounds (cf. Fig. 6/8)"
+    )
+    return [save_figure(fig, out_dir / f"percent_errors.{fmt}", fmt)]
+
+
+def _number(value: Any) -> float:
+    return math.nan if value is None or pd.isna(value) else float(value)
 
 
 __all__ = [
@@ -585,4 +614,6 @@ __all__ = [
     "save_figure",
     "trajectory_figure",
     "write_figures",
+    "write_run_figures",
+    "write_trial_figures",
 ]

@@ -279,8 +279,10 @@ def _json_safe(value: Any) -> Any:
 
 
 def summary_json(df: pd.DataFrame, run: Mapping[str, Any]) -> str:
-    """``summary.json``: ``{"run": <run.json>, "rows": [<summary.csv rows>]}``."""
-    doc = {"run": _json_safe(run), "rows": summary_rows(df)}
+    """``summary.json``: ``{"run": <run.json>, "rows": [<summary.csv rows>]}``, without
+    ``run.json``'s ``timing_s`` (it changes from run to run; the rest does not)."""
+    provenance = {k: v for k, v in run.items() if k != "timing_s"}
+    doc = {"run": _json_safe(provenance), "rows": summary_rows(df)}
     return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
@@ -337,11 +339,12 @@ def summary_latex(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_derived_tables(results_dir: Path) -> list[Path]:
+def write_derived_tables(results_dir: Path, run: Mapping[str, Any] | None = None) -> list[Path]:
     """Write ``summary.md``, ``summary.json`` and ``summary.tex`` from ``summary.csv``.
 
     Each file is written atomically; the output depends only on ``summary.csv``
-    and ``run.json`` (if present), so rerunning reproduces it byte for byte.
+    and ``run.json`` (if present; ``run`` is its content when the caller holds it), so
+    rerunning reproduces it byte for byte.
 
     Returns:
         The paths written, in the order above.
@@ -352,7 +355,7 @@ def write_derived_tables(results_dir: Path) -> list[Path]:
     """
     results_dir = Path(results_dir)
     df = read_summary_csv(results_dir / SUMMARY_CSV)
-    run = read_run_json(results_dir)
+    run = read_run_json(results_dir) if run is None else run
     outputs = [
         (results_dir / SUMMARY_MD, summary_markdown(df, run)),
         (results_dir / SUMMARY_JSON, summary_json(df, run)),

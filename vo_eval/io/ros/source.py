@@ -12,6 +12,7 @@ Times are int ns: ``header.stamp`` by default, the container's log time with
 
 from __future__ import annotations
 
+import functools
 from array import array
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from numpy.typing import NDArray
 
 from vo_eval.config import CameraConfig, Config
 from vo_eval.errors import InputError
-from vo_eval.frames import RGBDFrame
+from vo_eval.frames import FrameLoader, RGBDFrame, load_each
 from vo_eval.io import topics as tp
 from vo_eval.io.images import ImageLimit
 from vo_eval.io.ros.container import LogContainer, TopicDecoder, header_stamp_ns
@@ -291,6 +292,12 @@ class RosLogSource:
 
     def frames(self) -> Iterator[RGBDFrame]:
         """Associated frames in colour-stamp order, decoded one at a time."""
+        return load_each(self.frame_loaders())
+
+    def frame_loaders(self) -> Iterator[FrameLoader]:
+        """Associated frames in colour-stamp order as loaders: the log is read and the
+        messages deserialised here, in order; each loader decodes its colour and depth
+        image (:class:`~vo_eval.frames.FrameSource`)."""
         log = self._opened()
         rgb, depth = self._rgb, self._depth
         n = self._pairs.shape[0]
@@ -300,36 +307,34 @@ class RosLogSource:
         slot[depth][self._pairs[:, 1]] = np.arange(n)
         pending: dict[str, dict[int, bytes]] = {rgb: {}, depth: {}}
         seen = {rgb: 0, depth: 0}
-        types = self.selection.types
-        source = f"{self.path}:{rgb}"
         nxt = 0
         for topic, _, data in log.messages((rgb, depth)):
             k, seen[topic] = seen[topic], seen[topic] + 1
             if k < slot[topic].shape[0] and slot[topic][k] >= 0:
                 pending[topic][int(slot[topic][k])] = data
             while nxt in pending[rgb] and nxt in pending[depth]:
-                colour = decode_colour(
-                    self._decoders[rgb].decode(pending[rgb].pop(nxt)),
-                    types[rgb],
-                    f"{self.path}: topic {rgb!r}",
-                    self._limit,
+                colour_msg = self._decoders[rgb].decode(pending[rgb].pop(nxt))
+                depth_msg = self._decoders[depth].decode(pending[depth].pop(nxt))
+                yield functools.partial(
+                    self._load_frame, int(self._stamps[nxt]), colour_msg, depth_msg
                 )
-                depth_m = decode_depth(
-                    self._decoders[depth].decode(pending[depth].pop(nxt)),
-                    types[depth],
-                    f"{self.path}: topic {depth!r}",
-                    self._limit,
-                )
-                if depth_m.shape != colour.shape[:2]:
-                    raise InputError(
-                        f"{self.path}: frame at {int(self._stamps[nxt])} ns: depth "
-                        f"{depth_m.shape} and colour {colour.shape[:2]} differ in size "
-                        "(is the depth registered?)"
-                    )
-                yield RGBDFrame(int(self._stamps[nxt]), colour, depth_m, source)
                 nxt += 1
         if nxt < n:
             raise InputError(f"{self.path}: the log changed while reading ({nxt} of {n} frames)")
+
+    def _load_frame(self, stamp_ns: int, colour_msg: Any, depth_msg: Any) -> RGBDFrame:
+        """One frame's colour and depth messages decoded into images."""
+        rgb, depth, types = self._rgb, self._depth, self.selection.types
+        colour = decode_colour(colour_msg, types[rgb], f"{self.path}: topic {rgb!r}", self._limit)
+        depth_m = decode_depth(
+            depth_msg, types[depth], f"{self.path}: topic {depth!r}", self._limit
+        )
+        if depth_m.shape != colour.shape[:2]:
+            raise InputError(
+                f"{self.path}: frame at {stamp_ns} ns: depth {depth_m.shape} and colour "
+                f"{colour.shape[:2]} differ in size (is the depth registered?)"
+            )
+        return RGBDFrame(stamp_ns, colour, depth_m, f"{self.path}:{rgb}")
 
     def ground_truth(self) -> Trajectory3D | None:
         self._opened()
