@@ -1,79 +1,161 @@
-"""End-to-end ``vo-eval run`` time against pure image decode of the same frames.
+"""The whole ``vo-eval run`` command against single-thread decoding of the same frames.
 
-Decode = reading and decoding every associated colour and depth PNG (what any tool
-must do); run = the whole command (reading, features, matching, bounds, the three
-weightings, evaluation, every results file; figures off). Target: run ≤ 1.5× decode.
-Both are timed in this process after a warm-up, best of ``--repeat``; wall and CPU
-time are reported (CPU time is less disturbed by other load on the machine).
+Decode = reading and decoding every associated colour and depth PNG on one thread (what
+any tool must do); run = the command as a user types it, in a fresh interpreter (start-up
+and imports, reading, features, matching, bounds, every weighting, evaluation, every
+results file and the figures), its wall time from outside. Both in this script,
+alternated ``--repeat`` times; the medians and their ratio are reported (target: run ≤
+1.5× decode; 1.2× is the decode-bound limit on 2 cores), with the stages the run
+recorded in ``run.json`` ``timing_s`` (medians too).
 
-    python benchmarks/end_to_end.py [TUM_FOLDER] [--config configs/tum_fr1.toml]
+1. A real recording, its first ``--frames`` colour frames, with ``--config``; also with
+   one decode thread (``--set input.decode_threads=1``, the background thread before the
+   pool) for comparison.
+2. The paper's 10-trial oval (``configs/benchmarks/paper_oval.toml``) simulated into a
+   temporary folder with ``--oval-frames`` frames a trial, run with ``--jobs 2``.
+
+    python benchmarks/end_to_end.py [TUM_FOLDER] [--frames 200] [--repeat 3]
+        [--oval-frames 120 | --oval-frames 0 (skip)]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 
-from vo_eval.app.run import run
 from vo_eval.config import load_config
 from vo_eval.io.tum import TumSource
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "datasets" / "tum_fr1_xyz"
+VO_EVAL = str(Path(sys.executable).with_name("vo-eval"))
+RUN_STAGES = ("import", "plan", "trials", "writing", "figures", "total")
+TRIAL_STAGES = ("open", "prepare", "decode_cpu", "decode_wait", "vo", "evaluation")
 
 
-def best_of(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:
-    """Smallest (wall, cpu) seconds of ``repeat`` calls."""
-    walls, cpus = [], []
-    for _ in range(repeat):
-        w, c = time.perf_counter(), time.process_time()
-        fn()
-        walls.append(time.perf_counter() - w)
-        cpus.append(time.process_time() - c)
-    return min(walls), min(cpus)
+def first_frames(src: Path, dst: Path, frames: int) -> Path:
+    """``src`` with only its first ``frames`` colour frames listed (files linked)."""
+    dst.mkdir(parents=True)
+    for entry in src.iterdir():
+        if entry.name not in ("rgb.txt", "depth.txt"):
+            (dst / entry.name).symlink_to(entry.resolve())
+    rgb = [ln for ln in (src / "rgb.txt").read_text().splitlines() if not ln.startswith("#")]
+    rgb = rgb[:frames]
+    t_last = float(rgb[-1].split()[0])
+    depth = [ln for ln in (src / "depth.txt").read_text().splitlines()
+             if not ln.startswith("#") and float(ln.split()[0]) <= t_last + 0.05]
+    (dst / "rgb.txt").write_text("\n".join(rgb) + "\n")
+    (dst / "depth.txt").write_text("\n".join(depth) + "\n")
+    return dst
+
+
+def frame_files(trial: Path, config: Sequence[Path]) -> list[tuple[Path, Path]]:
+    """The associated (colour, depth) files of a TUM folder, as ``run`` pairs them."""
+    cfg = load_config(list(config), dataset_dir=trial)
+    with TumSource(trial, cfg) as src:
+        return [(trial / r, trial / d) for r, d in zip(src._rgb, src._depth, strict=True)]
+
+
+def decode(pairs: Sequence[tuple[Path, Path]]) -> float:
+    """Wall seconds to read and decode every pair on this thread."""
+    start = time.perf_counter()
+    for rgb, depth in pairs:
+        if cv2.imread(str(rgb), cv2.IMREAD_COLOR) is None or cv2.imread(
+            str(depth), cv2.IMREAD_UNCHANGED
+        ) is None:
+            raise SystemExit(f"cannot decode {rgb} / {depth}")
+    return time.perf_counter() - start
+
+
+def run_command(args: Sequence[str], out: Path) -> tuple[float, dict[str, Any]]:
+    """Wall seconds of ``vo-eval run ARGS --out OUT`` in a fresh interpreter, and its
+    ``run.json`` ``timing_s``."""
+    start = time.perf_counter()
+    subprocess.run([VO_EVAL, "run", *args, "--out", str(out), "--force"], check=True,
+                   capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    timing: dict[str, Any] = json.loads((out / "run.json").read_text())["timing_s"]
+    return wall, timing
+
+
+def compare(label: str, pairs: Sequence[tuple[Path, Path]], variants: dict[str, list[str]],
+            out: Path, repeat: int) -> None:
+    """Alternate decode and each run variant ``repeat`` times; print medians, ratios and
+    the median stage times of each variant."""
+    decodes: list[float] = []
+    walls: dict[str, list[float]] = {v: [] for v in variants}
+    timings: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+    for k in range(repeat):
+        decodes.append(decode(pairs))
+        for name, args in variants.items():
+            wall, timing = run_command(args, out / f"{name}{k}")
+            walls[name].append(wall)
+            timings[name].append(timing)
+    d = statistics.median(decodes)
+    print(f"\n{label}: {len(pairs)} frames, load average {os.getloadavg()[0]:.1f}")
+    print(f"  decode, one thread : {d:6.2f} s (median of {repeat}: "
+          f"{', '.join(f'{x:.2f}' for x in decodes)})")
+    for name in variants:
+        w = statistics.median(walls[name])
+        ratios = [r / x for r, x in zip(walls[name], decodes, strict=True)]
+        print(f"  run {name:<16}: {w:6.2f} s = {w / d:.2f}x decode (per pair: "
+              f"{', '.join(f'{r:.2f}' for r in ratios)}x)")
+        run_t = {s: statistics.median(t["run"].get(s, 0.0) for t in timings[name])
+                 for s in RUN_STAGES}
+        print("    run stages (s)  : " + ", ".join(f"{s} {v:.2f}" for s, v in run_t.items())
+              + f"; start-up outside them {w - run_t['total']:.2f}")
+        trial_t = {s: statistics.median(sum(tt[s] for tt in t["trials"].values())
+                                        for t in timings[name]) for s in TRIAL_STAGES}
+        print("    trial stages (s, summed over trials): "
+              + ", ".join(f"{s} {v:.2f}" for s, v in trial_t.items()))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    fallback = ROOT / "datasets" / "tum_fr1_xyz_60"
-    parser.add_argument("trial", nargs="?", type=Path,
-                        default=DEFAULT if DEFAULT.is_dir() else fallback)
+    parser.add_argument("trial", nargs="?", type=Path, default=DEFAULT)
     parser.add_argument("--config", type=Path, default=ROOT / "configs" / "tum_fr1.toml")
+    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--oval-frames", type=int, default=120,
+                        help="frames per simulated oval trial (0: skip the oval)")
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    cfg = load_config([args.config], dataset_dir=args.trial)
-    with TumSource(args.trial, cfg) as src:
-        n = len(src)
-        pairs = list(zip(src._rgb, src._depth, strict=True))  # the associated files
-
-    def decode() -> None:
-        for rgb, depth in pairs:
-            cv2.imread(str(rgb), cv2.IMREAD_COLOR)
-            cv2.imread(str(depth), cv2.IMREAD_UNCHANGED)
-
-    with tempfile.TemporaryDirectory() as tmp:
-        count = iter(range(10**6))
-
-        def whole_run() -> None:
-            run([args.trial], Path(tmp) / f"r{next(count)}", [args.config], figures=False,
-                argv=["end_to_end.py"])
-
-        decode()
-        whole_run()  # warm-up: imports, caches
-        d_wall, d_cpu = best_of(args.repeat, decode)
-        r_wall, r_cpu = best_of(args.repeat, whole_run)
-    print(f"trial {args.trial.name}: {n} frames, load average {os.getloadavg()[0]:.1f}, "
-          f"OpenCV threads {cv2.getNumThreads()}")
-    print(f"decode  : {d_wall:6.2f} s wall ({1e3 * d_wall / n:5.1f} ms/frame), {d_cpu:6.2f} s CPU")
-    print(f"run     : {r_wall:6.2f} s wall ({1e3 * r_wall / n:5.1f} ms/frame), {r_cpu:6.2f} s CPU")
-    print(f"ratio run/decode: {r_wall / d_wall:.2f}x wall, {r_cpu / d_cpu:.2f}x CPU "
-          "(target <= 1.5x)")
+    cv2.setNumThreads(1)
+    print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        trial = first_frames(args.trial, tmp / args.trial.name, args.frames)
+        pairs = frame_files(trial, [args.config])
+        common = [str(trial), "--config", str(args.config)]
+        compare(f"{args.trial.name} (first {args.frames} colour frames)", pairs, {
+            "figures": common,
+            "one decode thread": [*common, "--set", "input.decode_threads=1"],
+            "no figures": [*common, "--no-figures"],
+        }, tmp / "r", args.repeat)
+        if args.oval_frames > 0:
+            oval = tmp / "oval"
+            start = time.perf_counter()
+            subprocess.run([VO_EVAL, "simulate", str(ROOT / "configs" / "benchmarks" /
+                                                     "paper_oval.toml"), "--out", str(oval),
+                            "--frames", str(args.oval_frames), "--jobs", "2"],
+                           check=True, capture_output=True, text=True)
+            print(f"\n(simulated the oval in {time.perf_counter() - start:.0f} s)")
+            trials = sorted(p.parent for p in oval.glob("*/rgb.txt"))
+            oval_pairs = [p for t in trials for p in frame_files(t, [])]
+            compare(f"paper_oval, {len(trials)} trials x {args.oval_frames} frames, --jobs 2",
+                    oval_pairs, {"jobs 2": [str(oval), "--jobs", "2"]}, tmp / "o",
+                    args.repeat)
+    print(f"\nuptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout}")
 
 
 if __name__ == "__main__":

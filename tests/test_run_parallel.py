@@ -159,7 +159,7 @@ def test_worker_processes_run_single_threaded() -> None:
     with ProcessExecutor[int, tuple[int, set[str]]](2) as pool:
         states = dict(pool.imap(_thread_state, [0, 1]))
     assert states == {0: (1, {"MainThread"}), 1: (1, {"MainThread"})}
-    threads, names = _thread_state(0)
+    _, names = _thread_state(0)
     assert names and all(n.startswith("vo-eval-decode") for n in names)
 
 

@@ -242,8 +242,8 @@ class InputConfig:
     # Frames decode on this many threads while the VO runs (PNG/JPEG decoding releases
     # the GIL); `--jobs N` worker processes decode in their VO thread instead.
     decode_threads: int = 2
-    # At most this many frames are being decoded or wait decoded for the VO: the memory
-    # bound of the look-ahead (a 640 x 480 frame is about 2 MB).
+    # At most this many frames are held between the decoding and the VO (the one it
+    # works on included; 1: no look-ahead): the memory bound (640 x 480: 2.1 MB a frame).
     prefetch_frames: int = 4
 
 

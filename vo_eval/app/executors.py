@@ -9,6 +9,7 @@ outcome (:class:`TrialFailure`), never an exception that stops the other trials.
 from __future__ import annotations
 
 import importlib
+import itertools
 import os
 import queue
 import signal
@@ -195,11 +196,12 @@ def decode_in_order(
     PNG/JPEG decoding (OpenCV, zlib) releases the GIL, so frames decode on the other
     cores while the caller runs the VO. ``loaders`` itself is iterated in one background
     thread, in order (a log's container is read sequentially). At most ``in_flight``
-    loaders are submitted and not yet handed over, which bounds the memory to as many
-    frames. A loader's exception is raised here at its place in the sequence, after the
-    items before it. Closing this iterator (the caller's error, Ctrl-C) stops the
-    reading, cancels the loaders not started and waits for those running (one frame
-    each), so no thread outlives it.
+    frames are decoded or being decoded that the caller has not finished with (it has
+    when it asks for the next one), which bounds the memory to as many frames. A
+    loader's exception is raised here at its place in the sequence, after the items
+    before it. Closing this iterator (the caller's error, Ctrl-C) stops the reading,
+    cancels the loaders not started and waits for those running (one frame each), so no
+    thread outlives it.
     """
     free = threading.Semaphore(in_flight)
     stop = threading.Event()
@@ -215,13 +217,14 @@ def decode_in_order(
 
         futures = prefetch(submitted(), depth=in_flight)  # never full: `free` bounds it
         try:
-            while True:
+            for k in itertools.count():
+                if k:
+                    free.release()  # the caller is done with the frame it had
                 start = time.perf_counter()
                 fut = next(futures, None)
                 if fut is None:
                     return
                 item, cpu_s = fut.result()
-                free.release()
                 if timing is not None:
                     timing.wait_s += time.perf_counter() - start
                     timing.decode_cpu_s += cpu_s

@@ -56,7 +56,7 @@ from vo_eval.config import (
 )
 from vo_eval.errors import ConfigError, InputError
 from vo_eval.frames import FrameLoader, FrameSource, RGBDFrame
-from vo_eval.io.files import ResultsFolder, atomic_write_text
+from vo_eval.io.files import ResultsFolder, atomic_write_bytes, atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import frames_columns, series_columns, write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
@@ -335,6 +335,41 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
     return dataclasses.replace(res, timing_s=timing)
 
 
+@dataclass(frozen=True)
+class TrialOutput:
+    """What a trial hands back to the run: its result and its figures, drawn where it
+    ran from the arrays it holds (file name → PNG bytes), so that workers draw in
+    parallel and nothing is read back from the files."""
+
+    result: TrialResult
+    figures: dict[str, bytes] = field(default_factory=dict)
+
+
+def run_and_draw(
+    spec: TrialSpec, progress: ProgressFactory | None = None, figures: bool = False
+) -> TrialOutput:
+    """:func:`run_trial`, then (with ``figures``) the trial's figures; ``timing_s`` gains
+    ``import`` (matplotlib, on its first use in this process) and ``figures``."""
+    res = run_trial(spec, progress)
+    if not figures:
+        return TrialOutput(res)
+    laps = Laps()
+    from vo_eval.report import figures as plots
+
+    laps.lap("import")
+    rows = pd.DataFrame([m.row.cells() for m in res.methods])
+    with plots.figure_style():
+        drawn = {
+            f"{stem}.png": plots.figure_bytes(fig)
+            for stem, fig in plots.trial_figures(
+                res.name, pd.DataFrame(series_columns(res)), pd.DataFrame(frames_columns(res)),
+                rows,
+            )
+        }
+    laps.lap("figures")
+    return TrialOutput(dataclasses.replace(res, timing_s={**res.timing_s, **laps.seconds}), drawn)
+
+
 def run_info(
     specs: Sequence[TrialSpec],
     info: Mapping[str, tuple[dict[str, Any], list[str]]],
@@ -426,10 +461,10 @@ def run(
     sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
     # No more workers than trials: one trial runs here, with its decode thread.
     executor = make_executor(min(jobs, len(specs)), dask_scheduler)
-    fn: Callable[[TrialSpec], TrialResult] = run_trial
+    fn: Callable[[TrialSpec], TrialOutput] = functools.partial(run_and_draw, figures=figures)
     specs_sent = specs
     if isinstance(executor, SerialExecutor):
-        fn = functools.partial(run_trial, progress=progress)
+        fn = functools.partial(run_and_draw, progress=progress, figures=figures)
     elif isinstance(executor, DaskExecutor):
         # Workers may have another working directory: send absolute paths.
         specs_sent = [dataclasses.replace(s, path=s.path.absolute()) for s in specs]
@@ -440,19 +475,21 @@ def run(
         info: dict[str, tuple[dict[str, Any], list[str]]] = {}
         trial_timing: dict[str, dict[str, float]] = {}
         errors: dict[int, TrialFailure] = {}
-        draw = _FigureWriter(tmp / "figures", laps) if figures else None
         laps.lap("plan")
         with executor:
             outcome.executor = executor.description
-            for done, (i, res) in enumerate(executor.imap(fn, specs_sent), start=1):
+            for done, (i, output) in enumerate(executor.imap(fn, specs_sent), start=1):
                 laps.lap("trials")
                 spec = specs[i]
-                if isinstance(res, TrialFailure):
-                    errors[i] = res
-                    rows[i] = [failed_row(spec.name, res.message, spec.run_label)]
+                if isinstance(output, TrialFailure):
+                    errors[i] = output
+                    rows[i] = [failed_row(spec.name, output.message, spec.run_label)]
                 else:
+                    res = output.result
                     # Written as it arrives: a long sweep never holds every result at once.
                     write_trial(res, tmp / "trials" / spec.name)
+                    for file_name, data in output.figures.items():
+                        atomic_write_bytes(tmp / "figures" / file_name, data)
                     info[spec.name] = (res.info, res.notes)
                     trial_timing[spec.name] = res.timing_s
                     if res.info.get("truncation"):
@@ -462,8 +499,6 @@ def run(
                         for m in res.methods
                     ]
                     laps.lap("writing")
-                    if draw is not None:  # from the arrays in hand, while workers run on
-                        draw.trial(res, rows[i])
                 if on_trial is not None:
                     on_trial(spec.name, errors.get(i), done, len(specs))
         for i in sorted(errors):
@@ -484,8 +519,14 @@ def run(
         # As the tables would read it back from run.json (sorted keys, lists), less timing_s.
         write_derived_tables(tmp, json.loads(json.dumps(doc, sort_keys=True)))
         laps.lap("writing")
-        if draw is not None:
-            draw.run(outcome.rows)
+        if figures:
+            from vo_eval.report import figures as plots
+
+            laps.lap("import")
+            with plots.figure_style():
+                for stem, fig in plots.run_figures(pd.DataFrame(outcome.rows)):
+                    plots.save_figure(fig, tmp / "figures" / f"{stem}.png", "png")
+            laps.lap("figures")
         if mcap_out is not None:
             write_results_mcap(tmp, Path(mcap_out), overwrite=force)
             laps.lap("mcap")
@@ -507,40 +548,6 @@ def timing_lines(outcome: RunOutcome) -> list[str]:
     lines = [f"timing (s): {stages(outcome.timing_s)}"]
     lines += [f"  trial {name}: {stages(t)}" for name, t in outcome.trial_timing_s.items()]
     return lines
-
-
-class _FigureWriter:
-    """The run's figures from the results it holds (no file is read back): a trial's as
-    it arrives, ``percent_errors`` from the rows at the end; matplotlib is imported on
-    first use (its time goes to the ``import`` stage, the drawing to ``figures``)."""
-
-    def __init__(self, out_dir: Path, laps: Laps) -> None:
-        self.out_dir = out_dir
-        self.laps = laps
-        self._figures: Any = None
-
-    def _module(self) -> Any:
-        if self._figures is None:
-            from vo_eval.report import figures
-
-            self._figures = figures
-            self.laps.lap("import")
-        return self._figures
-
-    def trial(self, res: TrialResult, rows: list[dict[str, Any]]) -> None:
-        figures = self._module()
-        with figures.figure_style():
-            figures.write_trial_figures(
-                self.out_dir, res.name, pd.DataFrame(series_columns(res)),
-                pd.DataFrame(frames_columns(res)), pd.DataFrame(rows),
-            )
-        self.laps.lap("figures")
-
-    def run(self, rows: list[dict[str, Any]]) -> None:
-        figures = self._module()
-        with figures.figure_style():
-            figures.write_run_figures(self.out_dir, pd.DataFrame(rows))
-        self.laps.lap("figures")
 
 
 def run_inputs(

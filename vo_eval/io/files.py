@@ -90,7 +90,11 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
 
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` as UTF-8 with the line endings it contains (no translation)."""
-    data = text.encode("utf-8")
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` (:func:`atomic_write`)."""
 
     def write(fh: BinaryIO) -> None:
         fh.write(data)

@@ -19,6 +19,7 @@ so a figure never disagrees with its table.
 from __future__ import annotations
 
 import contextlib
+import io
 import math
 import re
 from collections.abc import Iterator, Mapping, Sequence
@@ -499,15 +500,21 @@ def save_figure(fig: Figure, path: Path, fmt: str) -> Path:
     """Render ``fig`` atomically to ``path`` in ``fmt`` (png, svg, pdf) with Agg."""
     if fmt not in FORMATS:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
+    atomic_write(path, lambda fh: _print(fig, fh, fmt))
+    return path
 
+
+def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
+    """``fig`` rendered in ``fmt``: the bytes :func:`save_figure` writes."""
+    buffer = io.BytesIO()
+    _print(fig, buffer, fmt)
+    return buffer.getvalue()
+
+
+def _print(fig: Figure, fh: BinaryIO, fmt: str) -> None:
     if not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)  # no pyplot, no backend switching; svg and pdf print from it too
-
-    def write(fh: BinaryIO) -> None:
-        fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
-
-    atomic_write(path, write)
-    return path
+    fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
 
 
 _UNSAFE = re.compile(r"[^\w.+-]+")
@@ -546,24 +553,20 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
             series = read_trial_csv(trial_dir / "series.csv", _SERIES_REQUIRED)
             frames = read_trial_csv(trial_dir / "frames.csv", _FRAMES_REQUIRED)
             rows = summary[summary["trial"] == trial]
-            written += write_trial_figures(out_dir, trial, series, frames, rows, fmt)
-        written += write_run_figures(out_dir, summary, fmt)
+            for stem, fig in trial_figures(trial, series, frames, rows):
+                written.append(save_figure(fig, out_dir / f"{stem}.{fmt}", fmt))
+        for stem, fig in run_figures(summary):
+            written.append(save_figure(fig, out_dir / f"{stem}.{fmt}", fmt))
     return written
 
 
-def write_trial_figures(
-    out_dir: Path,
-    trial: str,
-    series: pd.DataFrame,
-    frames: pd.DataFrame,
-    rows: pd.DataFrame,
-    fmt: str = "png",
-) -> list[Path]:
-    """One trial's figures (:func:`write_figures`) from its ``series.csv`` and
-    ``frames.csv`` columns and its ``summary.csv`` rows, read or as the run holds them;
-    call inside :func:`figure_style`."""
+def trial_figures(
+    trial: str, series: pd.DataFrame, frames: pd.DataFrame, rows: pd.DataFrame
+) -> Iterator[tuple[str, Figure]]:
+    """One trial's figures (:func:`write_figures`) as ``(file stem, figure)``, one at a
+    time, from its ``series.csv`` and ``frames.csv`` columns and its ``summary.csv``
+    rows, read from files or as the run holds them; use inside :func:`figure_style`."""
     stem = _stem(trial)
-    written: list[Path] = []
     slopes = {
         str(r["method"]): (_number(r["distance_error_pct"]), _number(r["heading_error_pct"]))
         for _, r in rows.iterrows()
@@ -572,29 +575,25 @@ def write_trial_figures(
         m for m in ordered_methods(rows["method"]) if method_column("S_vo_m", m) in series.columns
     ]
     if len(series):
-        fig = cumulative_figure(
+        yield f"{stem}_cumulative", cumulative_figure(
             series, methods, slopes, title=f"{trial}: VO against mocap (cf. Fig. 5/7)"
         )
-        written.append(save_figure(fig, out_dir / f"{stem}_cumulative.{fmt}", fmt))
-        fig = trajectory_figure(series, title=f"{trial}: top view (VO aligned by SE(2))")
-        written.append(save_figure(fig, out_dir / f"{stem}_trajectory.{fmt}", fmt))
+        yield f"{stem}_trajectory", trajectory_figure(
+            series, title=f"{trial}: top view (VO aligned by SE(2))"
+        )
     tracked = "correspondence" in rows and (rows["correspondence"] == "tracked").any()
     what = "tracked correspondences" if tracked else "3-D spatial matches"
-    fig = matches_figure(frames, title=f"{trial}: {what} per frame")
-    written.append(save_figure(fig, out_dir / f"{stem}_matches.{fmt}", fmt))
-    return written
+    yield f"{stem}_matches", matches_figure(frames, title=f"{trial}: {what} per frame")
 
 
-def write_run_figures(out_dir: Path, summary: pd.DataFrame, fmt: str = "png") -> list[Path]:
-    """``percent_errors`` over the trials of ``summary`` (its ``failed`` rows left out);
-    call inside :func:`figure_style`."""
+def run_figures(summary: pd.DataFrame) -> Iterator[tuple[str, Figure]]:
+    """``percent_errors`` over the trials of ``summary`` (its ``failed`` rows left out),
+    as ``(file stem, figure)``; use inside :func:`figure_style`."""
     summary = summary[summary["method"] != FAILED].reset_index(drop=True)
-    if not len(summary):
-        return []
-    fig = percent_errors_figure(
-        summary, title="Percent errors against the predicted bounds (cf. Fig. 6/8)"
-    )
-    return [save_figure(fig, out_dir / f"percent_errors.{fmt}", fmt)]
+    if len(summary):
+        yield "percent_errors", percent_errors_figure(
+            summary, title="Percent errors against the predicted bounds (cf. Fig. 6/8)"
+        )
 
 
 def _number(value: Any) -> float:
@@ -604,6 +603,7 @@ def _number(value: Any) -> float:
 __all__ = [
     "FORMATS",
     "cumulative_figure",
+    "figure_bytes",
     "matches_figure",
     "percent_errors_figure",
     "plot_cumulative",
@@ -611,9 +611,9 @@ __all__ = [
     "plot_matches",
     "plot_percent_errors",
     "plot_trajectory",
+    "run_figures",
     "save_figure",
     "trajectory_figure",
+    "trial_figures",
     "write_figures",
-    "write_run_figures",
-    "write_trial_figures",
 ]
