@@ -171,3 +171,21 @@ def test_run_json_has_the_timing_of_every_stage_and_summary_json_does_not(
     assert "figures" not in timing["run"]  # --no-figures
     assert timing["run"] == out.timing_s
     assert "timing_s" not in (tmp_path / "R" / "summary.json").read_text()
+
+
+def test_opencv_leaves_the_decode_threads_their_cores_while_frames_decode(
+    tmp_path: Path,
+) -> None:
+    import os
+
+    import cv2
+
+    trial = cut_sample(tmp_path / "t", 3)
+    cores = len(os.sched_getaffinity(0))
+    before = cv2.getNumThreads()
+    during = []
+    with TumSource(trial, load_config([], dataset_dir=trial)) as src:
+        for _ in decoded_frames(src, InputConfig(decode_threads=1)):
+            during.append(cv2.getNumThreads())
+    assert during and set(during) == {max(1, cores - 1)}
+    assert cv2.getNumThreads() == before

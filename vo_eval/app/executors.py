@@ -253,12 +253,29 @@ def decoded_frames(
     source: FrameSource, cfg: InputConfig, timing: DecodeTiming | None = None
 ) -> Generator[RGBDFrame, None, None]:
     """``source``'s frames in order, decoded by ``cfg.decode_threads`` threads at most
-    ``cfg.prefetch_frames`` ahead (:func:`decode_in_order`), or one after the other in
-    the caller's thread when this process runs single-threaded (:func:`use_one_thread`)."""
+    ``cfg.prefetch_frames`` ahead (:func:`decode_in_order`; meanwhile OpenCV uses the
+    cores they leave), or one after the other in the caller's thread when this process
+    runs single-threaded (:func:`use_one_thread`)."""
     loaders = source.frame_loaders()
     if _one_thread:
         return _in_turn(loaders, timing)
-    return decode_in_order(loaders, cfg.decode_threads, cfg.prefetch_frames, timing)
+    frames = decode_in_order(loaders, cfg.decode_threads, cfg.prefetch_frames, timing)
+    return _sharing_cores(frames, cfg.decode_threads)
+
+
+def _sharing_cores(
+    frames: Generator[RGBDFrame, None, None], decode_threads: int
+) -> Generator[RGBDFrame, None, None]:
+    """``frames``, with OpenCV's thread pool shrunk to the cores the decode threads leave
+    while they are iterated (on 2 cores, 1): the VO's parallel loops would otherwise
+    wait for stripes queued behind the decoding, on a core it holds."""
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(max(1, len(os.sched_getaffinity(0)) - decode_threads))
+    try:
+        yield from frames
+    finally:
+        frames.close()
+        cv2.setNumThreads(before)
 
 
 # --------------------------------------------------------------------------- processes

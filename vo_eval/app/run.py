@@ -23,6 +23,7 @@ import os
 import platform
 import re
 import sys
+import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -335,6 +336,11 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
     return dataclasses.replace(res, timing_s=timing)
 
 
+# matplotlib's style (rcParams) is global: trials that share a process (a dask worker's
+# threads) draw one at a time.
+_DRAWING = threading.Lock()
+
+
 @dataclass(frozen=True)
 class TrialOutput:
     """What a trial hands back to the run: its result and its figures, drawn where it
@@ -358,7 +364,7 @@ def run_and_draw(
 
     laps.lap("import")
     rows = pd.DataFrame([m.row.cells() for m in res.methods])
-    with plots.figure_style():
+    with _DRAWING, plots.figure_style():
         drawn = {
             f"{stem}.png": plots.figure_bytes(fig)
             for stem, fig in plots.trial_figures(

@@ -3,8 +3,9 @@
 Opening chooses the topics (:mod:`vo_eval.io.topics`), checks their encodings, reads
 every message of the chosen topics once — the stamps of the images (read in place where
 the serialisation allows, payloads not decoded), the CameraInfo, the poses, the Imu —
-and decodes the first colour and depth image; ``frames()`` then reads the images again,
-lazily, and decodes one frame at a time.
+and decodes the first colour and depth image; ``frame_loaders()`` then reads the images
+again, lazily and in order, and leaves each frame's decoding to its loader (``frames()``
+decodes one frame at a time).
 
 Times are int ns: ``header.stamp`` by default, the container's log time with
 ``TopicOptions.use_log_time``.
