@@ -63,15 +63,17 @@ import json, resource, sys, time
 from pathlib import Path
 from vo_eval.app.run import run
 t = time.perf_counter()
-run([Path(sys.argv[1])], Path(sys.argv[2]), figures=False, argv=["memory.py"])
+run([Path(sys.argv[1])], Path(sys.argv[2]), overrides=sys.argv[3:], figures=False,
+    argv=["memory.py"])
 print(json.dumps({"seconds": time.perf_counter() - t,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
 
-def measure(trial: Path, out: Path) -> dict[str, float]:
-    """Run one trial in a fresh interpreter; its wall time and peak RSS."""
-    done = subprocess.run([sys.executable, "-c", _CHILD, str(trial), str(out)],
+def measure(trial: Path, out: Path, overrides: list[str]) -> dict[str, float]:
+    """Run one trial in a fresh interpreter (``--set`` ``overrides``); its wall time and
+    peak RSS."""
+    done = subprocess.run([sys.executable, "-c", _CHILD, str(trial), str(out), *overrides],
                           check=True, capture_output=True, text=True)
     result: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
@@ -81,6 +83,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, nargs="+", default=[1000, 5000, 20000])
     parser.add_argument("--size", default="160x120", help="image width x height")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="a config override, as run --set")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     rows = []
@@ -88,7 +92,7 @@ def main() -> None:
         for n in args.frames:
             trial = synthetic_trial(Path(tmp) / f"t{n}", n, width, height)
             t = time.perf_counter()
-            got = measure(trial, Path(tmp) / f"r{n}")
+            got = measure(trial, Path(tmp) / f"r{n}", args.overrides)
             rows.append((n, got))
             print(f"{n:6d} frames: peak RSS {got['peak_rss_mb']:7.1f} MB, run "
                   f"{got['seconds']:6.1f} s (wall incl. start {time.perf_counter() - t:.1f} s)",
