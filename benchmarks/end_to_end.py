@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -41,7 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "datasets" / "tum_fr1_xyz"
 VO_EVAL = str(Path(sys.executable).with_name("vo-eval"))
 RUN_STAGES = ("import", "plan", "trials", "writing", "figures", "total")
-TRIAL_STAGES = ("open", "prepare", "decode_cpu", "decode_wait", "vo", "evaluation")
+TRIAL_STAGES = ("open", "prepare", "decode_cpu", "decode_wait", "vo", "evaluation", "import",
+                "figures")
 
 
 def first_frames(src: Path, dst: Path, frames: int) -> Path:
@@ -67,26 +69,31 @@ def frame_files(trial: Path, config: Sequence[Path]) -> list[tuple[Path, Path]]:
         return [(trial / r, trial / d) for r, d in zip(src._rgb, src._depth, strict=True)]
 
 
-def decode(pairs: Sequence[tuple[Path, Path]]) -> float:
-    """Wall seconds to read and decode every pair on this thread."""
-    start = time.perf_counter()
+def decode(pairs: Sequence[tuple[Path, Path]]) -> tuple[float, float]:
+    """Wall and CPU seconds to read and decode every pair on this thread."""
+    start, cpu = time.perf_counter(), time.thread_time()
     for rgb, depth in pairs:
         if cv2.imread(str(rgb), cv2.IMREAD_COLOR) is None or cv2.imread(
             str(depth), cv2.IMREAD_UNCHANGED
         ) is None:
             raise SystemExit(f"cannot decode {rgb} / {depth}")
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.thread_time() - cpu
 
 
-def run_command(args: Sequence[str], out: Path) -> tuple[float, dict[str, Any]]:
-    """Wall seconds of ``vo-eval run ARGS --out OUT`` in a fresh interpreter, and its
-    ``run.json`` ``timing_s``."""
-    start = time.perf_counter()
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_command(args: Sequence[str], out: Path) -> tuple[float, float, dict[str, Any]]:
+    """Wall seconds of ``vo-eval run ARGS --out OUT`` in a fresh interpreter, its CPU
+    seconds (every thread and worker process), and its ``run.json`` ``timing_s``."""
+    start, cpu = time.perf_counter(), _children_cpu()
     subprocess.run([VO_EVAL, "run", *args, "--out", str(out), "--force"], check=True,
                    capture_output=True, text=True)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, _children_cpu() - cpu
     timing: dict[str, Any] = json.loads((out / "run.json").read_text())["timing_s"]
-    return wall, timing
+    return wall, cpu, timing
 
 
 def compare(label: str, pairs: Sequence[tuple[Path, Path]], variants: dict[str, list[str]],
@@ -94,28 +101,36 @@ def compare(label: str, pairs: Sequence[tuple[Path, Path]], variants: dict[str, 
     """Alternate decode and each run variant ``repeat`` times; print medians, ratios and
     the median stage times of each variant."""
     decodes: list[float] = []
+    decode_cpus: list[float] = []
     walls: dict[str, list[float]] = {v: [] for v in variants}
+    cpus: dict[str, list[float]] = {v: [] for v in variants}
     timings: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+    loads = []
     for k in range(repeat):
-        decodes.append(decode(pairs))
+        wall, cpu = decode(pairs)
+        decodes.append(wall)
+        decode_cpus.append(cpu)
         for name, args in variants.items():
-            wall, timing = run_command(args, out / f"{name}{k}")
+            wall, cpu, timing = run_command(args, out / f"{name}{k}")
             walls[name].append(wall)
+            cpus[name].append(cpu)
             timings[name].append(timing)
-    d = statistics.median(decodes)
-    print(f"\n{label}: {len(pairs)} frames, load average {os.getloadavg()[0]:.1f}")
-    print(f"  decode, one thread : {d:6.2f} s (median of {repeat}: "
-          f"{', '.join(f'{x:.2f}' for x in decodes)})")
+        loads.append(os.getloadavg()[0])
+    d, dc = statistics.median(decodes), statistics.median(decode_cpus)
+    print(f"\n{label}: {len(pairs)} frames, load average {', '.join(f'{x:.1f}' for x in loads)}")
+    print(f"  decode, one thread : {d:6.2f} s wall (median of {repeat}: "
+          f"{', '.join(f'{x:.2f}' for x in decodes)}), {dc:.2f} s CPU")
     for name in variants:
-        w = statistics.median(walls[name])
+        w, c = statistics.median(walls[name]), statistics.median(cpus[name])
         ratios = [r / x for r, x in zip(walls[name], decodes, strict=True)]
         print(f"  run {name:<16}: {w:6.2f} s = {w / d:.2f}x decode (per pair: "
-              f"{', '.join(f'{r:.2f}' for r in ratios)}x)")
+              f"{', '.join(f'{r:.2f}' for r in ratios)}x); CPU {c:.2f} s = {c / dc:.2f}x "
+              f"decode CPU, {c / 2:.2f} s a core on 2 = {c / 2 / d:.2f}x decode wall")
         run_t = {s: statistics.median(t["run"].get(s, 0.0) for t in timings[name])
                  for s in RUN_STAGES}
         print("    run stages (s)  : " + ", ".join(f"{s} {v:.2f}" for s, v in run_t.items())
               + f"; start-up outside them {w - run_t['total']:.2f}")
-        trial_t = {s: statistics.median(sum(tt[s] for tt in t["trials"].values())
+        trial_t = {s: statistics.median(sum(tt.get(s, 0.0) for tt in t["trials"].values())
                                         for t in timings[name]) for s in TRIAL_STAGES}
         print("    trial stages (s, summed over trials): "
               + ", ".join(f"{s} {v:.2f}" for s, v in trial_t.items()))
