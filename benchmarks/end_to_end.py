@@ -14,8 +14,8 @@ recorded in ``run.json`` ``timing_s`` (medians too).
 2. The paper's 10-trial oval (``configs/benchmarks/paper_oval.toml``) simulated into a
    temporary folder with ``--oval-frames`` frames a trial, run with ``--jobs 2``.
 
-    python benchmarks/end_to_end.py [TUM_FOLDER] [--frames 200] [--repeat 3]
-        [--oval-frames 120 | --oval-frames 0 (skip)]
+    python benchmarks/end_to_end.py [TUM_FOLDER] [--frames 200 | --frames 0 (skip)]
+        [--repeat 3] [--oval-frames 120 | --oval-frames 0 (skip)]
 """
 
 from __future__ import annotations
@@ -140,7 +140,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("trial", nargs="?", type=Path, default=DEFAULT)
     parser.add_argument("--config", type=Path, default=ROOT / "configs" / "tum_fr1.toml")
-    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--frames", type=int, default=200,
+                        help="colour frames of TUM_FOLDER (0: skip the recording)")
     parser.add_argument("--oval-frames", type=int, default=120,
                         help="frames per simulated oval trial (0: skip the oval)")
     parser.add_argument("--repeat", type=int, default=3)
@@ -149,14 +150,15 @@ def main() -> None:
     print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        trial = first_frames(args.trial, tmp / args.trial.name, args.frames)
-        pairs = frame_files(trial, [args.config])
-        common = [str(trial), "--config", str(args.config)]
-        compare(f"{args.trial.name} (first {args.frames} colour frames)", pairs, {
-            "figures": common,
-            "one decode thread": [*common, "--set", "input.decode_threads=1"],
-            "no figures": [*common, "--no-figures"],
-        }, tmp / "r", args.repeat)
+        if args.frames > 0:
+            trial = first_frames(args.trial, tmp / args.trial.name, args.frames)
+            pairs = frame_files(trial, [args.config])
+            common = [str(trial), "--config", str(args.config)]
+            compare(f"{args.trial.name} (first {args.frames} colour frames)", pairs, {
+                "figures": common,
+                "one decode thread": [*common, "--set", "input.decode_threads=1"],
+                "no figures": [*common, "--no-figures"],
+            }, tmp / "r", args.repeat)
         if args.oval_frames > 0:
             oval = tmp / "oval"
             start = time.perf_counter()

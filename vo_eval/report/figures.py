@@ -548,6 +548,7 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
     out_dir = results_dir / "figures"
     written: list[Path] = []
     with figure_style():
+        # A trial that failed has only a placeholder row and no trial folder.
         for trial in dict.fromkeys(str(t) for t in summary["trial"][summary["method"] != FAILED]):
             trial_dir = results_dir / "trials" / trial
             series = read_trial_csv(trial_dir / "series.csv", _SERIES_REQUIRED)
