@@ -76,7 +76,8 @@ Examples:
               help="Feature detector (shorthand for --set features.detector=...).")
 @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(1, 256),
               help="Trials run in this many single-threaded worker processes (at most "
-                   "one per trial); 1 runs them here, decoding frames in a second thread.")
+                   "one per trial); 1 runs them here, decoding frames on input.decode_threads "
+                   "threads beside the VO.")
 @click.option("--dask-scheduler", metavar="ADDRESS",
               help="Run the trials on a dask.distributed cluster (e.g. tcp://host:8786); "
                    "needs the dask extra and the trial files at the same paths on the workers.")
