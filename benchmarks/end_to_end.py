@@ -97,9 +97,10 @@ def run_command(args: Sequence[str], out: Path) -> tuple[float, float, dict[str,
 
 
 def compare(label: str, pairs: Sequence[tuple[Path, Path]], variants: dict[str, list[str]],
-            out: Path, repeat: int) -> None:
+            out: Path, repeat: int, cpu: bool = True) -> None:
     """Alternate decode and each run variant ``repeat`` times; print medians, ratios and
-    the median stage times of each variant."""
+    the median stage times of each variant (``cpu``: and the run's CPU time, which only
+    counts processes the run waits for, not ``--jobs`` workers of its fork server)."""
     decodes: list[float] = []
     decode_cpus: list[float] = []
     walls: dict[str, list[float]] = {v: [] for v in variants}
@@ -124,8 +125,8 @@ def compare(label: str, pairs: Sequence[tuple[Path, Path]], variants: dict[str, 
         w, c = statistics.median(walls[name]), statistics.median(cpus[name])
         ratios = [r / x for r, x in zip(walls[name], decodes, strict=True)]
         print(f"  run {name:<16}: {w:6.2f} s = {w / d:.2f}x decode (per pair: "
-              f"{', '.join(f'{r:.2f}' for r in ratios)}x); CPU {c:.2f} s = {c / dc:.2f}x "
-              f"decode CPU, {c / 2:.2f} s a core on 2 = {c / 2 / d:.2f}x decode wall")
+              f"{', '.join(f'{r:.2f}' for r in ratios)}x)"
+              + (f"; CPU {c:.2f} s = {c / dc:.2f}x decode CPU" if cpu else ""))
         run_t = {s: statistics.median(t["run"].get(s, 0.0) for t in timings[name])
                  for s in RUN_STAGES}
         print("    run stages (s)  : " + ", ".join(f"{s} {v:.2f}" for s, v in run_t.items())
@@ -171,7 +172,7 @@ def main() -> None:
             oval_pairs = [p for t in trials for p in frame_files(t, [])]
             compare(f"paper_oval, {len(trials)} trials x {args.oval_frames} frames, --jobs 2",
                     oval_pairs, {"jobs 2": [str(oval), "--jobs", "2"]}, tmp / "o",
-                    args.repeat)
+                    args.repeat, cpu=False)
     print(f"\nuptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout}")
 
 
