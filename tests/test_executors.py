@@ -181,7 +181,8 @@ def test_opencv_leaves_the_decode_threads_their_cores_while_frames_decode(
     import cv2
 
     trial = cut_sample(tmp_path / "t", 3)
-    cores = len(os.sched_getaffinity(0))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert cores
     before = cv2.getNumThreads()
     during = []
     with TumSource(trial, load_config([], dataset_dir=trial)) as src:

@@ -270,7 +270,8 @@ def _sharing_cores(
     while they are iterated (on 2 cores, 1): the VO's parallel loops would otherwise
     wait for stripes queued behind the decoding, on a core it holds."""
     before = cv2.getNumThreads()
-    cv2.setNumThreads(max(1, len(os.sched_getaffinity(0)) - decode_threads))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cv2.setNumThreads(max(1, (cores or 1) - decode_threads))
     try:
         yield from frames
     finally:
