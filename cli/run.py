@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -77,7 +78,8 @@ Examples:
               help="Feature detector (shorthand for --set features.detector=...).")
 @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(1, 256),
               help="Trials run in this many single-threaded worker processes (at most "
-                   "one per trial); 1 runs them here, decoding frames in a second thread.")
+                   "one per trial); 1 runs them here, decoding frames on input.decode_threads "
+                   "threads beside the VO.")
 @click.option("--dask-scheduler", metavar="ADDRESS",
               help="Run the trials on a dask.distributed cluster (e.g. tcp://host:8786); "
                    "needs the dask extra and the trial files at the same paths on the workers.")
@@ -98,6 +100,8 @@ Examples:
 @click.option("--opencv-baseline", is_flag=True,
               help="Also evaluate cv2.Odometry (RGB_DEPTH) on the same frames, as the row "
                    "opencv_rgbd (shorthand for --set baselines.opencv_rgbd=true).")
+@click.option("--timing", is_flag=True,
+              help="Print the wall time of each stage on stderr (also in run.json timing_s).")
 @topic_options
 @handle_errors
 def run(
@@ -118,6 +122,7 @@ def run(
     estimates: tuple[str, ...],
     no_wheel_odometry_row: bool,
     opencv_baseline: bool,
+    timing: bool,
     **topic_flags: Any,
 ) -> None:
     """Run the 1-pt VO on INPUTS and evaluate it against motion capture.
@@ -130,7 +135,9 @@ def run(
     OUT/trials/<trial>@<label>/) and OUT/figures/. A trial that fails is a "failed"
     row in the summary; the others complete and the exit code is 2.
     """
+    started = time.perf_counter()
     from vo_eval.app.run import run as run_trials
+    from vo_eval.app.run import timing_lines
     from vo_eval.estimates import parse_estimate
     from vo_eval.io.summary import read_summary_csv
     from vo_eval.report.tables import render_console
@@ -157,12 +164,14 @@ def run(
         progress=_progress if tty else None,
         figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
         on_trial=_TrialBar() if parallel and tty else None,
-        topics=topics, mcap_out=mcap_out, estimates=specs,
+        topics=topics, mcap_out=mcap_out, estimates=specs, started=started,
     )
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     click.echo(f"results: {outcome.out}")
     if mcap_out is not None:
         click.echo(f"trajectories for Foxglove: {mcap_out}")
+    if timing:
+        click.echo("\n".join(timing_lines(outcome)), err=True)
     for name, text in outcome.warnings:
         click.echo(
             f"vo-eval: warning: trial {name}: {text}; its rows are marked truncated = true",

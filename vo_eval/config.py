@@ -245,6 +245,12 @@ class InputConfig:
     # rgb.txt / depth.txt entries that are absolute or climb out of the dataset folder
     # with '..' are refused unless this is set (symlinks inside the folder are followed).
     allow_paths_outside: bool = False
+    # Frames decode on this many threads while the VO runs (PNG/JPEG decoding releases
+    # the GIL); `--jobs N` worker processes decode in their VO thread instead.
+    decode_threads: int = 2
+    # At most this many frames are held between the decoding and the VO (the one it
+    # works on included; 1: no look-ahead): the memory bound (640 x 480: 2.1 MB a frame).
+    prefetch_frames: int = 4
 
 
 @dataclass(frozen=True)
@@ -327,6 +333,8 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "evaluation.gt_forward_axis": (-1, 1, False),
     "evaluation.estimate_max_gap_s": (0, 3600, True),
     "input.max_image_pixels": (1, 1 << 28, False),
+    "input.decode_threads": (1, 64, False),
+    "input.prefetch_frames": (1, 256, False),
 }
 
 

@@ -72,6 +72,7 @@ from vo_eval.schema import (
     SummaryRow,
     series_columns,
 )
+from vo_eval.timing import Laps
 
 # A trial is noted when more than this fraction of its frames fell back to the prior.
 FALLBACK_NOTE_FRACTION = 0.05
@@ -115,6 +116,7 @@ class TrialResult:
     series: dict[str, NDArray[np.int64] | NDArray[np.float64]]
     notes: list[str] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+    timing_s: dict[str, float] = field(default_factory=dict)  # stage → wall time (s)
     others: list[MethodResult] = field(default_factory=list)  # wheel odometry, estimates
 
     @property
@@ -366,6 +368,7 @@ def evaluate_trial(
         external: other trajectories to evaluate as methods (``--estimate``), on the
             camera's clock, in the ground truth's convention.
     """
+    laps = Laps()
     ev = cfg.evaluation
     notes: list[str] = list(getattr(source, "notes", []))  # e.g. a truncated log
     truncation: str = getattr(source, "truncation", "")
@@ -379,12 +382,14 @@ def evaluate_trial(
     prior, prior_source = make_trial_prior(name, source, cfg, gt)
     extrinsic, level_note = levelled_extrinsic(name, source, cfg)
     note(level_note)
+    laps.lap("prepare")
     frames = source.frames() if frames is None else frames
     # Baselines see the frames on their way to the VO (one pass, nothing held).
     opencv = OpenCvOdometry(cfg.camera, cfg.sensor) if cfg.baselines.opencv_rgbd else None
     if opencv is not None:
         frames = opencv.tee(frames)
     odo = run_vo(name, frames, cfg, prior, extrinsic, progress)
+    laps.lap("frames")
     vo = {m: vo_estimate(odo, m) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
     # config's: reordering `methods` must not change anything. Never from other sources.
@@ -420,6 +425,7 @@ def evaluate_trial(
     info["other_sources"] = {est.name: where for est, _, where in others}
     if truncation:
         info["truncation"] = truncation
+    laps.lap("evaluation")
     return TrialResult(
         name=name,
         odometry=odo,
@@ -431,6 +437,7 @@ def evaluate_trial(
         notes=notes,
         info=info,
         others=other_rows,
+        timing_s=laps.seconds,
     )
 
 

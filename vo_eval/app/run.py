@@ -14,6 +14,7 @@ first, so ``summary.csv`` is the same whichever ran them.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import itertools
@@ -22,6 +23,7 @@ import os
 import platform
 import re
 import sys
+import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,11 +32,13 @@ from typing import Any, Self
 
 import cv2
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from vo_eval import __version__
 from vo_eval.app.executors import (
     DaskExecutor,
+    DecodeTiming,
     SerialExecutor,
     TrialFailure,
     decoded_frames,
@@ -53,11 +57,11 @@ from vo_eval.config import (
 )
 from vo_eval.errors import ConfigError, InputError
 from vo_eval.estimates import EstimateSpec, check_estimate_specs
-from vo_eval.frames import FrameSource, RGBDFrame
+from vo_eval.frames import FrameLoader, FrameSource, RGBDFrame
 from vo_eval.io.estimates import estimate_topics, load_estimates, read_estimate_file
-from vo_eval.io.files import ResultsFolder, atomic_write_text
+from vo_eval.io.files import ResultsFolder, atomic_write_bytes, atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
-from vo_eval.io.results import write_results_mcap, write_trial
+from vo_eval.io.results import frames_columns, series_columns, write_results_mcap, write_trial
 from vo_eval.io.source import discover_trials, open_source
 from vo_eval.io.summary import write_summary_csv
 from vo_eval.io.topics import TopicOptions
@@ -66,6 +70,7 @@ from vo_eval.paths import Output, check_io
 from vo_eval.report.tables import write_derived_tables
 from vo_eval.runner import TrialResult, evaluate_trial
 from vo_eval.schema import failed_row
+from vo_eval.timing import Laps
 from vo_eval.trajectory import Trajectory3D
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
@@ -102,6 +107,8 @@ class RunOutcome:
     warnings: list[tuple[str, str]] = field(default_factory=list)  # (trial, e.g. a truncated log)
     trials: list[str] = field(default_factory=list)
     executor: str = ""
+    timing_s: dict[str, float] = field(default_factory=dict)  # stage → wall time (run.json)
+    trial_timing_s: dict[str, dict[str, float]] = field(default_factory=dict)  # per trial
 
 
 def split_sweep(text: str) -> tuple[str, list[str]]:
@@ -309,6 +316,9 @@ class _ExternalGroundTruth:
     def frames(self) -> Iterator[RGBDFrame]:
         return self._source.frames()
 
+    def frame_loaders(self) -> Iterator[FrameLoader]:
+        return self._source.frame_loaders()
+
     def ground_truth(self) -> Trajectory3D:
         return self._gt
 
@@ -323,7 +333,12 @@ class _ExternalGroundTruth:
 
 
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
-    """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says)."""
+    """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says);
+    its ``timing_s``: ``open``, ``prepare``, ``vo`` (the frame loop less ``decode_wait``,
+    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding, on
+    whichever threads) and ``evaluation``."""
+    laps = Laps()
+    decoding = DecodeTiming()
     topics = spec.topics
     if any(e.topic is not None for e in spec.estimates):
         topics = dataclasses.replace(
@@ -336,9 +351,59 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
         if ev.gt_file:
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
-        return evaluate_trial(
-            spec.name, source, spec.cfg, bar, decoded_frames(source), external=external
-        )
+        laps.lap("open")
+        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding)) as frames:
+            res = evaluate_trial(spec.name, source, spec.cfg, bar, frames, external=external)
+    t = res.timing_s
+    timing = {
+        "open": laps.seconds["open"],
+        "prepare": t["prepare"],
+        "decode_cpu": decoding.decode_cpu_s,
+        "decode_wait": decoding.wait_s,
+        "vo": t["frames"] - decoding.wait_s,
+        "evaluation": t["evaluation"],
+    }
+    return dataclasses.replace(res, timing_s=timing)
+
+
+# matplotlib's style (rcParams) is global: trials that share a process (a dask worker's
+# threads) draw one at a time.
+_DRAWING = threading.Lock()
+
+
+@dataclass(frozen=True)
+class TrialOutput:
+    """What a trial hands back to the run: its result and its figures, drawn where it
+    ran from the arrays it holds (file name → PNG bytes), so that workers draw in
+    parallel and nothing is read back from the files."""
+
+    result: TrialResult
+    figures: dict[str, bytes] = field(default_factory=dict)
+
+
+def run_and_draw(
+    spec: TrialSpec, progress: ProgressFactory | None = None, figures: bool = False
+) -> TrialOutput:
+    """:func:`run_trial`, then (with ``figures``) the trial's figures; ``timing_s`` gains
+    ``import`` (matplotlib, on its first use in this process) and ``figures``."""
+    res = run_trial(spec, progress)
+    if not figures:
+        return TrialOutput(res)
+    laps = Laps()
+    from vo_eval.report import figures as plots
+
+    laps.lap("import")
+    rows = pd.DataFrame([m.row.cells() for m in res.every_method])
+    with _DRAWING, plots.figure_style():
+        drawn = {
+            f"{stem}.png": plots.figure_bytes(fig)
+            for stem, fig in plots.trial_figures(
+                res.name, pd.DataFrame(series_columns(res)), pd.DataFrame(frames_columns(res)),
+                rows,
+            )
+        }
+    laps.lap("figures")
+    return TrialOutput(dataclasses.replace(res, timing_s={**res.timing_s, **laps.seconds}), drawn)
 
 
 def run_info(
@@ -403,6 +468,7 @@ def run(
     on_trial: TrialCallback | None = None,
     mcap_out: Path | None = None,
     estimates: Sequence[EstimateSpec] = (),
+    started: float | None = None,
 ) -> RunOutcome:
     """Run every trial (and every sweep combination) and write the results folder
     ``out`` (docs/ARCHITECTURE.md).
@@ -416,10 +482,15 @@ def run(
             with ``force``).
         estimates: ``--estimate`` trajectories evaluated as methods in every trial
             (:func:`plan_trials`).
+        started: ``time.perf_counter()`` when the command started (before it imported
+            the library), for the ``import`` stage of ``run.json`` ``timing_s``.
 
     A trial that fails is a ``failed`` row in the summary and an entry of
     ``RunOutcome.failures``; the run fails only when every trial does.
     """
+    laps = Laps(started)
+    if started is not None:
+        laps.lap("import")
     specs = plan_trials(inputs, config_paths, overrides, sensor, topics, estimates)
     check_io(
         run_inputs(inputs, config_paths, sensor, specs),
@@ -434,10 +505,10 @@ def run(
     sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
     # No more workers than trials: one trial runs here, with its decode thread.
     executor = make_executor(min(jobs, len(specs)), dask_scheduler)
-    fn: Callable[[TrialSpec], TrialResult] = run_trial
+    fn: Callable[[TrialSpec], TrialOutput] = functools.partial(run_and_draw, figures=figures)
     specs_sent = specs
     if isinstance(executor, SerialExecutor):
-        fn = functools.partial(run_trial, progress=progress)
+        fn = functools.partial(run_and_draw, progress=progress, figures=figures)
     elif isinstance(executor, DaskExecutor):
         # Workers may have another working directory: send absolute paths.
         specs_sent = [
@@ -455,24 +526,32 @@ def run(
         tmp = dest.tmp
         rows: list[list[dict[str, Any]]] = [[] for _ in specs]
         info: dict[str, tuple[dict[str, Any], list[str]]] = {}
+        trial_timing: dict[str, dict[str, float]] = {}
         errors: dict[int, TrialFailure] = {}
+        laps.lap("plan")
         with executor:
             outcome.executor = executor.description
-            for done, (i, res) in enumerate(executor.imap(fn, specs_sent), start=1):
+            for done, (i, output) in enumerate(executor.imap(fn, specs_sent), start=1):
+                laps.lap("trials")
                 spec = specs[i]
-                if isinstance(res, TrialFailure):
-                    errors[i] = res
-                    rows[i] = [failed_row(spec.name, res.message, spec.run_label)]
+                if isinstance(output, TrialFailure):
+                    errors[i] = output
+                    rows[i] = [failed_row(spec.name, output.message, spec.run_label)]
                 else:
+                    res = output.result
                     # Written as it arrives: a long sweep never holds every result at once.
                     write_trial(res, tmp / "trials" / spec.name)
+                    for file_name, data in output.figures.items():
+                        atomic_write_bytes(tmp / "figures" / file_name, data)
                     info[spec.name] = (res.info, res.notes)
+                    trial_timing[spec.name] = res.timing_s
                     if res.info.get("truncation"):
                         outcome.warnings.append((spec.name, str(res.info["truncation"])))
                     rows[i] = [
                         dataclasses.replace(m.row, run_label=spec.run_label).cells()
                         for m in res.every_method
                     ]
+                    laps.lap("writing")
                 if on_trial is not None:
                     on_trial(spec.name, errors.get(i), done, len(specs))
         for i in sorted(errors):
@@ -489,17 +568,39 @@ def run(
                 message if len(specs) == 1 else f"every trial failed; first: {name}: {message}"
             )
         doc = run_info(specs, info, argv or sys.argv, sweep)
-        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
         write_summary_csv(tmp / "summary.csv", outcome.rows)
-        write_derived_tables(tmp)
+        # As the tables would read it back from run.json (sorted keys, lists), less timing_s.
+        write_derived_tables(tmp, json.loads(json.dumps(doc, sort_keys=True)))
+        laps.lap("writing")
         if figures:
-            from vo_eval.report.figures import write_figures
+            from vo_eval.report import figures as plots
 
-            write_figures(tmp)
+            laps.lap("import")
+            with plots.figure_style():
+                for stem, fig in plots.run_figures(pd.DataFrame(outcome.rows)):
+                    plots.save_figure(fig, tmp / "figures" / f"{stem}.png", "png")
+            laps.lap("figures")
         if mcap_out is not None:
             write_results_mcap(tmp, Path(mcap_out), overwrite=force)
+            laps.lap("mcap")
+        outcome.timing_s = {**laps.seconds, "total": sum(laps.seconds.values())}
+        outcome.trial_timing_s = trial_timing
+        doc["timing_s"] = {"run": outcome.timing_s, "trials": trial_timing}
+        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
         dest.commit()
     return outcome
+
+
+def timing_lines(outcome: RunOutcome) -> list[str]:
+    """``run --timing``: the run's stages, then each trial's (wall s; ``decode_cpu`` is
+    CPU s on the decode threads, ``decode_wait`` the part of it the VO waited for)."""
+
+    def stages(timing: Mapping[str, float]) -> str:
+        return ", ".join(f"{k} {v:.2f}" for k, v in timing.items())
+
+    lines = [f"timing (s): {stages(outcome.timing_s)}"]
+    lines += [f"  trial {name}: {stages(t)}" for name, t in outcome.trial_timing_s.items()]
+    return lines
 
 
 def run_inputs(
