@@ -16,6 +16,7 @@ from .inspect_cmd import topic_options, topics_from_options
 
 if TYPE_CHECKING:
     from vo_eval.app.executors import TrialFailure
+    from vo_eval.app.run import RunOutcome
 
 
 def _progress(name: str, total: int) -> Callable[[int], None]:
@@ -137,12 +138,42 @@ def run(
     """
     started = time.perf_counter()
     from vo_eval.app.run import run as run_trials
-    from vo_eval.app.run import timing_lines
     from vo_eval.estimates import parse_estimate
     from vo_eval.io.summary import read_summary_csv
     from vo_eval.report.tables import render_console
 
     topics = topics_from_options(topic_flags)
+    sets = _with_shorthands(overrides, prior=prior, detector=detector, gt_file=gt_file,
+                            gt_body=gt_body, no_wheel_odometry_row=no_wheel_odometry_row,
+                            opencv_baseline=opencv_baseline)  # fmt: skip
+    specs = tuple(parse_estimate(text) for text in estimates)
+    parallel = jobs > 1 or dask_scheduler is not None
+    tty = sys.stderr.isatty()
+    outcome = run_trials(
+        inputs, out, configs, sets, sensor=sensor, force=force, jobs=jobs,
+        progress=_progress if tty else None,
+        figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
+        on_trial=_TrialBar() if parallel and tty else None,
+        topics=topics, mcap_out=mcap_out, estimates=specs, started=started,
+    )
+    click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
+    _print_outcome(outcome, mcap_out, timing)
+    if outcome.failures:
+        raise SystemExit(EXIT_ERROR)
+
+
+def _with_shorthands(
+    overrides: tuple[str, ...],
+    *,
+    prior: str | None,
+    detector: str | None,
+    gt_file: Path | None,
+    gt_body: str | None,
+    no_wheel_odometry_row: bool,
+    opencv_baseline: bool,
+) -> list[str]:
+    """``--set`` overrides with the shorthand options appended as the ``--set`` they stand
+    for (later wins)."""
     sets = list(overrides)
     if prior:
         sets.append(f"prior.kind={prior}")
@@ -156,17 +187,13 @@ def run(
         sets.append("evaluation.wheel_odometry_row=false")
     if opencv_baseline:
         sets.append("baselines.opencv_rgbd=true")
-    specs = tuple(parse_estimate(text) for text in estimates)
-    parallel = jobs > 1 or dask_scheduler is not None
-    tty = sys.stderr.isatty()
-    outcome = run_trials(
-        inputs, out, configs, sets, sensor=sensor, force=force, jobs=jobs,
-        progress=_progress if tty else None,
-        figures=not no_figures, argv=sys.argv, dask_scheduler=dask_scheduler,
-        on_trial=_TrialBar() if parallel and tty else None,
-        topics=topics, mcap_out=mcap_out, estimates=specs, started=started,
-    )
-    click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
+    return sets
+
+
+def _print_outcome(outcome: RunOutcome, mcap_out: Path | None, timing: bool) -> None:
+    """Where the results are, then on stderr the timing, warnings, bugs and failures."""
+    from vo_eval.app.run import timing_lines
+
     click.echo(f"results: {outcome.out}")
     if mcap_out is not None:
         click.echo(f"trajectories for Foxglove: {mcap_out}")
@@ -181,5 +208,3 @@ def run(
         click.echo(f"vo-eval: trial {name} hit a bug:\n{text}", err=True)
     for name, message in outcome.failures:
         click.echo(f"vo-eval: error: trial {name}: {message}", err=True)
-    if outcome.failures:
-        raise SystemExit(EXIT_ERROR)

@@ -24,7 +24,7 @@ import platform
 import re
 import sys
 import threading
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -491,6 +491,51 @@ def run(
     laps = Laps(started)
     if started is not None:
         laps.lap("import")
+    specs = _checked_plan(inputs, out, config_paths, overrides, sensor, topics, estimates,
+                          mcap_out, force)  # fmt: skip
+    sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
+    # No more workers than trials: one trial runs here, with its decode thread.
+    executor = make_executor(min(jobs, len(specs)), dask_scheduler)
+    fn, specs_sent = _trial_call(executor, specs, progress, figures)
+    outcome = RunOutcome(out=Path(out), trials=[s.name for s in specs])
+    with ResultsFolder(Path(out), force) as dest:
+        tmp = dest.tmp
+        laps.lap("plan")
+        with executor:
+            outcome.executor = executor.description
+            got = _collect(executor.imap(fn, specs_sent), specs, tmp, outcome, on_trial, laps)
+        _settle_failures(got, specs, outcome)
+        doc = run_info(specs, got.info, argv or sys.argv, sweep)
+        write_summary_csv(tmp / "summary.csv", outcome.rows)
+        # As the tables would read it back from run.json (sorted keys, lists), less timing_s.
+        write_derived_tables(tmp, json.loads(json.dumps(doc, sort_keys=True)))
+        laps.lap("writing")
+        if figures:
+            _write_run_figures(tmp, outcome.rows, laps)
+        if mcap_out is not None:
+            write_results_mcap(tmp, Path(mcap_out), overwrite=force)
+            laps.lap("mcap")
+        outcome.timing_s = {**laps.seconds, "total": sum(laps.seconds.values())}
+        outcome.trial_timing_s = got.timing
+        doc["timing_s"] = {"run": outcome.timing_s, "trials": got.timing}
+        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        dest.commit()
+    return outcome
+
+
+def _checked_plan(
+    inputs: Sequence[Path],
+    out: Path,
+    config_paths: Sequence[Path],
+    overrides: Sequence[str],
+    sensor: Path | None,
+    topics: TopicOptions | None,
+    estimates: Sequence[EstimateSpec],
+    mcap_out: Path | None,
+    force: bool,
+) -> list[TrialSpec]:
+    """The trials to run, with everything that can be checked before the first frame:
+    the configs, the paths (``--out`` holds no input), the estimate files, ``--mcap-out``."""
     specs = plan_trials(inputs, config_paths, overrides, sensor, topics, estimates)
     check_io(
         run_inputs(inputs, config_paths, sensor, specs),
@@ -502,93 +547,109 @@ def run(
         read_estimate_file(est)
     if mcap_out is not None and Path(mcap_out).exists() and not force:
         raise InputError(f"{mcap_out}: exists; pass --force to replace it")
-    sweep = {k: v for k, v in (split_sweep(o) for o in overrides) if len(v) > 1}
-    # No more workers than trials: one trial runs here, with its decode thread.
-    executor = make_executor(min(jobs, len(specs)), dask_scheduler)
-    fn: Callable[[TrialSpec], TrialOutput] = functools.partial(run_and_draw, figures=figures)
-    specs_sent = specs
-    if isinstance(executor, SerialExecutor):
-        fn = functools.partial(run_and_draw, progress=progress, figures=figures)
-    elif isinstance(executor, DaskExecutor):
-        # Workers may have another working directory: send absolute paths.
-        specs_sent = [
-            dataclasses.replace(
-                s, path=s.path.absolute(),
-                estimates=tuple(
-                    dataclasses.replace(e, path=e.path.absolute()) if e.path else e
-                    for e in s.estimates
-                ),
-            )
-            for s in specs
-        ]  # fmt: skip
-    outcome = RunOutcome(out=Path(out), trials=[s.name for s in specs])
-    with ResultsFolder(Path(out), force) as dest:
-        tmp = dest.tmp
-        rows: list[list[dict[str, Any]]] = [[] for _ in specs]
-        info: dict[str, tuple[dict[str, Any], list[str]]] = {}
-        trial_timing: dict[str, dict[str, float]] = {}
-        errors: dict[int, TrialFailure] = {}
-        laps.lap("plan")
-        with executor:
-            outcome.executor = executor.description
-            for done, (i, output) in enumerate(executor.imap(fn, specs_sent), start=1):
-                laps.lap("trials")
-                spec = specs[i]
-                if isinstance(output, TrialFailure):
-                    errors[i] = output
-                    rows[i] = [failed_row(spec.name, output.message, spec.run_label)]
-                else:
-                    res = output.result
-                    # Written as it arrives: a long sweep never holds every result at once.
-                    write_trial(res, tmp / "trials" / spec.name)
-                    for file_name, data in output.figures.items():
-                        atomic_write_bytes(tmp / "figures" / file_name, data)
-                    info[spec.name] = (res.info, res.notes)
-                    trial_timing[spec.name] = res.timing_s
-                    if res.info.get("truncation"):
-                        outcome.warnings.append((spec.name, str(res.info["truncation"])))
-                    rows[i] = [
-                        dataclasses.replace(m.row, run_label=spec.run_label).cells()
-                        for m in res.every_method
-                    ]
-                    laps.lap("writing")
-                if on_trial is not None:
-                    on_trial(spec.name, errors.get(i), done, len(specs))
-        for i in sorted(errors):
-            outcome.failures.append((specs[i].name, errors[i].message))
-            if errors[i].traceback:
-                outcome.tracebacks.append((specs[i].name, errors[i].traceback or ""))
-        outcome.rows = [r for trial_rows in rows for r in trial_rows]
-        if not info:
-            if outcome.tracebacks:
-                name, text = outcome.tracebacks[0]
-                raise TrialBugError(f"trial {name} failed with an unexpected error:\n{text}")
-            name, message = outcome.failures[0]
-            raise InputError(
-                message if len(specs) == 1 else f"every trial failed; first: {name}: {message}"
-            )
-        doc = run_info(specs, info, argv or sys.argv, sweep)
-        write_summary_csv(tmp / "summary.csv", outcome.rows)
-        # As the tables would read it back from run.json (sorted keys, lists), less timing_s.
-        write_derived_tables(tmp, json.loads(json.dumps(doc, sort_keys=True)))
-        laps.lap("writing")
-        if figures:
-            from vo_eval.report import figures as plots
+    return specs
 
-            laps.lap("import")
-            with plots.figure_style():
-                for stem, fig in plots.run_figures(pd.DataFrame(outcome.rows)):
-                    plots.save_figure(fig, tmp / "figures" / f"{stem}.png", "png")
-            laps.lap("figures")
-        if mcap_out is not None:
-            write_results_mcap(tmp, Path(mcap_out), overwrite=force)
-            laps.lap("mcap")
-        outcome.timing_s = {**laps.seconds, "total": sum(laps.seconds.values())}
-        outcome.trial_timing_s = trial_timing
-        doc["timing_s"] = {"run": outcome.timing_s, "trials": trial_timing}
-        atomic_write_text(tmp / "run.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
-        dest.commit()
-    return outcome
+
+def _trial_call(
+    executor: object, specs: list[TrialSpec], progress: ProgressFactory | None, figures: bool
+) -> tuple[Callable[[TrialSpec], TrialOutput], list[TrialSpec]]:
+    """The function the executor runs for each trial, and the specs it is sent."""
+    if isinstance(executor, SerialExecutor):
+        return functools.partial(run_and_draw, progress=progress, figures=figures), specs
+    fn = functools.partial(run_and_draw, figures=figures)
+    if not isinstance(executor, DaskExecutor):
+        return fn, specs
+    # Dask workers may have another working directory: send absolute paths.
+    return fn, [
+        dataclasses.replace(
+            s, path=s.path.absolute(),
+            estimates=tuple(
+                dataclasses.replace(e, path=e.path.absolute()) if e.path else e
+                for e in s.estimates
+            ),
+        )
+        for s in specs
+    ]  # fmt: skip
+
+
+@dataclass
+class _Collected:
+    """What the trials handed back, by trial index (``rows``, ``errors``) or name."""
+
+    rows: list[list[dict[str, Any]]]
+    info: dict[str, tuple[dict[str, Any], list[str]]] = field(default_factory=dict)
+    timing: dict[str, dict[str, float]] = field(default_factory=dict)
+    errors: dict[int, TrialFailure] = field(default_factory=dict)
+
+
+def _collect(
+    results: Iterable[tuple[int, TrialOutput | TrialFailure]],
+    specs: list[TrialSpec],
+    tmp: Path,
+    outcome: RunOutcome,
+    on_trial: TrialCallback | None,
+    laps: Laps,
+) -> _Collected:
+    """Each trial's files written as it arrives (a long sweep never holds every result
+    at once), its rows, notes and timing kept; a failure becomes a ``failed`` row."""
+    got = _Collected(rows=[[] for _ in specs])
+    for done, (i, output) in enumerate(results, start=1):
+        laps.lap("trials")
+        spec = specs[i]
+        if isinstance(output, TrialFailure):
+            got.errors[i] = output
+            got.rows[i] = [failed_row(spec.name, output.message, spec.run_label)]
+        else:
+            res = output.result
+            write_trial(res, tmp / "trials" / spec.name)
+            for file_name, data in output.figures.items():
+                atomic_write_bytes(tmp / "figures" / file_name, data)
+            got.info[spec.name] = (res.info, res.notes)
+            got.timing[spec.name] = res.timing_s
+            if res.info.get("truncation"):
+                outcome.warnings.append((spec.name, str(res.info["truncation"])))
+            got.rows[i] = [
+                dataclasses.replace(m.row, run_label=spec.run_label).cells()
+                for m in res.every_method
+            ]
+            laps.lap("writing")
+        if on_trial is not None:
+            on_trial(spec.name, got.errors.get(i), done, len(specs))
+    return got
+
+
+def _settle_failures(got: _Collected, specs: list[TrialSpec], outcome: RunOutcome) -> None:
+    """The failures and the rows into ``outcome``; raise when no trial ran.
+
+    Raises:
+        TrialBugError: every trial failed and one of them with an unexpected error.
+        InputError: every trial failed on its input.
+    """
+    for i in sorted(got.errors):
+        outcome.failures.append((specs[i].name, got.errors[i].message))
+        if got.errors[i].traceback:
+            outcome.tracebacks.append((specs[i].name, got.errors[i].traceback or ""))
+    outcome.rows = [r for trial_rows in got.rows for r in trial_rows]
+    if got.info:
+        return
+    if outcome.tracebacks:
+        name, text = outcome.tracebacks[0]
+        raise TrialBugError(f"trial {name} failed with an unexpected error:\n{text}")
+    name, message = outcome.failures[0]
+    raise InputError(
+        message if len(specs) == 1 else f"every trial failed; first: {name}: {message}"
+    )
+
+
+def _write_run_figures(tmp: Path, rows: list[dict[str, Any]], laps: Laps) -> None:
+    """The run's figures (those over every trial), from its summary rows."""
+    from vo_eval.report import figures as plots
+
+    laps.lap("import")
+    with plots.figure_style():
+        for stem, fig in plots.run_figures(pd.DataFrame(rows)):
+            plots.save_figure(fig, tmp / "figures" / f"{stem}.png", "png")
+    laps.lap("figures")
 
 
 def timing_lines(outcome: RunOutcome) -> list[str]:
