@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable
 from fractions import Fraction
@@ -22,6 +23,7 @@ from vo_eval.evaluation import (
     align_se2,
     apply_se2,
     ate_rmse_m,
+    backward_share,
     cumulative_series,
     drift_pct,
     evaluate_method,
@@ -534,3 +536,31 @@ def test_evaluate_method_claims_no_bound_that_rests_on_fallback_steps() -> None:
     assert "distance bound 60 % from fallback frames (prior box): within-bound not claimed" in (
         m.notes
     )
+
+
+def test_evaluate_method_notes_a_path_that_goes_backward() -> None:
+    """Steps of +1 m except three of −1 m: S_vo = ΣL = 4 m against S_gt = 10 m (−60 %),
+    and 3 of the 10 m of path (30 %) are backward steps, which the notes say; an estimate
+    driving forward only has no such note."""
+    n = 11
+    length = np.ones(n - 1)
+    length[[2, 5, 8]] = -1.0
+    theta = np.zeros(n - 1)
+    est = Estimate("handheld", integrate_poses(theta, length), length, theta)
+    # The ground truth walks the same 10 m of path: back and forth along +y.
+    ref = _straight_reference()
+    y = np.concatenate([[0.0], np.cumsum(length)])
+    track = dataclasses.replace(ref.track, xy_m=np.column_stack([np.zeros(n), y]))
+    ref = dataclasses.replace(ref, track=track)
+    m = evaluate_method(est, ref, EvaluationConfig())
+    assert m.errors.gt_distance_m == pytest.approx(10.0)
+    assert m.series.S_vo_m[-1] == pytest.approx(4.0)
+    assert any(note.startswith("30 % of its path is backward steps") for note in m.notes)
+    forward = evaluate_method(_straight_estimate(n, 1.0), _straight_reference(),
+                              EvaluationConfig())  # fmt: skip
+    assert not any("backward" in note for note in forward.notes)
+
+
+def test_backward_share_by_hand() -> None:
+    assert backward_share([1.0, -1.0, 2.0, math.nan]) == pytest.approx(0.25)
+    assert backward_share([0.0, 0.0]) == 0.0 and backward_share([1.0, 2.0]) == 0.0
