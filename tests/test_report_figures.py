@@ -218,3 +218,38 @@ def test_bounds_map_cli(tmp_path: Path) -> None:
     assert bad.exit_code == 2 and "figure format 'jpg' unknown" in bad.output
     bad = CliRunner().invoke(main, ["bounds-map", "--out", str(out), "--z-min", "0"])
     assert bad.exit_code == 2 and "z_min = 0.0 is out of range" in bad.output
+
+
+def test_a_method_keeps_its_colour_and_marker_whichever_other_rows_a_figure_has() -> None:
+    """Per-trial figures key styles on the trial's rows, ``percent_errors`` on the run's:
+    wheel_odometry and opencv_rgbd must look the same in both (a trial without wheel
+    odometry beside one with it), and so must an estimate."""
+    paper = ["unweighted", "error_weighted", "inverse_variance"]
+    run = [*paper, "wheel_odometry", "opencv_rgbd", "orb"]
+    trial = [*paper, "opencv_rgbd", "orb"]  # this trial has no wheel odometry
+    for m in ("opencv_rgbd", "orb"):
+        assert figures.method_style(m, trial) == figures.method_style(m, run), m
+    assert figures.method_color("wheel_odometry", ["wheel_odometry"]) == figures.method_color(
+        "wheel_odometry", run)
+    # distinct within one figure
+    colours = [figures.method_color(m, run) for m in run]
+    assert len(set(colours)) == len(run)
+
+
+def test_percent_errors_mark_n_a_only_where_a_row_has_no_percentage() -> None:
+    """A method a trial has no row for (no wheel odometry there) is absent, not "n/a";
+    a row whose percentage is NaN (too little motion) is "n/a"."""
+    nan = math.nan
+    summary = pd.DataFrame({
+        "trial": ["a", "a", "b", "b"],
+        "method": ["unweighted", "orb", "unweighted", "wheel_odometry"],
+        "distance_error_pct": [1.0, nan, 2.0, 3.0],
+        "distance_bound_pct": [5.0, nan, 5.0, nan],
+    })
+    fig = Figure()
+    ax = fig.subplots()
+    figures.plot_percent_errors(ax, summary, "distance", legend=False)
+    marks = [t for t in ax.texts if t.get_text() == "n/a"]
+    # orb in a (its NaN row), and orb's mean (no finite value): not wheel_odometry in a,
+    # nor orb in b
+    assert len(marks) == 2, [(t.get_position(), t.get_text()) for t in marks]

@@ -40,7 +40,7 @@ from vo_eval.io.files import atomic_write
 from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
 from vo_eval.paths import open_input
 from vo_eval.report.formats import FORMATS
-from vo_eval.schema import FAILED, method_column, methods_with, ordered_methods
+from vo_eval.schema import FAILED, OTHER_SOURCES, method_column, methods_with, ordered_methods
 
 DPI = 150
 
@@ -83,9 +83,14 @@ _METADATA: dict[str, dict[str, Any]] = {
 
 
 def _extra_index(method: str, methods: Sequence[str]) -> int:
-    """Position of a method without a fixed colour among those of ``methods``."""
-    others = [m for m in methods if m not in METHOD_COLORS] or [method]
-    return others.index(method) if method in others else 0
+    """Style slot of a method without a fixed colour: the tool's own other sources
+    (:data:`OTHER_SOURCES`) have fixed slots, whichever rows a figure holds; the
+    ``--estimate`` rows take the next ones in the order of ``methods``."""
+    if method in OTHER_SOURCES:
+        return OTHER_SOURCES.index(method)
+    known = {*METHOD_COLORS, *OTHER_SOURCES}
+    estimates = [m for m in methods if m not in known] or [method]
+    return len(OTHER_SOURCES) + (estimates.index(method) if method in estimates else 0)
 
 
 def method_color(method: str, methods: Sequence[str] = ()) -> str:
@@ -366,20 +371,22 @@ def plot_percent_errors(
         std = float(fin.std(ddof=1)) if fin.size > 1 else math.nan
         mean_b = float(fin_b.mean()) if fin_b.size else math.nan
         x = np.arange(len(groups)) + (j - (n_m - 1) / 2.0) * width
-        data.append((m, x, np.append(err, mean), std, np.append(bound, mean_b)))
+        # A trial without this method's row (e.g. no wheel odometry there) shows nothing.
+        has_row = np.array([t in sub.index for t in trials] + [True])
+        data.append((m, x, np.append(err, mean), std, np.append(bound, mean_b), has_row))
     # Bounds far above the errors would flatten the bars to nothing: then the axis
     # follows the errors and the bounds off the scale are marked at the edge with
     # their value printed.
     extent = max(
-        [abs(v) for _, _, vals, _, _ in data for v in vals if math.isfinite(v)]
-        + [abs(vals[-1]) + std for _, _, vals, std, _ in data if math.isfinite(std + vals[-1])]
+        [abs(v) for _, _, vals, *_ in data for v in vals if math.isfinite(v)]
+        + [abs(vals[-1]) + std for _, _, vals, std, *_ in data if math.isfinite(std + vals[-1])]
         + [0.0]
     )
-    top_bound = max([b for *_, bs in data for b in bs if math.isfinite(b)] + [0.0])
+    top_bound = max([b for *_, bs, _ in data for b in bs if math.isfinite(b)] + [0.0])
     clip = extent > 0.0 and top_bound > 4.0 * extent
     y_max = 1.35 * extent if clip else 1.1 * max(extent, top_bound, 1e-9)
     off_scale: dict[int, list[float]] = {}
-    for m, x, values, std, bounds in data:
+    for m, x, values, std, bounds, has_row in data:
         color = method_color(m, methods)
         # Other sources' bars hatched as well: told apart without relying on colour.
         hatch = None if m in METHOD_COLORS else ("//", "..", "xx", "\\\\", "--", "++")[
@@ -402,8 +409,8 @@ def plot_percent_errors(
                         if sign > 0 and not off_scale else None)
             for k in np.flatnonzero(hidden):
                 off_scale.setdefault(int(k), []).append(float(bounds[k]))
-        for xi, v in zip(x, values, strict=True):
-            if not math.isfinite(v):
+        for xi, v, row in zip(x, values, has_row, strict=True):
+            if row and not math.isfinite(v):
                 ax.text(xi, 0.0, "n/a", rotation=90, ha="center", va="bottom", fontsize=7,
                         color=color)
     for group, hidden_bounds in off_scale.items():
