@@ -84,3 +84,17 @@ def test_readers_chain_the_library_error(tmp_path: Path) -> None:
     with pytest.raises(InputError) as value_err:
         read_tum_trajectory(letters)
     assert isinstance(value_err.value.__cause__, ValueError)
+
+
+def test_debug_shows_where_a_bad_estimate_file_was_refused(tmp_path: Path) -> None:
+    """``--estimate`` names the estimate in its one line; under --debug the TUM reader's
+    own error is still there as the cause."""
+    est = tmp_path / "est.txt"
+    est.write_text("1.0 nan 0 0 0 0 0 1\n")
+    args = ["--debug", "run", str(SAMPLE), "-o", str(tmp_path / "o"), "--estimate", f"e={est}"]
+    code, stderr = _run(args)
+    assert code == 2
+    assert stderr.splitlines()[0] == f"vo-eval: error: estimate 'e': {est}:1: non-finite pose " \
+        "value in '1.0 nan 0 0 0 0 0 1'"
+    assert "The above exception was the direct cause of the following exception" in stderr
+    assert not (tmp_path / "o").exists()

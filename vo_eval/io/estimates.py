@@ -36,7 +36,7 @@ def read_estimate_file(spec: EstimateSpec) -> Trajectory3D:
     try:
         return read_tum_trajectory(Path(spec.source))
     except InputError as exc:
-        raise InputError(f"estimate {spec.name!r}: {exc}") from None
+        raise InputError(f"estimate {spec.name!r}: {exc}") from exc
 
 
 def load_estimates(specs: Sequence[EstimateSpec], source: FrameSource) -> list[NamedTrajectory]:
