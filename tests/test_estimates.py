@@ -178,6 +178,9 @@ def test_hostile_estimates_are_refused_in_one_line(trial: Path, tmp_path: Path) 
     _refused([*base, "--out", str(trial), "--force", "--estimate", truth], str(trial))
     # a topic for a TUM folder
     _refused([*base, *out, "--estimate", "x=/odom"], "/odom", "not a ROS log")
+    # an absolute path without a '.' that names nothing is taken for a topic: say so
+    _refused([*base, *out, "--estimate", "x=/no/such/orb_traj"], "/no/such/orb_traj",
+             "no file or folder of that name exists")
     # too short: the first 20 poses only
     short = tmp_path / "short.txt"
     short.write_text("\n".join(lines[:23]) + "\n")

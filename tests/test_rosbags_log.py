@@ -438,6 +438,11 @@ def test_missing_topic_and_wrong_encoding(tmp_path: Path, kind: str) -> None:
     with pytest.raises(InputError) as err:
         BagSource(bag, Config(), TopicOptions(depth_topic="/nope")).open()
     assert_one_line(err, bag, "'/nope' is not in the log")
+    # an --estimate value that names nothing on disk is taken for a topic: say both
+    opts = TopicOptions(estimate_topics=(("/no/such/orb_traj", None, None),))
+    with pytest.raises(InputError) as err:
+        BagSource(bag, Config(), opts).open()
+    assert_one_line(err, bag, "'/no/such/orb_traj' is not in the log, nor a file or folder")
 
     def no_depth(msgs: list[Msg], b: Builder) -> None:
         msgs[:] = [m for m in msgs if m[0] != DEPTH]

@@ -53,8 +53,9 @@ def load_estimates(specs: Sequence[EstimateSpec], source: FrameSource) -> list[N
             read = getattr(source, "estimate", None)
             if read is None:
                 raise InputError(
-                    f"{source.path}: estimate {spec.name!r} names topic {spec.topic!r}, but "
-                    "this input is not a ROS log (give a TUM trajectory file instead)"
+                    f"{source.path}: estimate {spec.name!r} names topic {spec.topic!r} (no file "
+                    "or folder of that name exists), but this input is not a ROS log (give a "
+                    "TUM trajectory file instead)"
                 )
             traj = read(spec.topic, spec.tf_parent, spec.tf_child)
         out.append(NamedTrajectory(spec.name, traj))

@@ -213,7 +213,9 @@ class RosLogSource:
             topic, parent, child = key
             if types.get(topic) not in tp.ESTIMATE_TYPES:
                 near = sorted(t for t, v in types.items() if v in tp.ESTIMATE_TYPES)
-                what = f"has type {types[topic]!r}" if topic in types else "is not in the log"
+                what = f"has type {types[topic]!r}" if topic in types else (
+                    "is not in the log, nor a file or folder on disk"
+                )
                 raise InputError(
                     f"{self.path}: estimate topic {topic!r} {what} (pose topics: {near!r})"
                 )
