@@ -227,3 +227,16 @@ def test_an_uncovered_evaluated_frame_is_an_error() -> None:
     traj = Trajectory3D(stamps[:2], np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), "f.txt")
     with pytest.raises(EvaluationError, match=r"f\.txt.*does not cover 1 of the frames"):
         trajectory_estimate("x", traj, stamps, np.ones(3, bool), (0, 0, 1), (1, 0, 0), 0.5)
+
+
+def test_a_wheel_prior_without_wheel_odometry_says_where_it_looks(tmp_path: Path) -> None:
+    """The shipped sample has no odometry.txt: the wheel prior is refused in one line that
+    says what counts as wheel odometry and how to name a topic."""
+    sample = Path(__file__).resolve().parents[1] / "datasets" / "tum_fr1_xyz_60"
+    res = CliRunner().invoke(main, ["run", str(sample), "--out", str(tmp_path / "r"),
+                                    "--no-figures", "--prior", "wheel_odometry"])  # fmt: skip
+    assert res.exit_code == 2
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert any("no wheel odometry (odometry.txt, or an Odometry topic" in ln for ln in lines)
+    assert "--odom-topic" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "r").exists()

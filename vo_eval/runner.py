@@ -178,7 +178,9 @@ def make_trial_prior(
         odom = source.odometry()
         if odom is None:
             raise EvaluationError(
-                f"{name}: prior.kind = 'wheel_odometry' but the log has no wheel odometry"
+                f"{name}: prior.kind = 'wheel_odometry' but the trial has no wheel odometry "
+                "(odometry.txt, or an Odometry topic that is not the ground truth or an "
+                "--estimate; name one with --odom-topic)"
             )
         up = odometry_vertical(odom, cfg.evaluation.vertical)
         return make_prior(cfg, _step_function(planar_track(odom, up), max_gap_s)), odom.source
