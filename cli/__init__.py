@@ -8,6 +8,7 @@ import the library inside the command body; ``tests/test_cli_startup.py`` guards
 
 from __future__ import annotations
 
+import gc
 import importlib
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -141,3 +142,7 @@ class LazyGroup(click.Group):
 def main(ctx: click.Context, debug: bool) -> None:
     """Evaluate planar 1-point RGB-D visual odometry (Fabian & Clayton 2014) against mocap."""
     set_debug(ctx, debug)
+    # When the command is done, the objects it leaves are left to the process's exit:
+    # the interpreter's final collections would walk every one of them (after a run,
+    # numpy, scipy, pandas and matplotlib: ~0.2 s, 10 % of decoding its frames).
+    ctx.call_on_close(gc.freeze)

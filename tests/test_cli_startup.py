@@ -147,3 +147,17 @@ def test_version() -> None:
     result = CliRunner().invoke(main, ["--version"])
     assert result.exit_code == 0
     assert result.output == f"vo-eval, version {__version__}\n"
+
+
+def test_a_finished_command_leaves_its_objects_to_the_exit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The interpreter's final collections would walk every object a run leaves (~0.2 s
+    # after a run): frozen, they are skipped.
+    import gc
+
+    frozen: list[bool] = []
+    monkeypatch.setattr(gc, "freeze", lambda: frozen.append(True))
+    result = CliRunner().invoke(main, ["check", "--help"])
+    assert result.exit_code == 0
+    assert frozen == [True]

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import cut_sample
 
-from vo_eval.app.executors import DecodeTiming, decode_in_order, decoded_frames
+from vo_eval.app.executors import DecodeTiming, InBackground, decode_in_order, decoded_frames
 from vo_eval.config import InputConfig, load_config
 from vo_eval.errors import InputError
 from vo_eval.io.tum import TumSource
@@ -190,3 +190,36 @@ def test_opencv_leaves_the_decode_threads_their_cores_while_frames_decode(
             during.append(cv2.getNumThreads())
     assert during and set(during) == {max(1, cores - 1)}
     assert cv2.getNumThreads() == before
+
+
+def test_in_background_hands_back_the_value_computed_on_its_thread() -> None:
+    main = threading.get_ident()
+    call = InBackground(lambda: threading.get_ident(), "vo-eval-test")
+    assert call.result() != main
+
+
+def test_in_background_raises_its_failure_in_the_caller() -> None:
+    def fails() -> None:
+        raise ImportError("no module named 'matplotlib'")
+
+    call = InBackground(fails, "vo-eval-test")
+    with pytest.raises(ImportError, match="matplotlib"):
+        call.result()
+
+
+def test_a_failing_plotting_warm_up_fails_the_trial_not_silently(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from vo_eval.app import run as app_run
+    from vo_eval.report import figures
+
+    def broken() -> None:
+        raise RuntimeError("font cache unreadable")
+
+    monkeypatch.setattr(figures, "warm_up", broken)
+    monkeypatch.setattr(app_run, "run_trial", lambda spec, progress=None: spec)
+    spec = app_run.TrialSpec("t", Path("t"), load_config([]))
+    with pytest.raises(RuntimeError, match="font cache unreadable"):
+        app_run.run_and_draw(spec, figures=True)
+    # Without figures nothing is imported or warmed up, so nothing can fail.
+    assert app_run.run_and_draw(spec, figures=False).result is spec

@@ -22,7 +22,7 @@ from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, 
 from dataclasses import dataclass
 from multiprocessing import get_context
 from types import TracebackType
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, TypeVar, cast
 
 import cv2
 
@@ -160,6 +160,35 @@ def prefetch(items: Iterator[T], depth: int = 3) -> Generator[T, None, None]:
     finally:
         stop.set()
         worker.join(timeout=5.0)
+
+
+class InBackground(Generic[R]):
+    """``fn()`` started now on a daemon thread; :meth:`result` waits for it and returns its
+    value or raises its exception, so a failure there is the caller's, never lost.
+
+    For GIL-bound work that can overlap the trial's decoding and VO (which release the
+    GIL in OpenCV), e.g. importing and warming up the plotting library the trial's figures
+    need afterwards.
+    """
+
+    def __init__(self, fn: Callable[[], R], name: str) -> None:
+        self._value: R | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._call, args=(fn,), name=name, daemon=True)
+        self._thread.start()
+
+    def _call(self, fn: Callable[[], R]) -> None:
+        try:
+            self._value = fn()
+        except BaseException as exc:  # re-raised by result(), in the caller's thread
+            self._error = exc
+
+    def result(self) -> R:
+        """Wait for ``fn`` and return its value (raise its exception)."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return cast(R, self._value)
 
 
 @dataclass

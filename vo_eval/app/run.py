@@ -27,7 +27,7 @@ import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
+from types import ModuleType, TracebackType
 from typing import Any, Self
 
 import cv2
@@ -39,6 +39,7 @@ from vo_eval import __version__
 from vo_eval.app.executors import (
     DaskExecutor,
     DecodeTiming,
+    InBackground,
     SerialExecutor,
     TrialFailure,
     decoded_frames,
@@ -381,17 +382,31 @@ class TrialOutput:
     figures: dict[str, bytes] = field(default_factory=dict)
 
 
+def _plotting() -> ModuleType:
+    """``vo_eval.report.figures``, imported and warmed up (``figures.warm_up``)."""
+    from vo_eval.report import figures as plots
+
+    with _DRAWING, plots.figure_style():
+        plots.warm_up()
+    return plots
+
+
 def run_and_draw(
     spec: TrialSpec, progress: ProgressFactory | None = None, figures: bool = False
 ) -> TrialOutput:
     """:func:`run_trial`, then (with ``figures``) the trial's figures; ``timing_s`` gains
-    ``import`` (matplotlib, on its first use in this process) and ``figures``."""
+    ``import`` and ``figures``.
+
+    Meanwhile matplotlib is imported and warmed up on a background thread (it needs the
+    GIL; the decoding and OpenCV's work in the VO do not), so the figures start warm;
+    ``import`` is how long the figures then waited for it. A failure there is raised here.
+    """
+    plotting = InBackground(_plotting, "vo-eval-plotting") if figures else None
     res = run_trial(spec, progress)
-    if not figures:
+    if plotting is None:
         return TrialOutput(res)
     laps = Laps()
-    from vo_eval.report import figures as plots
-
+    plots = plotting.result()
     laps.lap("import")
     rows = pd.DataFrame([m.row.cells() for m in res.every_method])
     with _DRAWING, plots.figure_style():

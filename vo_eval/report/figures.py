@@ -574,6 +574,22 @@ def _print(fig: Figure, fh: BinaryIO, fmt: str) -> None:
     fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
 
 
+def warm_up() -> None:
+    """Pay matplotlib's first-use costs now (the font files and their glyph caches, the
+    mathtext parser, the PNG writer), by rendering a small figure with what ours use: a
+    run calls this on another thread while its VO runs, so that its first figure does not
+    pay them after the trial. Use inside :func:`figure_style`, like any drawing."""
+    fig = Figure(figsize=(2.0, 1.5), layout="constrained")
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label=r"$\Sigma\theta_{12}$ $e_{dt}$ $S_{gt}$ $\Psi_{gt}$")
+    ax.set_xlabel(r"cumulative distance $\Sigma L$ (m)")
+    ax.set_ylabel("error (m)")
+    ax.set_title("(a) title")
+    ax.legend(loc="best")
+    fig.suptitle("warm-up")
+    figure_bytes(fig)
+
+
 _UNSAFE = re.compile(r"[^\w.+-]+")
 
 
