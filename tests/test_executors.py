@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 from conftest import cut_sample
 
-from vo_eval.app.executors import DecodeTiming, InBackground, decode_in_order, decoded_frames
+from vo_eval.app.executors import (
+    DecodeTiming,
+    InBackground,
+    decode_in_order,
+    decoded_frames,
+    detecting,
+)
 from vo_eval.config import InputConfig, load_config
 from vo_eval.errors import InputError
 from vo_eval.io.tum import TumSource
@@ -223,3 +229,15 @@ def test_a_failing_plotting_warm_up_fails_the_trial_not_silently(
         app_run.run_and_draw(spec, figures=True)
     # Without figures nothing is imported or warmed up, so nothing can fail.
     assert app_run.run_and_draw(spec, figures=False).result is spec
+
+
+def test_the_pool_detects_each_frames_features_where_it_decodes_it(tmp_path: Path) -> None:
+    trial = cut_sample(tmp_path / "t", 4)
+    cfg = load_config([], dataset_dir=trial)
+    with TumSource(trial, cfg) as src:
+        frames = list(decoded_frames(src, InputConfig(decode_threads=2, prefetch_frames=2),
+                                     then=detecting(cfg.features, True)))
+    assert len(frames) >= 3  # the colour frames that have a depth frame
+    for f in frames:
+        assert f.detection is not None and f.detection.made_with == (cfg.features, True)
+        assert f.detection.n_detected > 20

@@ -1,17 +1,28 @@
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
 import pytest
 from conftest import SAMPLE
 
-from vo_eval.config import CameraConfig, Detector, ExtrinsicConfig, FeatureConfig, SensorConfig
+import vo_eval.features as features_mod
+from vo_eval.config import (
+    CameraConfig,
+    Correspondence,
+    Detector,
+    ExtrinsicConfig,
+    FeatureConfig,
+    SensorConfig,
+)
 from vo_eval.features import (
     FeatureExtractor,
     back_project,
     camera_to_base_rotation,
+    detect_frame,
     level_from_gravity,
     undistort_pixels,
 )
@@ -304,3 +315,66 @@ def test_depth_step_is_read_from_the_data() -> None:
     assert depth_step_m(plane) < 1e-4  # float depth: a step well below a 16-bit unit
     assert depth_step_m(np.full((64, 64), 2.0, np.float32)) == 0.0  # one value only
     assert depth_step_m(np.full((8, 8), np.nan, np.float32)) == 0.0
+
+
+def _sample_frames(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    from vo_eval.config import load_config
+    from vo_eval.io.tum import TumSource
+
+    with TumSource(SAMPLE, load_config([], dataset_dir=SAMPLE)) as src:
+        frames = list(itertools.islice(src.frames(), 0, 4 * n, 4))  # some motion between
+    return [(f.bgr, f.depth_m) for f in frames]
+
+
+@pytest.mark.parametrize(
+    ("tracked", "features"),
+    [(True, FeatureConfig()), (False, FeatureConfig(subpixel=True)),
+     (False, FeatureConfig(detector=Detector.ORB, max_features=150))],
+)
+def test_a_detection_made_on_another_thread_gives_the_features_bit_for_bit(
+    tracked: bool, features: FeatureConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    frames = _sample_frames(3)
+    # A frame of coarser depth first: the running depth step must come out the same.
+    frames[0] = (frames[0][0], (np.round(frames[0][1] * 250.0) / 250.0).astype(np.float32))
+    corr = Correspondence.TRACKED if tracked else Correspondence.REDETECT
+    cam, sensor = CameraConfig(), SensorConfig(slope_term=True)
+    in_core = FeatureExtractor(features, cam, sensor, correspondence=corr)
+    beside = FeatureExtractor(features, cam, sensor, correspondence=corr)
+    with ThreadPoolExecutor(2) as pool:
+        found = list(pool.map(lambda f: detect_frame(f[0], f[1], features, tracked), frames))
+    calls: list[int] = []
+    detect_here = features_mod.detect_frame
+
+    def counted(*args: object, **kwargs: object) -> features_mod.Detection:
+        calls.append(1)
+        return detect_here(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(features_mod, "detect_frame", counted)
+    for (bgr, depth), det in zip(frames, found, strict=True):
+        want = in_core(bgr, depth)
+        detected_here = len(calls)
+        got = beside(bgr, depth, det)
+        assert len(calls) == detected_here  # the detection given was used
+        assert len(want) > 20
+        for name in ("uv_px", "xyz_m", "err_m"):
+            assert np.array_equal(getattr(want, name), getattr(got, name), equal_nan=True)
+        assert want.n_detected == got.n_detected
+        if tracked:
+            assert want.images is not None and got.images is not None
+            assert np.array_equal(want.images.gray, got.images.gray)
+            assert want.images.depth_step_m == got.images.depth_step_m
+    assert in_core._depth_step == beside._depth_step
+
+
+def test_a_detection_made_with_another_config_is_not_used() -> None:
+    (bgr, depth), = _sample_frames(1)
+    few = detect_frame(bgr, depth, FeatureConfig(max_features=10), True)
+    extract = FeatureExtractor(FeatureConfig(), CameraConfig(), SensorConfig(),
+                               correspondence=Correspondence.TRACKED)
+    assert few.n_detected == 10
+    assert extract(bgr, depth, few).n_detected == extract(bgr, depth).n_detected > 100
+    # Nor one made for re-detection by a tracking extractor (no smoothed image, no step).
+    redetected = detect_frame(bgr, depth, FeatureConfig(), False)
+    got = extract(bgr, depth, redetected)
+    assert got.images is not None and got.images.depth_step_m > 0

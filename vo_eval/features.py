@@ -418,6 +418,54 @@ def plane_depth(
     return out
 
 
+@dataclass(frozen=True)
+class Detection:
+    """What :class:`FeatureExtractor` does with one frame alone, before any state of the
+    frames before it is used: the keypoints and the images tracking needs
+    (:func:`detect_frame`). Computing it beforehand, where the frame is decoded, gives the
+    extractor's result bit for bit.
+
+    Attributes:
+        made_with: the feature config and whether features are tracked.
+        uv_px: (N, 2) keypoints, strongest first (sub-pixel refined with
+            ``features.subpixel`` when re-detecting), px.
+        n_detected: N.
+        gray: tracking: the grey image smoothed by ``features.track_smoothing_px``
+            (H, W) uint8; re-detecting: the grey image.
+        depth_step_m: tracking: the frame's depth resolution (:func:`depth_step_m`), m;
+            re-detecting: 0.
+    """
+
+    made_with: tuple[FeatureConfig, bool]
+    uv_px: NDArray[np.float64]
+    n_detected: int
+    gray: NDArray[np.uint8]
+    depth_step_m: float = 0.0
+
+
+def detect_frame(
+    bgr: NDArray[np.uint8],
+    depth_m: NDArray[np.float32],
+    cfg: FeatureConfig,
+    tracked: bool,
+    detector: cv2.Feature2D | None = None,
+) -> Detection:
+    """The :class:`Detection` of one frame: grey image, keypoints and, when ``tracked``,
+    the smoothed image and the depth resolution (``detector``: a reusable
+    :func:`make_detector` of ``cfg``, else one is made)."""
+    gray = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr, np.uint8)
+    uv = detect_keypoints(gray, cfg, detector)
+    n_detected = uv.shape[0]
+    if tracked:
+        sigma = cfg.track_smoothing_px
+        smooth = np.asarray(gray if sigma == 0 else cv2.GaussianBlur(gray, (0, 0), sigma))
+        return Detection((cfg, True), uv, n_detected, smooth.astype(np.uint8),
+                         depth_step_m(depth_m))
+    if cfg.subpixel and n_detected:
+        uv = refine_subpixel(gray, uv)
+    return Detection((cfg, False), uv, n_detected, gray)
+
+
 class FeatureExtractor:
     """Turns one RGB-D frame into :class:`Features` (detector built once), and tracks
     a previous frame's features into a new frame (:meth:`track`).
@@ -457,33 +505,39 @@ class FeatureExtractor:
 
         return plane_depth(depth_m, uv, self.cfg.plane_window_px, tolerance_w)
 
-    def __call__(self, bgr: NDArray[np.uint8], depth_m: NDArray[np.float32]) -> Features:
+    def __call__(
+        self,
+        bgr: NDArray[np.uint8],
+        depth_m: NDArray[np.float32],
+        detection: Detection | None = None,
+    ) -> Features:
         """Detect, look up depth, drop invalid ones, back-project and level.
 
         Args:
             bgr: (H, W, 3) uint8 colour image.
             depth_m: (H, W) float32 depth registered to the colour image, m.
+            detection: :func:`detect_frame` of this frame, done beforehand (e.g. on the
+                thread that decoded it); used when made with this extractor's feature
+                config and correspondence, else detected again here.
         """
-        gray = np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY) if bgr.ndim == 3 else bgr, np.uint8)
-        uv = detect_keypoints(gray, self.cfg, self.detector)
-        n_detected = uv.shape[0]
+        made = detection is not None and detection.made_with == (self.cfg, self.tracked)
+        det = detection if made and detection is not None else detect_frame(
+            bgr, depth_m, self.cfg, self.tracked, self.detector
+        )
+        uv = det.uv_px
         if self.tracked:
             # Both ends of a track read depth the same way: the local plane at the exact
             # position (a corner detected at a pixel centre is one such position).
             # The recording's depth resolution: the smallest step any frame has shown (a
             # frame of few distinct depths can show a multiple of it).
-            frame_step = depth_step_m(depth_m)
-            if frame_step > 0:
-                self._depth_step = min(self._depth_step, frame_step)
+            if det.depth_step_m > 0:
+                self._depth_step = min(self._depth_step, det.depth_step_m)
             step = self._depth_step if np.isfinite(self._depth_step) else 0.0
             fit = self._local_depth(depth_m, uv, step)
             keep, xyz, err = self._lift(uv, np.where(fit.flat, fit.z_m, np.nan), fit)
-            sigma = self.cfg.track_smoothing_px
-            smooth = np.asarray(gray if sigma == 0 else cv2.GaussianBlur(gray, (0, 0), sigma))
-            images = FrameImages(smooth.astype(np.uint8), depth_m, step)
-            return Features(uv[keep], xyz, err, n_detected, images)
-        if self.cfg.subpixel and uv.shape[0]:
-            uv = refine_subpixel(gray, uv)
+            images = FrameImages(det.gray, depth_m, step)
+            return Features(uv[keep], xyz, err, det.n_detected, images)
+        n_detected = det.n_detected
         # The depth image is registered to the (distorted) colour image: look depth up
         # at the detected pixel, back-project from the undistorted one.
         z = sample_depth(depth_m, uv, self.cfg.depth_edge_rel)

@@ -6,13 +6,16 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Protocol, Self
+from typing import TYPE_CHECKING, Protocol, Self
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.config import CameraConfig
 from vo_eval.trajectory import Trajectory3D
+
+if TYPE_CHECKING:  # not at run time: the readers need no OpenCV until they decode
+    from vo_eval.features import Detection
 
 
 @dataclass(frozen=True)
@@ -25,12 +28,15 @@ class RGBDFrame:
         depth_m: (H, W) float32 depth in metres along the optical axis;
             0 or NaN where the sensor has no reading.
         source: where the frame came from (file or topic), for error messages.
+        detection: its features' per-frame half, when detected where it was decoded
+            (``vo_eval.app.executors``), else None (detected by the VO).
     """
 
     stamp_ns: int
     bgr: NDArray[np.uint8]
     depth_m: NDArray[np.float32]
     source: str = ""
+    detection: Detection | None = None
 
 
 # Reads or decodes one frame when called; safe to call from any thread, in any order.

@@ -244,7 +244,7 @@ def run_vo(
 
     def features() -> Iterator[tuple[int, Features]]:
         for frame in frames:
-            yield frame.stamp_ns, extract(frame.bgr, frame.depth_m)
+            yield frame.stamp_ns, extract(frame.bgr, frame.depth_m, frame.detection)
 
     odo = run_odometry(features(), cfg, prior, progress, extract)
     if len(odo) < 2:

@@ -8,6 +8,8 @@ outcome (:class:`TrialFailure`), never an exception that stops the other trials.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import importlib
 import itertools
 import os
@@ -27,8 +29,9 @@ from typing import Any, Generic, TypeVar, cast
 import cv2
 
 from vo_eval import __version__
-from vo_eval.config import InputConfig
+from vo_eval.config import FeatureConfig, InputConfig
 from vo_eval.errors import VoEvalError
+from vo_eval.features import detect_frame
 from vo_eval.frames import FrameSource, RGBDFrame
 
 T = TypeVar("T")
@@ -278,14 +281,36 @@ def _in_turn(
         yield item
 
 
+def detecting(cfg: FeatureConfig, tracked: bool) -> Callable[[RGBDFrame], RGBDFrame]:
+    """``frame`` → the frame with its :class:`~vo_eval.features.Detection` attached: the
+    per-frame half of the VO's feature extraction, for the threads that decode the frames
+    (:func:`decoded_frames`); the VO uses it as it would have computed it."""
+
+    def attach(frame: RGBDFrame) -> RGBDFrame:
+        found = detect_frame(frame.bgr, frame.depth_m, cfg, tracked)
+        return dataclasses.replace(frame, detection=found)
+
+    return attach
+
+
+def _load_then(load: Callable[[], RGBDFrame], then: Callable[[RGBDFrame], RGBDFrame]) -> RGBDFrame:
+    return then(load())
+
+
 def decoded_frames(
-    source: FrameSource, cfg: InputConfig, timing: DecodeTiming | None = None
+    source: FrameSource,
+    cfg: InputConfig,
+    timing: DecodeTiming | None = None,
+    then: Callable[[RGBDFrame], RGBDFrame] | None = None,
 ) -> Generator[RGBDFrame, None, None]:
     """``source``'s frames in order, decoded by ``cfg.decode_threads`` threads at most
     ``cfg.prefetch_frames`` ahead (:func:`decode_in_order`; meanwhile OpenCV uses the
     cores they leave), or one after the other in the caller's thread when this process
-    runs single-threaded (:func:`use_one_thread`)."""
-    loaders = source.frame_loaders()
+    runs single-threaded (:func:`use_one_thread`); ``then`` (e.g. :func:`detecting`) is
+    applied to each frame where it was decoded, and its time counts as decoding."""
+    loaders: Iterator[Callable[[], RGBDFrame]] = source.frame_loaders()
+    if then is not None:
+        loaders = (functools.partial(_load_then, load, then) for load in loaders)
     if _one_thread:
         return _in_turn(loaders, timing)
     frames = decode_in_order(loaders, cfg.decode_threads, cfg.prefetch_frames, timing)

@@ -43,12 +43,14 @@ from vo_eval.app.executors import (
     SerialExecutor,
     TrialFailure,
     decoded_frames,
+    detecting,
     make_executor,
 )
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import (
     CameraConfig,
     Config,
+    Correspondence,
     check_layer,
     check_renamed_overrides,
     config_from_tables,
@@ -336,8 +338,9 @@ class _ExternalGroundTruth:
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
     """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says);
     its ``timing_s``: ``open``, ``prepare``, ``vo`` (the frame loop less ``decode_wait``,
-    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding, on
-    whichever threads) and ``evaluation``."""
+    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding and of the
+    features' per-frame detection, :func:`detecting`, on whichever threads) and
+    ``evaluation``."""
     laps = Laps()
     decoding = DecodeTiming()
     topics = spec.topics
@@ -353,7 +356,10 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
         laps.lap("open")
-        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding)) as frames:
+        # The features' per-frame half is detected where each frame is decoded.
+        tracked = spec.cfg.matching.correspondence is Correspondence.TRACKED
+        detect = detecting(spec.cfg.features, tracked)
+        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding, detect)) as frames:
             res = evaluate_trial(spec.name, source, spec.cfg, bar, frames, external=external)
     t = res.timing_s
     timing = {
