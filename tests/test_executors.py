@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 from conftest import cut_sample
 
-from vo_eval.app.executors import DecodeTiming, decode_in_order, decoded_frames
+from vo_eval.app.executors import (
+    DecodeTiming,
+    InBackground,
+    decode_in_order,
+    decoded_frames,
+    detecting,
+)
 from vo_eval.config import InputConfig, load_config
 from vo_eval.errors import InputError
 from vo_eval.io.tum import TumSource
@@ -190,3 +196,48 @@ def test_opencv_leaves_the_decode_threads_their_cores_while_frames_decode(
             during.append(cv2.getNumThreads())
     assert during and set(during) == {max(1, cores - 1)}
     assert cv2.getNumThreads() == before
+
+
+def test_in_background_hands_back_the_value_computed_on_its_thread() -> None:
+    main = threading.get_ident()
+    call = InBackground(lambda: threading.get_ident(), "vo-eval-test")
+    assert call.result() != main
+
+
+def test_in_background_raises_its_failure_in_the_caller() -> None:
+    def fails() -> None:
+        raise ImportError("no module named 'matplotlib'")
+
+    call = InBackground(fails, "vo-eval-test")
+    with pytest.raises(ImportError, match="matplotlib"):
+        call.result()
+
+
+def test_a_failing_plotting_warm_up_fails_the_trial_not_silently(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from vo_eval.app import run as app_run
+    from vo_eval.report import figures
+
+    def broken() -> None:
+        raise RuntimeError("font cache unreadable")
+
+    monkeypatch.setattr(figures, "warm_up", broken)
+    monkeypatch.setattr(app_run, "run_trial", lambda spec, progress=None: spec)
+    spec = app_run.TrialSpec("t", Path("t"), load_config([]))
+    with pytest.raises(RuntimeError, match="font cache unreadable"):
+        app_run.run_and_draw(spec, figures=True)
+    # Without figures nothing is imported or warmed up, so nothing can fail.
+    assert app_run.run_and_draw(spec, figures=False).result is spec
+
+
+def test_the_pool_detects_each_frames_features_where_it_decodes_it(tmp_path: Path) -> None:
+    trial = cut_sample(tmp_path / "t", 4)
+    cfg = load_config([], dataset_dir=trial)
+    with TumSource(trial, cfg) as src:
+        frames = list(decoded_frames(src, InputConfig(decode_threads=2, prefetch_frames=2),
+                                     then=detecting(cfg.features, True)))
+    assert len(frames) >= 3  # the colour frames that have a depth frame
+    for f in frames:
+        assert f.detection is not None and f.detection.made_with == (cfg.features, True)
+        assert f.detection.n_detected > 20

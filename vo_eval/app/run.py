@@ -27,7 +27,7 @@ import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
+from types import ModuleType, TracebackType
 from typing import Any, Self
 
 import cv2
@@ -39,15 +39,18 @@ from vo_eval import __version__
 from vo_eval.app.executors import (
     DaskExecutor,
     DecodeTiming,
+    InBackground,
     SerialExecutor,
     TrialFailure,
     decoded_frames,
+    detecting,
     make_executor,
 )
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import (
     CameraConfig,
     Config,
+    Correspondence,
     check_layer,
     check_renamed_overrides,
     config_from_tables,
@@ -335,8 +338,9 @@ class _ExternalGroundTruth:
 def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
     """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says);
     its ``timing_s``: ``open``, ``prepare``, ``vo`` (the frame loop less ``decode_wait``,
-    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding, on
-    whichever threads) and ``evaluation``."""
+    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding and of the
+    features' per-frame detection, :func:`detecting`, on whichever threads) and
+    ``evaluation``."""
     laps = Laps()
     decoding = DecodeTiming()
     topics = spec.topics
@@ -352,7 +356,10 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
             source = _ExternalGroundTruth(opened, Path(ev.gt_file), ev.gt_body)
         bar = progress(spec.name, len(source)) if progress is not None else None
         laps.lap("open")
-        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding)) as frames:
+        # The features' per-frame half is detected where each frame is decoded.
+        tracked = spec.cfg.matching.correspondence is Correspondence.TRACKED
+        detect = detecting(spec.cfg.features, tracked)
+        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding, detect)) as frames:
             res = evaluate_trial(spec.name, source, spec.cfg, bar, frames, external=external)
     t = res.timing_s
     timing = {
@@ -381,17 +388,31 @@ class TrialOutput:
     figures: dict[str, bytes] = field(default_factory=dict)
 
 
+def _plotting() -> ModuleType:
+    """``vo_eval.report.figures``, imported and warmed up (``figures.warm_up``)."""
+    from vo_eval.report import figures as plots
+
+    with _DRAWING, plots.figure_style():
+        plots.warm_up()
+    return plots
+
+
 def run_and_draw(
     spec: TrialSpec, progress: ProgressFactory | None = None, figures: bool = False
 ) -> TrialOutput:
     """:func:`run_trial`, then (with ``figures``) the trial's figures; ``timing_s`` gains
-    ``import`` (matplotlib, on its first use in this process) and ``figures``."""
+    ``import`` and ``figures``.
+
+    Meanwhile matplotlib is imported and warmed up on a background thread (it needs the
+    GIL; the decoding and OpenCV's work in the VO do not), so the figures start warm;
+    ``import`` is how long the figures then waited for it. A failure there is raised here.
+    """
+    plotting = InBackground(_plotting, "vo-eval-plotting") if figures else None
     res = run_trial(spec, progress)
-    if not figures:
+    if plotting is None:
         return TrialOutput(res)
     laps = Laps()
-    from vo_eval.report import figures as plots
-
+    plots = plotting.result()
     laps.lap("import")
     rows = pd.DataFrame([m.row.cells() for m in res.every_method])
     with _DRAWING, plots.figure_style():
