@@ -14,7 +14,7 @@ import argparse
 import time
 from pathlib import Path
 
-from vo_eval.app.run import plan_trials
+from vo_eval.app.plan import plan_trials
 from vo_eval.errors import ConfigError
 
 SAMPLE = Path(__file__).resolve().parents[1] / "datasets" / "tum_fr1_xyz_60"

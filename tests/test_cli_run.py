@@ -49,7 +49,9 @@ def test_shipped_sample_end_to_end(tmp_path: Path) -> None:
         assert 2e-5 < float(r["gt_position_sigma_m"]) < 5e-4
         assert 0.0 < float(r["gt_distance_noise_m"]) < 0.02 * float(r["gt_distance_m"])
         assert 0.0 < float(r["gt_heading_noise_rad"]) < 0.1 * float(r["gt_heading_rad"])
-        assert r["notes"] == ""
+        # Handheld, back and forth: the only note is the reversing ground truth's.
+        assert r["notes"].startswith("the ground truth moves backward over ")
+        assert ";" not in r["notes"]
     # The bounds accumulate (E26/E27) the per-frame bounds frames.csv lists, over the steps
     # into the second to the last evaluated frame (frames with a blank bound left out).
     frames = _frames(out, "tum_fr1_xyz_60")

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
+import re
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
@@ -538,29 +538,28 @@ def test_evaluate_method_claims_no_bound_that_rests_on_fallback_steps() -> None:
     )
 
 
-def test_evaluate_method_notes_a_path_that_goes_backward() -> None:
-    """Steps of +1 m except three of −1 m: S_vo = ΣL = 4 m against S_gt = 10 m (−60 %),
-    and 3 of the 10 m of path (30 %) are backward steps, which the notes say; an estimate
-    driving forward only has no such note."""
-    n = 11
-    length = np.ones(n - 1)
-    length[[2, 5, 8]] = -1.0
-    theta = np.zeros(n - 1)
-    est = Estimate("handheld", integrate_poses(theta, length), length, theta)
-    # The ground truth walks the same 10 m of path: back and forth along +y.
-    ref = _straight_reference()
-    y = np.concatenate([[0.0], np.cumsum(length)])
-    track = dataclasses.replace(ref.track, xy_m=np.column_stack([np.zeros(n), y]))
-    ref = dataclasses.replace(ref, track=track)
-    m = evaluate_method(est, ref, EvaluationConfig())
-    assert m.errors.gt_distance_m == pytest.approx(10.0)
-    assert m.series.S_vo_m[-1] == pytest.approx(4.0)
-    assert any(note.startswith("30 % of its path is backward steps") for note in m.notes)
-    forward = evaluate_method(_straight_estimate(n, 1.0), _straight_reference(),
-                              EvaluationConfig())  # fmt: skip
-    assert not any("backward" in note for note in forward.notes)
-
-
 def test_backward_share_by_hand() -> None:
-    assert backward_share([1.0, -1.0, 2.0, math.nan]) == pytest.approx(0.25)
-    assert backward_share([0.0, 0.0]) == 0.0 and backward_share([1.0, 2.0]) == 0.0
+    """Heading +y (ψ = π/2): steps +1, −1, +2 m along y and one of 1 m sideways (along −x):
+    1 of the 5 m of path is backward; turning the heading round makes 3 of 5 backward."""
+    xy = np.array([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 2.0], [-1.0, 2.0]])
+    assert backward_share(xy, np.full(5, math.pi / 2)) == pytest.approx(0.2)
+    assert backward_share(xy, np.full(5, -math.pi / 2)) == pytest.approx(0.6)
+    # The mid-heading of a step: a quarter turn from +x to +y, stepping along +x·+y.
+    turn = np.array([0.0, math.pi / 2])
+    assert backward_share([[0.0, 0.0], [1.0, 1.0]], turn) == 0.0
+    assert backward_share([[0.0, 0.0], [-1.0, -1.0]], turn) == pytest.approx(1.0)
+    assert backward_share(np.zeros((3, 2)), np.zeros(3)) == 0.0  # no path
+
+
+def test_a_trial_whose_ground_truth_reverses_is_noted(tmp_path: Path) -> None:
+    """The shipped handheld sample moves back and forth: its notes say how much of the
+    ground truth's path is backward (and why the distance then reads short)."""
+    from click.testing import CliRunner
+    from vo_eval.cli import main
+
+    sample = Path(__file__).resolve().parents[1] / "datasets" / "tum_fr1_xyz_60"
+    out = tmp_path / "r"
+    res = CliRunner().invoke(main, ["run", str(sample), "--out", str(out), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    text = (out / "summary.md").read_text(encoding="utf-8")
+    assert re.search(r"the ground truth moves backward over \d+ % of its path", text)

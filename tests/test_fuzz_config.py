@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from test_fuzz_tum import time_limit
 from test_run_parallel import cut_sample
 
-from vo_eval.app.run import TrialSpec, run_trial
+from vo_eval.app.plan import TrialSpec
+from vo_eval.app.run import run_trial
 from vo_eval.config import Config, config_to_dict, load_config, read_toml
 from vo_eval.errors import ConfigError, VoEvalError
 

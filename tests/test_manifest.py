@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from vo_eval.app.manifest import load_manifest
-from vo_eval.app.run import plan_trials
+from vo_eval.app.plan import plan_trials
 from vo_eval.config import PriorKind
 from vo_eval.errors import ConfigError
 from vo_eval.io.topics import TopicOptions

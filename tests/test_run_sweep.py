@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from test_run_parallel import invoke
 
-from vo_eval.app.run import plan_trials, split_sweep, sweep_combinations
+from vo_eval.app.plan import plan_trials, split_sweep, sweep_combinations
 from vo_eval.errors import ConfigError
 
 
@@ -120,7 +120,7 @@ def test_a_huge_sweep_is_checked_value_by_value_before_any_combination_is_built(
     """A 40 000-combination sweep whose very last value is bad is refused having validated
     400 values, not 40 000 configs (it took 159 s before); a good one builds each
     combination once, from files read once."""
-    import vo_eval.app.run as app_run
+    import vo_eval.app.plan as app_run
     import vo_eval.config as config
 
     built: list[int] = []

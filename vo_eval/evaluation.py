@@ -493,22 +493,28 @@ def drift_pct(
 # Within-bound is not claimed when fallback frames hold more than this share of the
 # accumulated bound (E26/E27, in quadrature): it would rest on the prior box, not the VO.
 FALLBACK_BOUND_SHARE = 0.5
-# A trial is noted when backward steps (L < 0) make more than this share of Σ|L|: S_vo = ΣL
-# is signed (SPEC, "Cumulative series") while S_gt is a path length, so a reversing or
-# handheld camera reads as distance short, whatever the VO's accuracy.
+# A trial is noted when its ground truth moves backward over more than this share of its
+# path: S_vo = ΣL is signed (SPEC, "Cumulative series") while S_gt is a path length, so
+# a reversing or handheld camera reads as distance short, whatever the VO's accuracy.
 BACKWARD_NOTE_SHARE = 0.05
 
 
-def backward_share(L_m: ArrayLike) -> float:
-    """Share of the path ``Σ|L|`` that the backward steps (``L < 0``) hold; 0 for no path.
+def backward_share(xy_m: ArrayLike, yaw_rad: ArrayLike) -> float:
+    """Share of a planar track's path ``Σ|Δp|`` travelled backward: the steps whose
+    displacement points against the forward axis at the step's mid-heading; 0 for no path.
 
     Args:
-        L_m: (n,) signed step lengths, m (non-finite ones are left out).
+        xy_m: (n, 2) positions, m.
+        yaw_rad: (n,) heading of the forward axis, rad (the forward unit vector is
+            (cos ψ, sin ψ), as for ``vo_pose_2d``).
     """
-    steps = np.asarray(L_m, dtype=np.float64)
-    steps = steps[np.isfinite(steps)]
-    path = float(np.sum(np.abs(steps)))
-    return float(-np.sum(steps[steps < 0])) / path if path > 0 else 0.0
+    xy = _points(xy_m, "xy_m")
+    yaw = _vector(yaw_rad, "yaw_rad")
+    steps = np.diff(xy, axis=0)
+    mid = yaw[:-1] + _wrap(np.diff(yaw)) / 2
+    along = steps[:, 0] * np.cos(mid) + steps[:, 1] * np.sin(mid)
+    path = float(np.sum(np.hypot(steps[:, 0], steps[:, 1])))
+    return float(-np.sum(along[along < 0])) / path if path > 0 else 0.0
 
 
 def vo_pose_2d(poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -663,12 +669,6 @@ def evaluate_method(est: Estimate, ref: Reference, cfg: EvaluationConfig) -> Met
     d_l = math.nan if est.d_L_m is None else evaluated_bound(est.d_L_m, valid)
     d_th = math.nan if est.d_theta12_rad is None else evaluated_bound(est.d_theta12_rad, valid)
     errs, bound_notes = _claimable(percent_errors(series, d_l, d_th, cfg, ref.noise), est, ref)
-    back = backward_share(sum_steps_between_valid(est.L_m, valid))
-    if back > BACKWARD_NOTE_SHARE and not errs.distance_note:
-        bound_notes.append(
-            f"{100 * back:.0f} % of its path is backward steps: S_vo = ΣL is signed, S_gt a "
-            "path length, so reversing reads as distance short"
-        )
 
     # The standard metrics on the 2-D poses at the evaluated frames.
     est_xy, est_yaw = vo_pose_2d(est.poses[idx])

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from vo_eval.config import Config, EvaluationConfig, PriorKind
 from vo_eval.errors import EvaluationError
-from vo_eval.evaluation import Reference
+from vo_eval.evaluation import BACKWARD_NOTE_SHARE, Reference, backward_share
 from vo_eval.frames import FrameSource
 from vo_eval.groundtruth import (
     Planarity,
@@ -153,6 +153,7 @@ class Window:
         planar: whether that is within ``evaluation.planar_max_*``.
         planar_text: why the trial is not planar ("" when it is).
         notes: frames excluded, the noise not estimated, not planar.
+        row_notes: what every row of the trial says too (a ground truth that reverses).
     """
 
     at_frames: PlanarTrack
@@ -161,6 +162,7 @@ class Window:
     planar: bool
     planar_text: str
     notes: tuple[str, ...]
+    row_notes: tuple[str, ...] = ()
 
 
 def evaluation_window(
@@ -198,6 +200,13 @@ def evaluation_window(
     planar_ok, planar_text = is_planar(plan, ev)
     if not planar_ok:
         notes.append(planar_text)
+    back = backward_share(evaluated.xy_m, evaluated.yaw_rad)
+    row_notes = (
+        (f"the ground truth moves backward over {100 * back:.0f} % of its path: S_vo = ΣL "
+         "is signed while S_gt is a path length, so every step back reads as distance short",)
+        if back > BACKWARD_NOTE_SHARE else ()
+    )  # fmt: skip
     return Window(
-        at, Reference(valid, evaluated, noise), plan, planar_ok, planar_text, tuple(notes)
-    )
+        at, Reference(valid, evaluated, noise), plan, planar_ok, planar_text,
+        tuple(notes) + row_notes, row_notes,
+    )  # fmt: skip

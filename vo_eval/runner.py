@@ -510,7 +510,8 @@ def _summary_row(
         vertical=trial.gt.vertical.label,
         truncated=bool(trial.truncation),
         notes="; ".join(
-            n for n in (trial.truncation, *metrics.notes, stats.note if vo else "", *said) if n
+            n for n in (trial.truncation, *trial.window.row_notes, *metrics.notes,
+                       stats.note if vo else "", *said) if n
         ),
     )
 

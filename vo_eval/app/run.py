@@ -6,7 +6,8 @@ that looks complete and never touches an earlier result. An existing non-empty
 ``--out`` is replaced only with ``force``.
 
 Inputs are trial folders, MCAP files, folders of trials and TOML manifests
-(:mod:`vo_eval.app.manifest`); ``--set key=v1,v2`` sweeps (:func:`sweep_combinations`).
+(:mod:`vo_eval.app.manifest`); ``--set key=v1,v2`` sweeps; the plan is
+:mod:`vo_eval.app.plan`.
 The trials run in this process, in worker processes or on a dask cluster
 (:mod:`vo_eval.app.executors`); the rows are ordered by the plan, not by who finished
 first, so ``summary.csv`` is the same whichever ran them.
@@ -17,11 +18,8 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import itertools
 import json
-import os
 import platform
-import re
 import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -46,26 +44,20 @@ from vo_eval.app.executors import (
     detecting,
     make_executor,
 )
-from vo_eval.app.manifest import is_manifest, load_manifest
+from vo_eval.app.plan import TrialSpec, plan_trials, split_sweep
 from vo_eval.config import (
     CameraConfig,
-    Config,
     Correspondence,
-    check_layer,
-    check_renamed_overrides,
-    config_from_tables,
-    config_layers,
     config_to_dict,
-    override_layer,
 )
-from vo_eval.errors import ConfigError, InputError
-from vo_eval.estimates import EstimateSpec, check_estimate_specs
+from vo_eval.errors import InputError
+from vo_eval.estimates import EstimateSpec
 from vo_eval.frames import FrameLoader, FrameSource, RGBDFrame
 from vo_eval.io.estimates import estimate_topics, load_estimates, read_estimate_file
 from vo_eval.io.files import ResultsFolder, atomic_write_bytes, atomic_write_text
 from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import frames_columns, series_columns, write_results_mcap, write_trial
-from vo_eval.io.source import discover_trials, open_source
+from vo_eval.io.source import open_source
 from vo_eval.io.summary import write_summary_csv
 from vo_eval.io.topics import TopicOptions
 from vo_eval.io.tum import read_tum_trajectory
@@ -79,24 +71,6 @@ from vo_eval.trajectory import Trajectory3D
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
 TrialCallback = Callable[[str, TrialFailure | None, int, int], None]
 
-# Characters of a sweep label kept in a folder name; the rest become '_'.
-_UNSAFE_LABEL = re.compile(r"[^A-Za-z0-9_.+=,-]")
-
-
-@dataclass(frozen=True)
-class TrialSpec:
-    """One trial to run: where it is, what it is called, and its resolved config.
-
-    ``name`` is also the folder under ``trials/``: ``<trial>@<run_label>`` in a sweep.
-    """
-
-    name: str
-    path: Path
-    cfg: Config
-    topics: TopicOptions | None = None
-    run_label: str = ""
-    reads: tuple[Path, ...] = ()  # every file and folder the trial reads, path first
-    estimates: tuple[EstimateSpec, ...] = ()  # --estimate rows, in order (the manifest's first)
 
 
 @dataclass
@@ -112,181 +86,6 @@ class RunOutcome:
     executor: str = ""
     timing_s: dict[str, float] = field(default_factory=dict)  # stage → wall time (run.json)
     trial_timing_s: dict[str, dict[str, float]] = field(default_factory=dict)  # per trial
-
-
-def split_sweep(text: str) -> tuple[str, list[str]]:
-    """``key=v1,v2`` → ``(key, ["v1", "v2"])``; commas inside ``[]``, ``{}`` or quotes
-    belong to one TOML value (``--set camera.extrinsic.offset_m=[0,0.1,0]`` is no sweep)."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key.strip():
-        raise ConfigError(f"--set {text!r}: expected section.key=value")
-    parts: list[str] = []
-    cur: list[str] = []
-    depth = 0
-    quote = ""
-    for ch in raw:
-        if quote:
-            quote = "" if ch == quote else quote
-        elif ch in "\"'":
-            quote = ch
-        elif ch in "[{":
-            depth += 1
-        elif ch in "]}":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            parts.append("".join(cur).strip())
-            cur = []
-            continue
-        cur.append(ch)
-    parts.append("".join(cur).strip())
-    if len(parts) > 1:
-        if any(not p for p in parts):
-            raise ConfigError(f"--set {text!r}: empty value in a sweep")
-        if len(set(parts)) != len(parts):
-            raise ConfigError(f"--set {text!r}: a sweep value repeats")
-    return key.strip(), parts
-
-
-def sweep_combinations(overrides: Sequence[str]) -> list[tuple[str, tuple[str, ...]]]:
-    """Expand ``--set key=v1,v2`` sweeps into ``(run_label, overrides)`` combinations.
-
-    The cartesian product over the swept keys in the order given (the first key varies
-    slowest); the label lists the swept keys only, ``k1=v1,k2=v2``. Without a sweep the
-    result is ``[("", overrides)]``.
-    """
-    axes: list[list[tuple[str, str]]] = []  # per --set: its (label, override) choices
-    swept: set[str] = set()
-    keys: list[str] = []
-    for text in overrides:
-        key, values = split_sweep(text)
-        keys.append(key)
-        if len(values) > 1:
-            swept.add(key)
-            axes.append([(f"{key}={v}", f"{key}={v}") for v in values])
-        else:
-            axes.append([("", text)])
-    again = sorted(k for k in swept if keys.count(k) > 1)
-    if again:
-        raise ConfigError(f"--set {again[0]}: a swept key is given more than once")
-    combos = []
-    for choice in itertools.product(*axes):
-        label = ",".join(lab for lab, _ in choice if lab)
-        combos.append((label, tuple(o for _, o in choice)))
-    return combos
-
-
-@dataclass(frozen=True)
-class _BaseTrial:
-    name: str
-    path: Path
-    configs: tuple[Path, ...]
-    overrides: tuple[str, ...]
-    topics: TopicOptions | None
-    estimates: tuple[EstimateSpec, ...] = ()
-
-
-def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_BaseTrial]:
-    """Manifests expanded, folders discovered; names unique (``_2``, ``_3`` … on clashes)."""
-    found: list[
-        tuple[
-            str | None, Path, tuple[Path, ...], tuple[str, ...], TopicOptions | None,
-            tuple[EstimateSpec, ...],
-        ]
-    ]  # fmt: skip
-    found = []
-    for inp in inputs:
-        inp = Path(inp)
-        if is_manifest(inp):
-            for t in load_manifest(inp):
-                found.append(
-                    (t.name, t.path, t.configs, t.overrides, t.topics or topics, t.estimates)
-                )
-        else:
-            found.extend((None, p, (), (), topics, ()) for p in discover_trials(inp))
-    explicit = [name for name, *_ in found if name is not None]
-    if len(set(explicit)) != len(explicit):
-        dup = next(n for n in explicit if explicit.count(n) > 1)
-        raise ConfigError(f"trial name {dup!r} is given by two manifests")
-    taken = set(explicit)
-    out: list[_BaseTrial] = []
-    for name, path, configs, overrides, tops, estimates in found:
-        if name is None:
-            # `x/..` and `.` have no name of their own: name them from where they lead
-            named = path if path.name not in ("", "..") else Path(os.path.realpath(path))
-            base = named.stem if path.is_file() else named.name
-            name, k = base, 1
-            while name in taken:
-                k += 1
-                name = f"{base}_{k}"
-            taken.add(name)
-        out.append(_BaseTrial(name, path, configs, overrides, tops, estimates))
-    return out
-
-
-def plan_trials(
-    inputs: Sequence[Path],
-    config_paths: Sequence[Path] = (),
-    overrides: Sequence[str] = (),
-    sensor: Path | None = None,
-    topics: TopicOptions | None = None,
-    estimates: Sequence[EstimateSpec] = (),
-) -> list[TrialSpec]:
-    """Discover the trials, expand the sweeps and resolve each one's config.
-
-    Precedence, lowest first: a trial folder's ``vo-eval.toml``, the manifest's
-    ``config`` files, ``--config``, ``--sensor``, the manifest's ``set`` and ``prior``,
-    then ``--set`` (the command line beats the manifest). Sweep combinations come in
-    the outer loop, trials in the inner one. ``estimates`` (``--estimate``) apply to
-    every trial, after a manifest trial's own; a file estimate names one trial's
-    trajectory, so it needs the run to have one trial path.
-    """
-    bases = _base_trials(inputs, topics)
-    if not bases:
-        raise InputError("no trials given")
-    files = [e for e in estimates if e.path is not None]
-    if files and len({os.path.realpath(b.path) for b in bases}) > 1:
-        raise ConfigError(
-            f"--estimate {files[0].name}={files[0].path}: a trajectory file is one trial's; "
-            f"this run has {len(bases)} trials (name estimates per trial in a manifest)"
-        )
-    bases = [dataclasses.replace(b, estimates=(*b.estimates, *estimates)) for b in bases]
-    for b in bases:
-        check_estimate_specs(b.estimates, f"trial {b.name}")
-    combos = sweep_combinations(overrides)
-    # Each file is read and each layer validated once, before any combination is built:
-    # a bad value at the end of a 40k-combination sweep is refused at once.
-    base_layers = [
-        config_layers(
-            [*b.configs, *config_paths],
-            b.overrides,
-            dataset_dir=b.path if b.path.is_dir() else None,
-            sensor=sensor,
-        )
-        for b in bases
-    ]
-    layers = {text: override_layer(text) for _, combo in combos for text in combo}
-    for b in bases:  # any two --set texts of different keys meet in some combination
-        check_renamed_overrides([*b.overrides, *layers])
-    for layer in itertools.chain(*base_layers, layers.values()):
-        check_layer(layer)
-    specs: list[TrialSpec] = []
-    for label, combo in combos:
-        folder = _UNSAFE_LABEL.sub("_", label)
-        for b, base in zip(bases, base_layers, strict=True):
-            cfg = config_from_tables([*base, *(layers[t] for t in combo)], checked=True)
-            name = f"{b.name}@{folder}" if label else b.name
-            gt_file = cfg.evaluation.gt_file
-            est_files = [e.path for e in b.estimates if e.path is not None]
-            reads = (b.path, *b.configs, *([Path(gt_file)] if gt_file else []), *est_files)
-            specs.append(
-                TrialSpec(name=name, path=b.path, cfg=cfg, topics=b.topics, run_label=label,
-                          reads=reads, estimates=b.estimates)
-            )
-    names = [s.name for s in specs]
-    if len(set(names)) != len(names):
-        dup = next(n for n in names if names.count(n) > 1)
-        raise ConfigError(f"two sweep combinations give the same trial folder {dup!r}")
-    return specs
 
 
 class _ExternalGroundTruth:
