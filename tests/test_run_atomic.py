@@ -253,12 +253,12 @@ def test_an_environment_error_anywhere_is_one_line(
 
     from test_run_parallel import cut_sample, invoke
 
-    import vo_eval.app.run as app_run
+    import vo_eval.report.tables as tables
 
     def full(path: Path, *_: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device", str(path / "summary.md"))
 
-    monkeypatch.setattr(app_run, "write_derived_tables", full)
+    monkeypatch.setattr(tables, "write_derived_tables", full)
     trial = cut_sample(tmp_path / "t", 6)
     code, _, stderr = invoke("run", trial, "--out", tmp_path / "R", "--no-figures")
     assert code == 2 and stderr.count("\n") == 1, stderr

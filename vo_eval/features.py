@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
+from scipy import special
 
 from vo_eval.config import (
     CameraConfig,
@@ -294,7 +294,9 @@ def _window_design(window: int) -> _Design:
     hat = plane @ np.linalg.solve(plane.T @ plane, plane.T)
     dof = np.arange(u.size + 1, dtype=np.float64)
     with np.errstate(invalid="ignore"):
-        f_crit = stats.f.ppf(1.0 - CURVATURE_SIGNIFICANCE, 3, np.where(dof >= 1, dof, np.nan))
+        # The F(3, dof) critical value: scipy.stats.f.ppf is this function, without the
+        # 0.5 s import of scipy.stats.
+        f_crit = special.fdtri(3, np.where(dof >= 1, dof, np.nan), 1.0 - CURVATURE_SIGNIFICANCE)
     return _Design(
         plane=plane,
         quad=quad,

@@ -30,7 +30,6 @@ from typing import Any, Self
 
 import cv2
 import numpy as np
-import pandas as pd
 from numpy.typing import NDArray
 
 from vo_eval import __version__
@@ -58,11 +57,9 @@ from vo_eval.io.files import ResultsFolder, atomic_write_bytes, atomic_write_tex
 from vo_eval.io.mocap_csv import read_mocap_csv
 from vo_eval.io.results import frames_columns, series_columns, write_results_mcap, write_trial
 from vo_eval.io.source import open_source
-from vo_eval.io.summary import write_summary_csv
 from vo_eval.io.topics import TopicOptions
 from vo_eval.io.tum import read_tum_trajectory
 from vo_eval.paths import Output, check_io
-from vo_eval.report.tables import write_derived_tables
 from vo_eval.runner import TrialResult, evaluate_trial
 from vo_eval.schema import failed_row
 from vo_eval.timing import Laps
@@ -212,6 +209,8 @@ def run_and_draw(
         return TrialOutput(res)
     laps = Laps()
     plots = plotting.result()
+    import pandas as pd  # imported by the plotting thread's figures module: free here
+
     laps.lap("import")
     rows = pd.DataFrame([m.row.cells() for m in res.every_method])
     with _DRAWING, plots.figure_style():
@@ -326,6 +325,10 @@ def run(
             got = _collect(executor.imap(fn, specs_sent), specs, tmp, outcome, on_trial, laps)
         _settle_failures(got, specs, outcome)
         doc = run_info(specs, got.info, argv or sys.argv, sweep)
+        # pandas is not needed before the trials end (the figures' thread imports it).
+        from vo_eval.io.summary import write_summary_csv
+        from vo_eval.report.tables import write_derived_tables
+
         write_summary_csv(tmp / "summary.csv", outcome.rows)
         # As the tables would read it back from run.json (sorted keys, lists), less timing_s.
         write_derived_tables(tmp, json.loads(json.dumps(doc, sort_keys=True)))
@@ -463,6 +466,8 @@ def _settle_failures(got: _Collected, specs: list[TrialSpec], outcome: RunOutcom
 
 def _write_run_figures(tmp: Path, rows: list[dict[str, Any]], laps: Laps) -> None:
     """The run's figures (those over every trial), from its summary rows."""
+    import pandas as pd
+
     from vo_eval.report import figures as plots
 
     laps.lap("import")
