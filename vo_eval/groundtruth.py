@@ -12,8 +12,9 @@ seen from above (looking down along −up) increases the yaw, like θ12 > 0 in t
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -347,21 +348,43 @@ def savgol_window_samples(stamp_ns: NDArray[np.int64], window_s: float) -> int:
 
 
 def _smooth_segment(
-    t_s: NDArray[np.float64], data: NDArray[np.float64], step_s: float, window: int
-) -> NDArray[np.float64]:
-    """Savitzky–Golay on a uniform grid at ``step_s`` over one gap-free segment.
+    t_s: NDArray[np.float64],
+    data: Sequence[NDArray[np.float64]],
+    step_s: float,
+    window: int,
+    out: NDArray[np.float64],
+) -> None:
+    """Savitzky–Golay on a uniform grid at ``step_s`` over one gap-free segment: the
+    columns ``data`` (each (k,), at ``t_s``) smoothed into ``out`` (k, len(data)).
 
     Resampling makes the filter exact in time for jittered stamps and is the identity on
-    uniform ones. A segment shorter than 5 grid samples is returned as is.
+    uniform ones. A segment shorter than 5 grid samples is copied as is. Columns are
+    resampled into and read back from ``out`` one at a time: the only temporaries of
+    the segment's size are the grid and its two (m, 4) arrays.
     """
     m = round((t_s[-1] - t_s[0]) / step_s) + 1
     window = min(window, m - 1 + m % 2)  # the largest odd count ≤ m
     if window < _SAVGOL_MIN_WINDOW:
-        return data
+        for j, col in enumerate(data):
+            out[:, j] = col
+        return
     grid = np.linspace(t_s[0], t_s[-1], m)
-    resampled = np.column_stack([np.interp(grid, t_s, col) for col in data.T])
+    resampled = np.empty((m, len(data)))
+    for j, col in enumerate(data):
+        resampled[:, j] = np.interp(grid, t_s, col)
     smoothed = savgol_filter(resampled, window, _SAVGOL_ORDER, axis=0, mode="interp")
-    return np.column_stack([np.interp(t_s, grid, col) for col in smoothed.T])
+    del resampled
+    for j in range(len(data)):
+        out[:, j] = np.interp(t_s, grid, smoothed[:, j])
+
+
+def _segments(t_s: NDArray[np.float64]) -> tuple[float, list[slice]]:
+    """The median sampling interval of ``t_s`` and its gap-free segments (slices): split
+    where an interval exceeds 2.5 median intervals."""
+    dt_s = np.diff(t_s)
+    step_s = float(np.median(dt_s))
+    cuts = [0, *(np.flatnonzero(dt_s > _SEGMENT_GAP_FACTOR * step_s) + 1).tolist(), len(t_s)]
+    return step_s, [slice(a, b) for a, b in itertools.pairwise(cuts)]
 
 
 def smooth_track(track: PlanarTrack, window_s: float, mode: Smoothing) -> PlanarTrack:
@@ -384,20 +407,22 @@ def smooth_track(track: PlanarTrack, window_s: float, mode: Smoothing) -> Planar
     if mode is Smoothing.NONE or window == 0:
         return track
     t_s = (track.stamp_ns - track.stamp_ns[0]).astype(np.float64) * 1e-9
-    dt_s = np.diff(t_s)
-    step_s = float(np.median(dt_s))
-    data = np.column_stack([track.xy_m, track.yaw_rad, track.out_of_plane_m])  # (n, 4)
-    out = np.empty_like(data)
-    for seg in np.split(
-        np.arange(len(track)), np.flatnonzero(dt_s > _SEGMENT_GAP_FACTOR * step_s) + 1
-    ):
-        out[seg] = _smooth_segment(t_s[seg], data[seg], step_s, window)
+    step_s, segments = _segments(t_s)
+    data = _column_views(track)
+    out = np.empty((len(track), 4))
+    for seg in segments:
+        _smooth_segment(t_s[seg], [col[seg] for col in data], step_s, window, out[seg])
     return PlanarTrack(track.stamp_ns, out[:, :2], out[:, 2], out[:, 3])
 
 
 def _probe_track(track: PlanarTrack, columns: NDArray[np.float64]) -> PlanarTrack:
     """``track``'s stamps carrying four probe signals (n, 4) as x, y, yaw and height."""
     return PlanarTrack(track.stamp_ns, columns[:, :2], columns[:, 2], columns[:, 3])
+
+
+def _column_views(track: PlanarTrack) -> list[NDArray[np.float64]]:
+    """x, y, yaw and height of ``track``: views, no copy."""
+    return [track.xy_m[:, 0], track.xy_m[:, 1], track.yaw_rad, track.out_of_plane_m]
 
 
 def _columns(track: PlanarTrack) -> NDArray[np.float64]:
@@ -458,21 +483,30 @@ def ground_truth_noise(
         return nan
     margin = window + _SUPPORT_MARGIN  # ν_k reads samples [lo_k − margin, hi_k + margin]
     period = 4 * margin + 4  # > the widest Δ_k of two frames that may share samples
-    sample_index = np.arange(n)
     expected_r2 = np.zeros(n)
     expected_frame = np.zeros(frames.shape[0])
     expected_step = np.zeros(max(frames.shape[0] - 1, 0))
+    # One (n, 4) probe and its smoothing at a time; the residual is formed in the
+    # probe's own array once nothing reads it any more (the temporaries stay a few
+    # (n, 4) arrays however long the trial).
+    combs = np.empty((n, 4))
+    comb_phase = np.arange(n) % period  # sample i is on comb i mod P
     for first in range(0, min(period, n), 4):  # combs from c ≥ n are empty
-        combs = np.column_stack(
-            [(sample_index % period == c).astype(np.float64) for c in range(first, first + 4)]
-        )
+        for j in range(4):
+            combs[:, j] = comb_phase == first + j
         probe = _probe_track(raw, combs)
         fitted = smooth_track(probe, window_s, Smoothing.SAVGOL)
-        expected_r2 += np.sum((combs - _columns(fitted)) ** 2, axis=1)
         evaluated = fitted if mode is Smoothing.SAVGOL else smooth_track(probe, window_s, mode)
         at = _columns(interpolate_track(evaluated, frames, max_gap_s)[0])
+        del evaluated
         expected_frame += np.sum(at**2, axis=1)
         expected_step += np.sum(np.diff(at, axis=0) ** 2, axis=1)
+        for j, col in enumerate(_column_views(fitted)):
+            combs[:, j] -= col
+        del fitted
+        combs **= 2
+        expected_r2 += np.sum(combs, axis=1)
+    del combs, comb_phase, probe
     right = np.clip(np.searchsorted(raw.stamp_ns, frames, side="left"), 0, n - 1)
     left = np.clip(right - 1, 0, n - 1)
     disjoint = left[1:] - right[:-1] > 2 * margin
@@ -480,7 +514,9 @@ def ground_truth_noise(
         disjoint, expected_frame[1:] + expected_frame[:-1], expected_step
     )
 
-    residual = _columns(raw) - _columns(smooth_track(raw, window_s, Smoothing.SAVGOL))
+    residual = _columns(raw)
+    for j, col in enumerate(_column_views(smooth_track(raw, window_s, Smoothing.SAVGOL))):
+        residual[:, j] -= col
     used = (raw.stamp_ns >= frames[0]) & (raw.stamp_ns <= frames[-1]) & (expected_r2 > 0.0)
     if not np.any(used):
         return nan
@@ -529,8 +565,9 @@ def interpolate_track(
     # Relative times keep ns precision in float64 (absolute epoch ns would not).
     tg = (gt - gt[0]).astype(np.float64)
     tq = (q - gt[0]).astype(np.float64)
-    data = np.column_stack([track.xy_m, track.yaw_rad, track.out_of_plane_m])
-    out = np.column_stack([np.interp(tq, tg, col) for col in data.T])
+    out = np.empty((m, 4))
+    for j, col in enumerate(_column_views(track)):  # a column at a time: no (n, 4) copy
+        out[:, j] = np.interp(tq, tg, col)
     out[~valid] = np.nan
     return PlanarTrack(q, out[:, :2], out[:, 2], out[:, 3]), valid
 
