@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tracemalloc
+
 import numpy as np
 import pytest
 
@@ -18,8 +20,10 @@ from vo_eval.config import (
 from vo_eval.features import Features
 from vo_eval.kinematics import predict_features
 from vo_eval.odometry import (
+    Column,
     ConstantVelocityPrior,
     FrameRecord,
+    OdometryResult,
     StepPrior,
     ZeroPrior,
     make_prior,
@@ -231,3 +235,58 @@ def test_the_prior_and_every_method_ignore_the_order_of_methods() -> None:
         for m in CFG.methods:
             for a, b in zip(res.steps(m), results[0].steps(m), strict=True):
                 assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_column_keeps_every_row_across_blocks() -> None:
+    # Three blocks and a bit: the rows come back in order, with the column's dtype.
+    from vo_eval.odometry import _BLOCK_ROWS
+
+    col = Column(np.int64)
+    assert col.to_array().dtype == np.int64 and len(col.to_array()) == 0
+    n = 3 * _BLOCK_ROWS + 5
+    for i in range(n):
+        col.append(2**40 + i)  # beyond int32
+    out = col.to_array()
+    assert out.dtype == np.int64 and len(col) == n
+    np.testing.assert_array_equal(out, 2**40 + np.arange(n))
+    assert col.nbytes == 4 * _BLOCK_ROWS * 8  # whole blocks, no Python object per row
+
+
+def test_odometry_result_stores_typed_columns_not_objects() -> None:
+    # A long trial's record must stay a few dtype-sized values a frame: a Python float
+    # per value (lists, dicts) would cost ~32 B each, 23 values × 32 B ≈ 740 B a frame.
+    methods = (Weighting.UNWEIGHTED, Weighting.ERROR_WEIGHTED, Weighting.INVERSE_VARIANCE)
+    result = OdometryResult("zero", methods)
+    n = 20_000
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for k in range(n):
+            rec = FrameRecord(stamp_ns=k, n_features=100 + k, n_matches=k % 7,
+                              prior_L_m=0.01 * k, fallback=k % 3 == 0)
+            for m in methods:
+                rec.L_m[m], rec.theta12_rad[m] = 0.001 * k, -0.002 * k
+                rec.dL_m[m], rec.dtheta12_rad[m] = 1e-4, 2e-4
+                rec.weight_fallback[m] = k % 2 == 0
+            result.append(rec)
+        per_frame = (tracemalloc.get_traced_memory()[0] - before) / n
+    finally:
+        tracemalloc.stop()
+    # 8 common + 3 × 5 per-method columns: 4 × 8 + 1 + ... = 57 + 3 × 33 = 156 B of values
+    assert per_frame < 200, per_frame
+    assert result.nbytes < 200 * n
+    assert len(result) == n
+    np.testing.assert_array_equal(result.stamps_ns, np.arange(n))
+    assert result.column("fallback").dtype == np.bool_
+    np.testing.assert_array_equal(result.column("fallback"), np.arange(n) % 3 == 0)
+    np.testing.assert_array_equal(result.column("n_features"), 100 + np.arange(n))
+    np.testing.assert_array_equal(result.of_method("theta12_rad", Weighting.ERROR_WEIGHTED),
+                                  -0.002 * np.arange(n))
+    np.testing.assert_array_equal(
+        result.of_method("weight_fallback", Weighting.INVERSE_VARIANCE), np.arange(n) % 2 == 0
+    )
+    # A method the record does not fill reads NaN / False, as frame 0's step.
+    empty = OdometryResult("zero", (Weighting.UNWEIGHTED,))
+    empty.append(FrameRecord(stamp_ns=5, n_features=0))
+    assert np.isnan(empty.of_method("L_m", Weighting.UNWEIGHTED)[0])
+    assert not empty.of_method("weight_fallback", Weighting.UNWEIGHTED)[0]

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import inspect
+import tracemalloc
 from pathlib import Path
 
 import cv2
@@ -11,6 +12,7 @@ from conftest import SAMPLE
 from vo_eval.config import load_config
 from vo_eval.errors import InputError
 from vo_eval.io.tum import (
+    NameList,
     TumSource,
     associate,
     format_stamp,
@@ -212,3 +214,22 @@ def test_special_files_in_the_dataset_are_named_for_what_they_are(sample_copy: P
     (sample_copy / name).mkdir()
     with pytest.raises(InputError, match=r"listed image .* is a folder, not a file"):
         TumSource(sample_copy, load_config()).open()
+
+
+def test_name_list_gives_back_every_name_and_packs_them() -> None:
+    names = ["rgb/1305031102.175304.png", "ü/ß.png", "x", "rgb/1305031102.211214.png"]
+    packed = NameList(names)
+    assert len(packed) == 4 and list(packed) == names
+    assert list(NameList([])) == [] and len(NameList([])) == 0
+    # 10k 25-character names: their characters and an 8-byte end each, where a list of
+    # str objects holds ~82 B a name.
+    many = [f"rgb/{1305031102.175304 + k:.6f}.png" for k in range(10_000)]
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        packed = NameList(many)
+        per_name = (tracemalloc.get_traced_memory()[0] - before) / len(many)
+    finally:
+        tracemalloc.stop()
+    assert list(packed) == many
+    assert per_name < 40, per_name

@@ -8,7 +8,6 @@ All methods share the matches: the paper re-weights the same matched features.
 
 from __future__ import annotations
 
-import array
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -149,31 +148,67 @@ class FrameRecord:
     median_theta_rad: float = float("nan")
 
 
-# The stored columns with their array.array type codes: these, shared by all methods
-# (frames.csv has them, and t_s and evaluated: vo_eval.schema.FRAMES_COLUMNS), …
+# The stored columns with their dtypes: these, shared by all methods (frames.csv has
+# them, and t_s and evaluated: vo_eval.schema.FRAMES_COLUMNS), …
 _COMMON = (
-    ("stamp_ns", "q"),
-    ("n_features", "q"),
-    ("n_matches", "q"),
-    ("fallback", "b"),
-    ("prior_L_m", "d"),
-    ("prior_theta_rad", "d"),
-    ("eL_max_m", "d"),
-    ("etheta_max_rad", "d"),
+    ("stamp_ns", np.int64),
+    ("n_features", np.int64),
+    ("n_matches", np.int64),
+    ("fallback", np.bool_),
+    ("prior_L_m", np.float64),
+    ("prior_theta_rad", np.float64),
+    ("eL_max_m", np.float64),
+    ("etheta_max_rad", np.float64),
 )
-# … and per method (FrameRecord attribute → type code), each as <field>_<method>.
+# … and per method (FrameRecord attribute → dtype), each as <field>_<method>.
 _PER_METHOD = (
-    ("L_m", "d"),
-    ("theta12_rad", "d"),
-    ("dL_m", "d"),
-    ("dtheta12_rad", "d"),
-    ("weight_fallback", "b"),
+    ("L_m", np.float64),
+    ("theta12_rad", np.float64),
+    ("dL_m", np.float64),
+    ("dtheta12_rad", np.float64),
+    ("weight_fallback", np.bool_),
 )
+# Rows per block of a column. Fixed-size blocks are never reallocated as a trial grows:
+# a buffer grown in place (array.array, list) leaves its old copies as holes in the
+# heap between the frames' images, which the process's peak memory keeps.
+_BLOCK_ROWS = 4096
+
+
+class Column:
+    """A typed column that grows by appending, stored in fixed-size numpy blocks of
+    :data:`_BLOCK_ROWS` rows (one dtype-sized value a row, no Python object kept)."""
+
+    def __init__(self, dtype: type[np.generic]) -> None:
+        self.dtype = np.dtype(dtype)
+        self._blocks: list[NDArray[Any]] = []
+        self._n = 0
+
+    def append(self, value: float | int | bool) -> None:
+        row = self._n % _BLOCK_ROWS
+        if row == 0:
+            self._blocks.append(np.empty(_BLOCK_ROWS, self.dtype))
+        self._blocks[-1][row] = value
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the blocks (at most one block more than the rows need)."""
+        return sum(b.nbytes for b in self._blocks)
+
+    def to_array(self) -> NDArray[Any]:
+        """The rows as one new (n,) array."""
+        if not self._blocks:
+            return np.empty(0, self.dtype)
+        last = self._n - (len(self._blocks) - 1) * _BLOCK_ROWS
+        return np.concatenate([*self._blocks[:-1], self._blocks[-1][:last]])
 
 
 class OdometryResult:
-    """Per-frame results of a whole trial, stored column-wise in compact arrays (about
-    150 bytes a frame), and the prior that ran.
+    """Per-frame results of a whole trial, stored column-wise in typed blocks
+    (:class:`Column`: about 160 bytes a frame with three methods), and the prior that ran.
 
     Columns: the :data:`_COMMON` fields of :class:`FrameRecord`, and per method
     ``<field>_<method>`` for each :data:`_PER_METHOD` field. Frame 0 has no step: its
@@ -183,12 +218,10 @@ class OdometryResult:
     def __init__(self, prior_label: str, methods: tuple[Weighting, ...]) -> None:
         self.prior_label = prior_label
         self.methods = methods
-        self._cols: dict[str, array.array[Any]] = {
-            name: array.array(code) for name, code in _COMMON
-        }
+        self._cols: dict[str, Column] = {name: Column(dtype) for name, dtype in _COMMON}
         for m in methods:
-            for name, code in _PER_METHOD:
-                self._cols[method_column(name, m.value)] = array.array(code)
+            for name, dtype in _PER_METHOD:
+                self._cols[method_column(name, m.value)] = Column(dtype)
 
     def append(self, rec: FrameRecord) -> None:
         """Store one frame's record (the record itself is not kept)."""
@@ -196,18 +229,21 @@ class OdometryResult:
             self._cols[name].append(getattr(rec, name))
         nan = float("nan")
         for m in self.methods:
-            for name, code in _PER_METHOD:
-                value = getattr(rec, name).get(m, False if code == "b" else nan)
+            for name, dtype in _PER_METHOD:
+                value = getattr(rec, name).get(m, False if dtype is np.bool_ else nan)
                 self._cols[method_column(name, m.value)].append(value)
 
     def __len__(self) -> int:
         return len(self._cols["stamp_ns"])
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the columns."""
+        return sum(c.nbytes for c in self._cols.values())
+
     def column(self, name: str) -> NDArray[Any]:
-        """One column as a numpy array: int64, bool or float64."""
-        col = self._cols[name]
-        dtype = {"q": np.int64, "b": np.bool_, "d": np.float64}[col.typecode]
-        return np.frombuffer(col, dtype=np.int8 if dtype is np.bool_ else dtype).astype(dtype)
+        """One column as a new numpy array: int64, bool or float64."""
+        return self._cols[name].to_array()
 
     def of_method(self, field: str, method: Weighting) -> NDArray[Any]:
         """The per-method column ``<field>_<method>`` (a :data:`_PER_METHOD` field)."""

@@ -14,7 +14,7 @@ import math
 import os
 import re
 from array import array
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -262,6 +262,25 @@ def is_tum_folder(path: Path) -> bool:
     return path.is_dir() and (path / "rgb.txt").exists()
 
 
+class NameList:
+    """Many short strings in one: the names joined, and where each ends. A name costs its
+    characters and 8 bytes, not a ~60-byte Python string object (a 20k-frame trial's two
+    image lists: 1 MB instead of 3 MB)."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self._text = "".join(names)
+        self._ends = np.cumsum([len(n) for n in names], dtype=np.int64)
+
+    def __len__(self) -> int:
+        return int(self._ends.shape[0])
+
+    def __iter__(self) -> Iterator[str]:
+        start = 0
+        for end in self._ends.tolist():
+            yield self._text[start:end]
+            start = end
+
+
 class TumSource:
     """A TUM RGB-D folder as a frame source. Validates the lists in ``open()``."""
 
@@ -270,9 +289,9 @@ class TumSource:
         self.cfg = cfg
         self.notes: list[str] = []
         self.truncation = ""  # a folder is never cut short
-        # Relative names as listed (plain strings: a Path per frame costs ~5x the memory).
-        self._rgb: list[str] = []
-        self._depth: list[str] = []
+        # Relative names as listed, packed (a Path per frame costs ~5x a plain string).
+        self._rgb = NameList([])
+        self._depth = NameList([])
         self._stamps = np.zeros(0, dtype=np.int64)
 
     def __enter__(self) -> TumSource:
@@ -302,8 +321,9 @@ class TumSource:
                 f"{self.cfg.association.max_dt_s} s (association.max_dt_s)"
             )
         self._stamps = rgb_ns[ri]
-        self._rgb = [rgb_files[i] for i in ri.tolist()]
-        self._depth = [depth_files[i] for i in di.tolist()]
+        self._rgb = NameList([rgb_files[i] for i in ri.tolist()])
+        self._depth = NameList([depth_files[i] for i in di.tolist()])
+        del rgb_files, depth_files
         for listed, name in ((self._rgb, "rgb.txt"), (self._depth, "depth.txt")):
             for rel in listed:
                 why = file_problem(self.path / rel)
