@@ -359,8 +359,9 @@ def _smooth_segment(
 
     Resampling makes the filter exact in time for jittered stamps and is the identity on
     uniform ones. A segment shorter than 5 grid samples is copied as is. Columns are
-    resampled into and read back from ``out`` one at a time: the only temporaries of
-    the segment's size are the grid and its two (m, 4) arrays.
+    resampled and read back one at a time; the resampled columns go into ``out`` itself
+    when the grid has as many samples as the segment (mocap without dropouts inside
+    it), so that the filter's output is the only other array of the segment's size.
     """
     m = round((t_s[-1] - t_s[0]) / step_s) + 1
     window = min(window, m - 1 + m % 2)  # the largest odd count ≤ m
@@ -369,7 +370,7 @@ def _smooth_segment(
             out[:, j] = col
         return
     grid = np.linspace(t_s[0], t_s[-1], m)
-    resampled = np.empty((m, len(data)))
+    resampled = out if m == len(t_s) else np.empty((m, len(data)))
     for j, col in enumerate(data):
         resampled[:, j] = np.interp(grid, t_s, col)
     smoothed = savgol_filter(resampled, window, _SAVGOL_ORDER, axis=0, mode="interp")
