@@ -10,10 +10,10 @@ decoded frames, in one process, one core:
 
 - ours: ``vo_eval.runner.evaluate_trial`` (the unweighted and error-weighted rows);
 - ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) frame to frame, by the library's
-  ``vo_eval.baselines.OpenCvOdometry`` (what ``baselines.opencv_rgbd = true`` adds to a
+  ``vo_eval.eval.baselines.OpenCvOdometry`` (what ``baselines.opencv_rgbd = true`` adds to a
   run as the ``opencv_rgbd`` row): the relative transforms are chained into camera poses,
   turned into level-base-frame poses with the trial's ``[camera.extrinsic]`` and
-  projected onto the plane, then scored by ``vo_eval.evaluation.evaluate_method`` against
+  projected onto the plane, then scored by ``vo_eval.eval.evaluation.evaluate_method`` against
   the reference ``evaluate_trial`` used (the same ground truth at the same frames).
 
 Per method × trial: SE(2) ATE, RPE at ``evaluation.rpe_delta_s``, distance and heading
@@ -42,9 +42,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from vo_eval.baselines import OdometryKind, OpenCvOdometry
 from vo_eval.config import CameraConfig, Config, Weighting, load_config
-from vo_eval.evaluation import MethodMetrics, evaluate_method
+from vo_eval.eval.baselines import OdometryKind, OpenCvOdometry
+from vo_eval.eval.evaluation import MethodMetrics, evaluate_method
 from vo_eval.frames import RGBDFrame
 from vo_eval.io.tum import TumSource
 from vo_eval.runner import TrialResult, evaluate_trial, logged_camera
@@ -128,7 +128,7 @@ def run_ours(name: str, source: DecodedSource, cfg: Config) -> tuple[TrialResult
 def opencv_on_frames(
     frames: list[RGBDFrame], ours: TrialResult, cfg: Config, kind: OdometryKind
 ) -> tuple[MethodMetrics, OpenCvOdometry]:
-    """``cv2.Odometry`` of ``kind`` over ``frames`` (``vo_eval.baselines``: chained, taken
+    """``cv2.Odometry`` of ``kind`` over ``frames`` (``vo_eval.eval.baselines``: chained, taken
     to the level base frame with the trial's extrinsic, on the plane), scored by
     ``evaluate_method`` against the reference ``evaluate_trial`` used on the same frames.
     ``cfg`` is the trial's config with the log's intrinsics (``logged_camera``)."""

@@ -5,7 +5,7 @@ The trajectory: planar ground truth at 100 Hz and a noisy, drifting VO estimate 
 
 - ours: ground truth → planar track, interpolation at the VO stamps (association),
   cumulative series and zero-intercept fits with bounds (regression), SE(2) alignment
-  + ATE, RPE at Δ = 1 s (``vo_eval.groundtruth``, ``vo_eval.evaluation``);
+  + ATE, RPE at Δ = 1 s (``vo_eval.eval.groundtruth``, ``vo_eval.eval.evaluation``);
 - evo: ``sync.associate_trajectories`` (nearest stamp, no interpolation),
   ``align`` (Umeyama SE(3)) + APE translation RMSE, RPE translation and rotation at
   Δ = 1 s (30 frames). evo has no regression step: ours does more work.
@@ -24,7 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vo_eval.config import EvaluationConfig
-from vo_eval.evaluation import (
+from vo_eval.eval.evaluation import (
     align_se2,
     ate_rmse_m,
     cumulative_series,
@@ -32,9 +32,9 @@ from vo_eval.evaluation import (
     rpe,
     vo_pose_2d,
 )
-from vo_eval.groundtruth import interpolate_track, planar_track
-from vo_eval.kinematics import integrate_poses
+from vo_eval.eval.groundtruth import interpolate_track, planar_track
 from vo_eval.trajectory import Trajectory3D
+from vo_eval.vo.kinematics import integrate_poses
 
 
 def scenario(seconds: float) -> tuple[Trajectory3D, np.ndarray, np.ndarray, np.ndarray]:

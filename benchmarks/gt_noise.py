@@ -1,4 +1,4 @@
-"""Mocap noise estimated from a trial (`vo_eval.groundtruth.ground_truth_noise`) on
+"""Mocap noise estimated from a trial (`vo_eval.eval.groundtruth.ground_truth_noise`) on
 synthetic truth with known σ, with and without motion, and what it does to S_gt and Ψ_gt.
 
 Each case: 100 Hz mocap with Gaussian white noise (σ = 0.93 mm per axis, 2 mrad yaw:
@@ -22,7 +22,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.config import EvaluationConfig
-from vo_eval.groundtruth import PlanarTrack, ground_truth_noise, interpolate_track, smooth_track
+from vo_eval.eval.groundtruth import (
+    PlanarTrack,
+    ground_truth_noise,
+    interpolate_track,
+    smooth_track,
+)
 
 SIGMA_M, SIGMA_RAD = 0.93e-3, 2e-3
 Motion = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]

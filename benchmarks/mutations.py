@@ -43,8 +43,8 @@ class Mutation:
 
 
 EV, BO, KI, SE, CO = (
-    "vo_eval/evaluation.py", "vo_eval/bounds.py", "vo_eval/kinematics.py", "vo_eval/sensor.py",
-    "vo_eval/combine.py",
+    "vo_eval/eval/evaluation.py", "vo_eval/vo/bounds.py", "vo_eval/vo/kinematics.py",
+    "vo_eval/vo/sensor.py", "vo_eval/vo/combine.py",
 )
 T_EV, T_BO, T_KI, T_SE, T_CO = (
     "tests/test_evaluation.py", "tests/test_bounds.py", "tests/test_kinematics.py",
@@ -172,7 +172,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("E6 divided by fx, not fy", SE,
              "z**2 * (sensor.d_v0_px**2 + du2) / camera.fy**2",
              "z**2 * (sensor.d_v0_px**2 + du2) / camera.fx**2", (T_SE,)),
-    Mutation("E3 x about v0, not u0", "vo_eval/features.py",
+    Mutation("E3 x about v0, not u0", "vo_eval/vo/features.py",
              "x = z_m * (uv_px[:, 0] - camera.cx) / camera.fx",
              "x = z_m * (uv_px[:, 0] - camera.cy) / camera.fx", ("tests/test_features.py",)),
     Mutation("E7/E8 a converted with the unit, not its square", SE,
@@ -187,14 +187,14 @@ MUTATIONS: tuple[Mutation, ...] = (
              '{"stamp_ns": track.stamp_ns.astype(np.float64),',
              (T_STAMPS,)),
     # --- E19–E22: prior box and region
-    Mutation("E19 α = θ̂ − θ12", "vo_eval/matching.py",
+    Mutation("E19 α = θ̂ − θ12", "vo_eval/vo/matching.py",
              "alpha = np.asarray(theta12_rad, dtype=np.float64) - np.asarray(theta_hat, "
              "dtype=np.float64)",
              "alpha = np.asarray(theta_hat, dtype=np.float64) - np.asarray(theta12_rad, "
              "dtype=np.float64)", (T_MA,)),
-    Mutation("E20/E21 read as α − θ̂/2", "vo_eval/matching.py",
+    Mutation("E20/E21 read as α − θ̂/2", "vo_eval/vo/matching.py",
              "half = (a - t) / 2.0", "half = a - t / 2.0", (T_MA,)),
-    Mutation("E22 K_B applied to dx only", "vo_eval/matching.py",
+    Mutation("E22 K_B applied to dx only", "vo_eval/vo/matching.py",
              "eps_x = k_b * (err[:, 0] + disp[:, 0])", "eps_x = k_b * err[:, 0] + disp[:, 0]",
              (T_MA,)),
     # --- evaluation series and ground-truth noise (item 5)
@@ -205,9 +205,9 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("noise check without its factor", EV,
              "if factor > 0.0 and total < factor * noise:", "if factor > 0.0 and total < noise:",
              (T_EV,)),
-    Mutation("noise path with the half-normal mean for 2-D steps", "vo_eval/groundtruth.py",
+    Mutation("noise path with the half-normal mean for 2-D steps", "vo_eval/eval/groundtruth.py",
              "np.sqrt(np.pi / 2.0) * sigma_xy", "np.sqrt(2.0 / np.pi) * sigma_xy", (T_GT,)),
-    Mutation("noise σ² as mean r², not Σ r² / Σ E[r²]/σ²", "vo_eval/groundtruth.py",
+    Mutation("noise σ² as mean r², not Σ r² / Σ E[r²]/σ²", "vo_eval/eval/groundtruth.py",
              "return float(np.sqrt(np.sum(r2[keep]) / np.sum(expected[keep])))",
              "return float(np.sqrt(np.mean(r2[keep])))", (T_GT,)),
 )

@@ -28,9 +28,9 @@ import cv2
 import numpy as np
 
 from vo_eval.config import Correspondence, load_config
-from vo_eval.features import FeatureExtractor
 from vo_eval.io.tum import TumSource
-from vo_eval.odometry import FrameRecord, make_prior, odometry_step
+from vo_eval.vo.features import FeatureExtractor
+from vo_eval.vo.odometry import FrameRecord, make_prior, odometry_step
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -138,7 +138,7 @@ def run(
     """
     started = time.perf_counter()
     from vo_eval.app.run import run as run_trials
-    from vo_eval.estimates import parse_estimate
+    from vo_eval.eval.estimates import parse_estimate
     from vo_eval.io.summary import read_summary_csv
     from vo_eval.report.tables import render_console
 

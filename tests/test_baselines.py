@@ -1,4 +1,4 @@
-"""vo_eval/baselines.py: cv2.Odometry on the VO's frames as the row ``opencv_rgbd``."""
+"""vo_eval/eval/baselines.py: cv2.Odometry on the VO's frames as the row ``opencv_rgbd``."""
 
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ import pytest
 from click.testing import CliRunner
 from vo_eval.cli import main
 
-from vo_eval.baselines import OdometryKind, OpenCvOdometry, planar_poses
 from vo_eval.config import CameraConfig, ExtrinsicConfig, SensorConfig, load_config
-from vo_eval.evaluation import pose_estimate
+from vo_eval.eval.baselines import OdometryKind, OpenCvOdometry, planar_poses
+from vo_eval.eval.evaluation import pose_estimate
 from vo_eval.frames import RGBDFrame
 from vo_eval.io.tum import TumSource
 from vo_eval.runner import evaluate_trial, logged_camera

@@ -9,16 +9,16 @@ import pytest
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from vo_eval.bounds import (
+from vo_eval.config import CameraConfig, MatchingConfig, SensorConfig
+from vo_eval.vo.bounds import (
     accumulate_bounds,
     correct_match_bounds,
     incorrect_match_bounds,
     incorrect_match_errors,
 )
-from vo_eval.config import CameraConfig, MatchingConfig, SensorConfig
-from vo_eval.kinematics import predict_features, solve_one_point
-from vo_eval.matching import matching_region, max_prior_displacement
-from vo_eval.sensor import location_errors_m
+from vo_eval.vo.kinematics import predict_features, solve_one_point
+from vo_eval.vo.matching import matching_region, max_prior_displacement
+from vo_eval.vo.sensor import location_errors_m
 
 FloatArray = NDArray[np.float64]
 

@@ -26,8 +26,8 @@ from vo_eval.calibration import (
 )
 from vo_eval.config import CameraConfig, SensorConfig
 from vo_eval.errors import ConfigError, EvaluationError
-from vo_eval.features import Features, back_project
-from vo_eval.sensor import location_errors_m
+from vo_eval.vo.features import Features, back_project
+from vo_eval.vo.sensor import location_errors_m
 
 CAM = CameraConfig(fx=590.5, fy=582.8, cx=324.2, cy=232.6, distortion=(0.0,) * 5)
 SENSOR = SensorConfig(quantization_coeff=1.4e-3, depth_error_factor=2.0, pixel_error_px=1.0,

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from vo_eval.combine import combine_matches, error_weights
 from vo_eval.config import Weighting
+from vo_eval.vo.combine import combine_matches, error_weights
 
 
 def test_e44_e45_weights_by_hand() -> None:

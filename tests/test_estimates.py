@@ -1,4 +1,4 @@
-"""Other sources as method rows (vo_eval/estimates.py, vo_eval/io/estimates.py): the
+"""Other sources as method rows (vo_eval/eval/estimates.py, vo_eval/io/estimates.py): the
 ``--estimate`` trajectories and the ``wheel_odometry`` row, against exact values.
 
 A small simulated trial with noise-free motion capture: the simulator's exact poses
@@ -21,7 +21,7 @@ from click.testing import CliRunner
 from vo_eval.cli import main
 
 from vo_eval.errors import ConfigError, EvaluationError
-from vo_eval.estimates import interpolate_poses, parse_estimate
+from vo_eval.eval.estimates import interpolate_poses, parse_estimate
 from vo_eval.sim.config import sim_config_from_table
 from vo_eval.sim.simulate import frame_stamps_ns, simulate, trial_motion
 from vo_eval.trajectory import Trajectory3D
@@ -221,7 +221,7 @@ def test_interpolation_is_linear_and_slerp_and_marks_coverage() -> None:
 
 
 def test_an_uncovered_evaluated_frame_is_an_error() -> None:
-    from vo_eval.estimates import trajectory_estimate
+    from vo_eval.eval.estimates import trajectory_estimate
 
     stamps = np.array([0, 100, 200], dtype=np.int64) * 10**7
     traj = Trajectory3D(stamps[:2], np.zeros((2, 3)), np.tile([0, 0, 0, 1.0], (2, 1)), "f.txt")

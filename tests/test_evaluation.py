@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from vo_eval.config import EvaluationConfig
 from vo_eval.errors import EvaluationError
-from vo_eval.evaluation import (
+from vo_eval.eval.evaluation import (
     Estimate,
     Reference,
     Series,
@@ -34,7 +34,7 @@ from vo_eval.evaluation import (
     sum_steps_between_valid,
     zero_intercept_fit,
 )
-from vo_eval.groundtruth import (
+from vo_eval.eval.groundtruth import (
     GroundTruthNoise,
     PlanarTrack,
     ground_truth_noise,
@@ -42,8 +42,8 @@ from vo_eval.groundtruth import (
     planar_track,
     smooth_track,
 )
-from vo_eval.kinematics import integrate_poses
 from vo_eval.trajectory import Trajectory3D
+from vo_eval.vo.kinematics import integrate_poses
 
 
 def _track(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> PlanarTrack:

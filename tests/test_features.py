@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import SAMPLE
 
-import vo_eval.features as features_mod
+import vo_eval.vo.features as features_mod
 from vo_eval.config import (
     CameraConfig,
     Correspondence,
@@ -18,7 +18,7 @@ from vo_eval.config import (
     FeatureConfig,
     SensorConfig,
 )
-from vo_eval.features import (
+from vo_eval.vo.features import (
     FeatureExtractor,
     back_project,
     camera_to_base_rotation,
@@ -93,7 +93,7 @@ def test_extrinsic_offset_and_pitch_applied() -> None:
 
 
 def test_depth_sampling_bilinear_on_surfaces_nearest_at_edges() -> None:
-    from vo_eval.features import sample_depth
+    from vo_eval.vo.features import sample_depth
 
     v, u = np.mgrid[0:40, 0:60].astype(np.float32)
     plane = (1.0 + 0.01 * u + 0.005 * v).astype(np.float32)  # a slanted surface
@@ -114,7 +114,7 @@ def test_depth_sampling_bilinear_on_surfaces_nearest_at_edges() -> None:
 
 
 def test_subpixel_refinement_finds_a_known_corner() -> None:
-    from vo_eval.features import refine_subpixel
+    from vo_eval.vo.features import refine_subpixel
 
     img = np.zeros((60, 60), np.uint8)
     # A corner at (30.4, 25.7), drawn with 16× supersampling.
@@ -154,7 +154,7 @@ def _plane_truth(
 
 
 def _tolerance(sensor: SensorConfig) -> Callable[[np.ndarray], np.ndarray]:
-    from vo_eval.sensor import inverse_depth_error
+    from vo_eval.vo.sensor import inverse_depth_error
 
     return lambda z: inverse_depth_error(z, sensor, 1 / 5000)
 
@@ -163,7 +163,7 @@ EXACT = SensorConfig(depth_error_factor=1e-6)  # what the simulator writes for e
 
 
 def test_plane_depth_is_exact_on_a_sloped_plane_at_sub_pixel_positions() -> None:
-    from vo_eval.features import plane_depth
+    from vo_eval.vo.features import plane_depth
 
     normal, c = (0.4, -0.6, 1.0), 2.0  # a floor-like plane, steep in both directions
     depth = _plane_image(normal, c)
@@ -178,7 +178,7 @@ def test_plane_depth_is_exact_on_a_sloped_plane_at_sub_pixel_positions() -> None
 
 
 def test_plane_depth_rejects_creases_edges_and_holes_but_not_sensor_noise() -> None:
-    from vo_eval.features import plane_depth
+    from vo_eval.vo.features import plane_depth
 
     floor = _plane_image((0.0, 1.0, 0.3), 0.9)  # seen at a grazing angle
     wall = _plane_image((0.0, 0.0, 1.0), 3.0)
@@ -305,7 +305,7 @@ def test_tracking_across_a_change_of_image_size_loses_every_track() -> None:
 
 
 def test_depth_step_is_read_from_the_data() -> None:
-    from vo_eval.features import depth_step_m
+    from vo_eval.vo.features import depth_step_m
 
     plane = _plane_image((0.3, -0.2, 1.0), 2.0)
     tum = (np.rint(plane * 5000) / np.float32(5000)).astype(np.float32)  # a 16-bit PNG's

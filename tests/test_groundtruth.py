@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from vo_eval.config import EvaluationConfig, Smoothing, Vertical
 from vo_eval.errors import EvaluationError
-from vo_eval.groundtruth import (
+from vo_eval.eval.groundtruth import (
     PlanarTrack,
     choose_vertical,
     ground_truth_noise,
@@ -243,7 +243,7 @@ def test_rotations_in_chunks_give_the_same_track_and_tilt(
     """Rotations are converted a chunk at a time (bounded memory): 97-sample chunks,
     which split the 1001-sample trial unevenly, must agree with one chunk, and the
     tilt with an independent whole-array computation."""
-    import vo_eval.groundtruth as gtmod
+    import vo_eval.eval.groundtruth as gtmod
 
     rng = np.random.default_rng(11)
     traj, _ = _circle_world(rng, "z", duration=10.0)
@@ -338,7 +338,7 @@ def test_noise_path_is_exact_for_the_pipeline_on_jitter_dropouts_and_gaps(
     compared with the operator built column by column, on a jittered track with a short
     dropout (smoothed across), a gap (split), a short segment (passed through) and frames
     with an excluded stretch between them."""
-    import vo_eval.groundtruth as gtmod
+    import vo_eval.eval.groundtruth as gtmod
 
     rng = np.random.default_rng(41)
     stamp_ns = _stamps(3.0) + rng.integers(-300_000, 300_000, 301)

@@ -7,7 +7,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vo_eval.kinematics import integrate_poses, pose_steps, predict_features, solve_one_point
+from vo_eval.vo.kinematics import integrate_poses, pose_steps, predict_features, solve_one_point
 
 UP = np.array([0.0, -1.0, 0.0])  # camera y points down
 

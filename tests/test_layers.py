@@ -1,4 +1,6 @@
-"""The numeric core (vo_eval/*.py) imports no CLI, plotting, table or log libraries; and
+"""The numeric core (vo_eval/*.py, vo_eval/vo/, vo_eval/eval/, vo_eval/calibration/)
+imports no CLI, plotting, table or log libraries; the method (vo_eval/vo/) never imports
+the evaluation; and
 no module or function grows past what a reader holds in mind (issue 14).
 
 ``python tests/test_layers.py`` lists the largest modules and functions.
@@ -13,7 +15,11 @@ from pathlib import Path
 FORBIDDEN = {"click", "matplotlib", "pandas", "mcap", "mcap_ros2", "rosbags"}
 _PKG = Path(__file__).resolve().parents[1] / "vo_eval"
 ROOT = _PKG.parent
-CORE = sorted([*_PKG.glob("*.py"), *_PKG.glob("calibration/*.py")])  # core subpackages too
+CORE_PACKAGES = ("vo", "eval", "calibration")  # the numeric core's subpackages
+OUTER_PACKAGES = ("io", "report", "app", "sim")
+CORE = sorted([*_PKG.glob("*.py"), *(p for d in CORE_PACKAGES for p in _PKG.glob(f"{d}/*.py"))])
+# The method never looks at the evaluation: vo/ imports neither eval/ nor the runner.
+METHOD_MUST_NOT_IMPORT = ("vo_eval.eval", "vo_eval.runner", "vo_eval.calibration")
 
 
 def _imports(path: Path) -> set[str]:
@@ -33,8 +39,35 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+def _vo_eval_imports(path: Path) -> set[str]:
+    """Every ``vo_eval.*`` module ``path`` imports, at any depth (lazy imports too)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return {n for n in names if n.startswith("vo_eval.")}
+
+
 def test_core_modules_exist() -> None:
-    assert {p.name for p in CORE} >= {"sensor.py", "kinematics.py", "matching.py", "runner.py"}
+    rel = {p.relative_to(_PKG).as_posix() for p in CORE}
+    assert rel >= {"vo/sensor.py", "vo/kinematics.py", "vo/matching.py", "vo/odometry.py",
+                   "eval/evaluation.py", "eval/groundtruth.py", "runner.py"}  # fmt: skip
+
+
+def test_every_subpackage_is_placed_in_a_layer() -> None:
+    """A new subpackage must be placed: numeric core, or one of the outer layers."""
+    found = {p.name for p in _PKG.iterdir() if (p / "__init__.py").is_file()}
+    assert found == set(CORE_PACKAGES) | set(OUTER_PACKAGES)
+
+
+def test_method_does_not_import_the_evaluation() -> None:
+    bad = {
+        p.name: sorted(n for n in _vo_eval_imports(p) if n.startswith(METHOD_MUST_NOT_IMPORT))
+        for p in _PKG.glob("vo/*.py")
+    }
+    assert {k: v for k, v in bad.items() if v} == {}
 
 
 def test_core_imports_only_numeric_libraries() -> None:

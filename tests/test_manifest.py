@@ -107,7 +107,7 @@ def test_a_bad_value_in_a_trial_set_names_its_origin(root: Path) -> None:
 def test_estimates_per_trial_and_from_the_command_line(root: Path) -> None:
     """A trial's ``estimates`` (files relative to the manifest, topics as they are) come
     first, then every ``--estimate``; a name given twice is refused."""
-    from vo_eval.estimates import parse_estimate
+    from vo_eval.eval.estimates import parse_estimate
 
     path = _write(
         root,

@@ -7,8 +7,8 @@ import pytest
 from numpy.typing import NDArray
 
 from vo_eval.config import CameraConfig, MatchingConfig, SensorConfig
-from vo_eval.kinematics import predict_features
-from vo_eval.matching import (
+from vo_eval.vo.kinematics import predict_features
+from vo_eval.vo.matching import (
     match_features,
     matching_region,
     max_prior_displacement,
@@ -16,7 +16,7 @@ from vo_eval.matching import (
     prior_displacement_exact,
     prior_error,
 )
-from vo_eval.sensor import location_errors_m
+from vo_eval.vo.sensor import location_errors_m
 
 FloatArray = NDArray[np.float64]
 
@@ -228,7 +228,7 @@ def test_nan_features_and_empty_frames() -> None:
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_a_track_is_a_match_only_inside_its_region(axis: int) -> None:
     """Tracking keeps E22 as the gate: the same box as the 3-D matching admits."""
-    from vo_eval.matching import gate_tracks, predicted_regions
+    from vo_eval.vo.matching import gate_tracks, predicted_regions
 
     prev = np.array([[0.1, 0.2, 2.0], [-0.3, 0.1, 3.0], [0.2, 0.0, 1.5]])
     err = np.array([[0.03, 0.02, 0.05]] * 3)

@@ -17,9 +17,9 @@ from vo_eval.config import (
     SensorConfig,
     Weighting,
 )
-from vo_eval.features import Features
-from vo_eval.kinematics import predict_features
-from vo_eval.odometry import (
+from vo_eval.vo.features import Features
+from vo_eval.vo.kinematics import predict_features
+from vo_eval.vo.odometry import (
     Column,
     ConstantVelocityPrior,
     FrameRecord,
@@ -30,7 +30,7 @@ from vo_eval.odometry import (
     odometry_step,
     run_odometry,
 )
-from vo_eval.sensor import location_errors_m
+from vo_eval.vo.sensor import location_errors_m
 
 # Synthetic 3-D features have no images to track: the paper's 3-D matching.
 CFG = Config(matching=MatchingConfig(correspondence=Correspondence.REDETECT))
@@ -239,7 +239,7 @@ def test_the_prior_and_every_method_ignore_the_order_of_methods() -> None:
 
 def test_column_keeps_every_row_across_blocks() -> None:
     # Three blocks and a bit: the rows come back in order, with the column's dtype.
-    from vo_eval.odometry import _BLOCK_ROWS
+    from vo_eval.vo.odometry import _BLOCK_ROWS
 
     col = Column(np.int64)
     assert col.to_array().dtype == np.int64 and len(col.to_array()) == 0

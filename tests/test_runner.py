@@ -115,7 +115,7 @@ def test_a_trial_that_falls_back_is_flagged_and_claims_no_bound(small_trial: Pat
 
 
 def test_fallback_bound_share() -> None:
-    from vo_eval.evaluation import fallback_bound_share
+    from vo_eval.eval.evaluation import fallback_bound_share
 
     d = np.array([0.001, 0.008, np.nan, 0.002, 0.008])
     fb = np.array([False, True, False, False, True])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vo_eval.config import CameraConfig, SensorConfig
-from vo_eval.sensor import (
+from vo_eval.vo.sensor import (
     depth_error_m,
     depth_quantization_m,
     e7_e8_coefficients,

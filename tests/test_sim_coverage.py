@@ -31,12 +31,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from vo_eval.bounds import correct_match_bounds
 from vo_eval.config import CameraConfig, Config, Weighting, config_from_tables
-from vo_eval.features import FeatureExtractor, Features, back_project, camera_to_base_rotation
-from vo_eval.kinematics import solve_one_point
-from vo_eval.matching import match_features
-from vo_eval.odometry import StepPrior, run_odometry
 from vo_eval.sim.config import SimConfig, sim_config_from_table
 from vo_eval.sim.noise import max_depth_error_factor
 from vo_eval.sim.render import Renderer, extrinsic_of
@@ -50,6 +45,11 @@ from vo_eval.sim.simulate import (
     vo_eval_toml,
 )
 from vo_eval.sim.trajectory import frame_steps
+from vo_eval.vo.bounds import correct_match_bounds
+from vo_eval.vo.features import FeatureExtractor, Features, back_project, camera_to_base_rotation
+from vo_eval.vo.kinematics import solve_one_point
+from vo_eval.vo.matching import match_features
+from vo_eval.vo.odometry import StepPrior, run_odometry
 
 SEEDS = 6  # feature-location trials
 VO_SEEDS = 5  # VO trials

@@ -1,4 +1,4 @@
-"""vo_eval/timesync.py: the mocap–camera clock offset from the yaw rates."""
+"""vo_eval/eval/timesync.py: the mocap–camera clock offset from the yaw rates."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from vo_eval.timesync import estimate_time_offset
+from vo_eval.eval.timesync import estimate_time_offset
 
 T0 = 1_700_000_000_000_000_000
 Signals = tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]
@@ -129,7 +129,7 @@ def test_block_size_does_not_change_the_estimate(
     """The correlation is summed block by block: a tiny odd block (61 blocks, each
     meeting the ground truth over ±k_max around it) and one block over the whole grid
     must give the same sums, so the same estimate, as the default blocks."""
-    import vo_eval.timesync as ts
+    import vo_eval.eval.timesync as ts
 
     sig = signals(0.061, 5)
     default = estimate_time_offset(*sig)

@@ -257,7 +257,7 @@ class InputConfig:
 class BaselinesConfig:
     """Other odometry run on the same frames as the VO, each a row beside the methods."""
 
-    # cv2.Odometry RGB_DEPTH frame to frame (vo_eval.baselines), method "opencv_rgbd".
+    # cv2.Odometry RGB_DEPTH frame to frame (vo_eval.eval.baselines), method "opencv_rgbd".
     opencv_rgbd: bool = False
 
 

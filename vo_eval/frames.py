@@ -15,7 +15,7 @@ from vo_eval.config import CameraConfig
 from vo_eval.trajectory import Trajectory3D
 
 if TYPE_CHECKING:  # not at run time: the readers need no OpenCV until they decode
-    from vo_eval.features import Detection
+    from vo_eval.vo.features import Detection
 
 
 @dataclass(frozen=True)

@@ -8,20 +8,20 @@ decodes them in a background thread).
 :func:`evaluate_trial` runs these stages in order, each a function with a typed result:
 
 1. :func:`logged_camera` — a log's CameraInfo overrides the config's intrinsics;
-2. :func:`~vo_eval.reference.prepare_ground_truth` → ``GroundTruth``: the vertical,
-   the floor track, smoothed (stages 2, 6 and 7: :mod:`vo_eval.reference`);
+2. :func:`~vo_eval.eval.reference.prepare_ground_truth` → ``GroundTruth``: the vertical,
+   the floor track, smoothed (stages 2, 6 and 7: :mod:`vo_eval.eval.reference`);
 3. :func:`make_trial_prior` → the motion prior (ground truth, wheel odometry, the VO);
 4. :func:`levelled_extrinsic` → pitch and roll from the accelerometer, if asked;
-5. :func:`run_vo` → :class:`~vo_eval.odometry.OdometryResult`, then one
-   :class:`~vo_eval.evaluation.Estimate` per method (:func:`vo_estimate`);
-6. :func:`~vo_eval.reference.synchronise` → ``ClockSync``: the clock offset, the ground
+5. :func:`run_vo` → :class:`~vo_eval.vo.odometry.OdometryResult`, then one
+   :class:`~vo_eval.eval.evaluation.Estimate` per method (:func:`vo_estimate`);
+6. :func:`~vo_eval.eval.reference.synchronise` → ``ClockSync``: the clock offset, the ground
    truth shifted;
-7. :func:`~vo_eval.reference.evaluation_window` → ``Window``: the ground truth at the
+7. :func:`~vo_eval.eval.reference.evaluation_window` → ``Window``: the ground truth at the
    evaluated frames, its noise and planarity;
-8. :func:`other_estimates` → the rows of other sources (:mod:`vo_eval.estimates`): the
+8. :func:`other_estimates` → the rows of other sources (:mod:`vo_eval.eval.estimates`): the
    trial's wheel odometry (``evaluation.wheel_odometry_row``) and the ``--estimate``
    trajectories, at the frames;
-9. :func:`vo_eval.evaluation.evaluate_method` per estimate → its
+9. :func:`vo_eval.eval.evaluation.evaluate_method` per estimate → its
    :class:`~vo_eval.schema.SummaryRow` and series.
 """
 
@@ -36,28 +36,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vo_eval.baselines import OpenCvOdometry
 from vo_eval.config import Config, EvaluationConfig, ExtrinsicConfig, PriorKind, Weighting
 from vo_eval.errors import EvaluationError, InputError
-from vo_eval.estimates import (
+from vo_eval.eval.baselines import OpenCvOdometry
+from vo_eval.eval.estimates import (
     WHEEL_FORWARD_AXIS,
     NamedTrajectory,
     odometry_vertical,
     trajectory_estimate,
 )
-from vo_eval.evaluation import Estimate, MethodMetrics, Reference, evaluate_method
-from vo_eval.features import FeatureExtractor, Features, level_from_gravity
-from vo_eval.frames import FrameSource, RGBDFrame
-from vo_eval.groundtruth import (
+from vo_eval.eval.evaluation import Estimate, MethodMetrics, Reference, evaluate_method
+from vo_eval.eval.groundtruth import (
     GroundTruthNoise,
     PlanarTrack,
     heading_axis,
     interpolate_track,
     planar_track,
 )
-from vo_eval.kinematics import integrate_poses
-from vo_eval.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
-from vo_eval.reference import (
+from vo_eval.eval.reference import (
     ClockSync,
     GroundTruth,
     Window,
@@ -65,6 +61,7 @@ from vo_eval.reference import (
     prepare_ground_truth,
     synchronise,
 )
+from vo_eval.frames import FrameSource, RGBDFrame
 from vo_eval.schema import (
     WHEEL_ODOMETRY,
     GroundTruthSeries,
@@ -73,6 +70,9 @@ from vo_eval.schema import (
     series_columns,
 )
 from vo_eval.timing import Laps
+from vo_eval.vo.features import FeatureExtractor, Features, level_from_gravity
+from vo_eval.vo.kinematics import integrate_poses
+from vo_eval.vo.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
 
 # A trial is noted when more than this fraction of its frames fell back to the prior.
 FALLBACK_NOTE_FRACTION = 0.05
@@ -279,7 +279,7 @@ def other_estimates(
     window: Window,
     estimates: Sequence[NamedTrajectory] = (),
 ) -> tuple[list[tuple[Estimate, list[str], str]], list[str]]:
-    """The other sources' estimates at the frames (:mod:`vo_eval.estimates`), each with
+    """The other sources' estimates at the frames (:mod:`vo_eval.eval.estimates`), each with
     the notes saying how it was made and its file or topic, and the trial's notes (a row
     left out, and why).
 

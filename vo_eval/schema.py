@@ -46,7 +46,7 @@ METHOD_ORDER: tuple[str, ...] = tuple(w.value for w in Weighting)  # the paper's
 WHEEL_ODOMETRY = "wheel_odometry"
 # Rows of other sources the tool itself adds, in this order after the paper's methods;
 # the user's ``--estimate`` rows follow in the order given.
-OPENCV_RGBD = "opencv_rgbd"  # cv2.Odometry RGB_DEPTH on the VO's frames (vo_eval.baselines)
+OPENCV_RGBD = "opencv_rgbd"  # cv2.Odometry RGB_DEPTH on the VO's frames (vo_eval.eval.baselines)
 OTHER_SOURCES: tuple[str, ...] = (WHEEL_ODOMETRY, OPENCV_RGBD)
 ROW_ORDER: tuple[str, ...] = (*METHOD_ORDER, *OTHER_SOURCES)  # rows and legends
 
@@ -195,7 +195,7 @@ def methods_with(columns: Iterable[str], field: str) -> list[str]:
     return [c.removeprefix(prefix) for c in columns if c.startswith(prefix)]
 
 
-# frames.csv, per frame: the VO's record (vo_eval.odometry.FrameRecord) and "evaluated"
+# frames.csv, per frame: the VO's record (vo_eval.vo.odometry.FrameRecord) and "evaluated"
 # (the frame has ground truth within max_gap_s), then per method FRAMES_METHOD_COLUMNS.
 FRAMES_COLUMNS: tuple[str, ...] = (
     "stamp_ns", "t_s", "n_features", "n_matches", "fallback", "evaluated",

@@ -59,13 +59,13 @@ from vo_eval.config import (
     load_config,
 )
 from vo_eval.errors import EvaluationError, InputError
-from vo_eval.features import FeatureExtractor
 from vo_eval.io.files import ResultsFolder, atomic_write_text
 from vo_eval.io.results import write_table_csv
 from vo_eval.io.source import input_kinds, is_trial, open_source
 from vo_eval.paths import Output, check_io
 from vo_eval.report.calibration_summary import calibration_markdown
 from vo_eval.sim.config import to_toml
+from vo_eval.vo.features import FeatureExtractor
 
 Progress = Callable[[str], None]
 

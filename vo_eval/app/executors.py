@@ -31,8 +31,8 @@ import cv2
 from vo_eval import __version__
 from vo_eval.config import FeatureConfig, InputConfig
 from vo_eval.errors import VoEvalError
-from vo_eval.features import detect_frame
 from vo_eval.frames import FrameSource, RGBDFrame
+from vo_eval.vo.features import detect_frame
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -282,7 +282,7 @@ def _in_turn(
 
 
 def detecting(cfg: FeatureConfig, tracked: bool) -> Callable[[RGBDFrame], RGBDFrame]:
-    """``frame`` → the frame with its :class:`~vo_eval.features.Detection` attached: the
+    """``frame`` → the frame with its :class:`~vo_eval.vo.features.Detection` attached: the
     per-frame half of the VO's feature extraction, for the threads that decode the frames
     (:func:`decoded_frames`); the VO uses it as it would have computed it."""
 

@@ -28,7 +28,7 @@ from typing import Any
 
 from vo_eval.config import PriorKind, parse_override, read_toml
 from vo_eval.errors import ConfigError
-from vo_eval.estimates import EstimateSpec, parse_estimate
+from vo_eval.eval.estimates import EstimateSpec, parse_estimate
 from vo_eval.io.topics import ROLE_OPTION, TopicOptions
 from vo_eval.paths import check_input, file_problem
 

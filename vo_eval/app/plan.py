@@ -26,7 +26,7 @@ from vo_eval.config import (
     override_layer,
 )
 from vo_eval.errors import ConfigError, InputError
-from vo_eval.estimates import EstimateSpec, check_estimate_specs
+from vo_eval.eval.estimates import EstimateSpec, check_estimate_specs
 from vo_eval.io.source import discover_trials
 from vo_eval.io.topics import TopicOptions
 

@@ -50,7 +50,7 @@ from vo_eval.config import (
     config_to_dict,
 )
 from vo_eval.errors import InputError
-from vo_eval.estimates import EstimateSpec
+from vo_eval.eval.estimates import EstimateSpec
 from vo_eval.frames import FrameLoader, FrameSource, RGBDFrame
 from vo_eval.io.estimates import estimate_topics, load_estimates, read_estimate_file
 from vo_eval.io.files import ResultsFolder, atomic_write_bytes, atomic_write_text

@@ -24,7 +24,7 @@ from vo_eval.calibration.stationarity import Window
 from vo_eval.calibration.tracking import TrackStats
 from vo_eval.config import CameraConfig, SensorConfig
 from vo_eval.errors import EvaluationError
-from vo_eval.sensor import location_errors_m
+from vo_eval.vo.sensor import location_errors_m
 
 FloatArray = NDArray[np.float64]
 

@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from vo_eval.calibration.options import CalibrationOptions
 from vo_eval.config import CameraConfig
-from vo_eval.features import Features
+from vo_eval.vo.features import Features
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

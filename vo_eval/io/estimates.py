@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vo_eval.errors import InputError
-from vo_eval.estimates import EstimateSpec, NamedTrajectory
+from vo_eval.eval.estimates import EstimateSpec, NamedTrajectory
 from vo_eval.frames import FrameSource
 from vo_eval.io.tum import read_tum_trajectory
 from vo_eval.trajectory import Trajectory3D

@@ -17,7 +17,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vo_eval.evaluation import vo_pose_2d
+from vo_eval.eval.evaluation import vo_pose_2d
 from vo_eval.io.files import atomic_write, format_cell
 from vo_eval.io.tum import write_tum_trajectory
 from vo_eval.runner import TrialResult

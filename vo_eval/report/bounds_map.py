@@ -2,15 +2,16 @@
 
 For a previous-frame feature at ``(x, z)`` (in the level plane y = 0) and a robot
 motion ``(L, θ12)`` that is also the prior, the feature's current location is E18
-(:func:`~vo_eval.kinematics.predict_features`); both locations get their errors from
-the sensor model (:func:`~vo_eval.sensor.location_errors_m`, E5/E2), the match its
+(:func:`~vo_eval.vo.kinematics.predict_features`); both locations get their errors from
+the sensor model (:func:`~vo_eval.vo.sensor.location_errors_m`, E5/E2), the match its
 1-pt solution (E12/E13), and then
 
-- dL (E24) and dθ = dθ12 (E25) from :func:`~vo_eval.bounds.correct_match_bounds`;
+- dL (E24) and dθ = dθ12 (E25) from :func:`~vo_eval.vo.bounds.correct_match_bounds`;
 - the matching region (E22) from the prior box ``|δ| ≤ δ_max, |α| ≤ α_max``
-  (:func:`~vo_eval.matching.max_prior_displacement`, :func:`~vo_eval.matching.matching_region`),
+  (:func:`~vo_eval.vo.matching.max_prior_displacement`,
+  :func:`~vo_eval.vo.matching.matching_region`),
   and from it eL (E32) and eθ (E35, exact over the region's corners) from
-  :func:`~vo_eval.bounds.incorrect_match_bounds`.
+  :func:`~vo_eval.vo.bounds.incorrect_match_bounds`.
 
 No equation is restated here: this module only lays the core's functions over a grid.
 The field of view is ``x ∈ [−z c_x/f_x, z (W − c_x)/f_x]``, W the image width in pixels
@@ -29,13 +30,13 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from vo_eval.bounds import correct_match_bounds, incorrect_match_bounds
 from vo_eval.config import CameraConfig, SensorConfig
 from vo_eval.errors import ReportError
-from vo_eval.kinematics import predict_features, solve_one_point
-from vo_eval.matching import matching_region, max_prior_displacement
 from vo_eval.report.figures import FORMATS, figure_style, save_figure
-from vo_eval.sensor import location_errors_m
+from vo_eval.vo.bounds import correct_match_bounds, incorrect_match_bounds
+from vo_eval.vo.kinematics import predict_features, solve_one_point
+from vo_eval.vo.matching import matching_region, max_prior_displacement
+from vo_eval.vo.sensor import location_errors_m
 
 FloatGrid = np.ndarray[Any, np.dtype[np.float64]]
 

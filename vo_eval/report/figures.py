@@ -35,7 +35,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from vo_eval.errors import ReportError
-from vo_eval.evaluation import zero_intercept_fit
+from vo_eval.eval.evaluation import zero_intercept_fit
 from vo_eval.io.files import atomic_write
 from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
 from vo_eval.paths import open_input

@@ -17,7 +17,7 @@ probe spacing (``n`` = anisotropy rounded up to a power of two, at most
 :data:`MAX_PROBES`); magnified pixels keep the plain bilinear lookup.
 
 Camera mounting: ``p_base_level = R(pitch, roll) · p_cam + offset`` with vo-eval's
-convention (:func:`vo_eval.features.camera_to_base_rotation`; level frame x right,
+convention (:func:`vo_eval.vo.features.camera_to_base_rotation`; level frame x right,
 y down, z forward), and the level frame is turned into ROS ``base_link`` axes
 (x forward, y left, z up) by :data:`LEVEL_TO_BASE_LINK`.
 """
@@ -32,9 +32,9 @@ from numpy.typing import NDArray
 
 from vo_eval.config import ExtrinsicConfig
 from vo_eval.errors import ConfigError
-from vo_eval.features import camera_to_base_rotation
 from vo_eval.sim.config import CameraSimConfig
 from vo_eval.sim.scene import MIP_LEVELS, Scene
+from vo_eval.vo.features import camera_to_base_rotation
 
 F32 = np.float32
 Rect = tuple[slice, slice]  # rows, columns

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vo_eval.kinematics import OnePointSolution, solve_one_point
+from vo_eval.vo.kinematics import OnePointSolution, solve_one_point
 
 FloatArray = NDArray[np.float64]
 
@@ -100,7 +100,7 @@ def correct_match_bounds(
         p_cur: (N, 2) ``[x_k, z_k]``, m.
         err_prev: (N, 2) ``[dx, dz]`` of the previous-frame features, m.
         err_cur: (N, 2) ``[dx, dz]`` of the current-frame features, m.
-        solution: :func:`~vo_eval.kinematics.solve_one_point` of the same rows.
+        solution: :func:`~vo_eval.vo.kinematics.solve_one_point` of the same rows.
 
     Returns:
         The bounds; NaN where ``solution.valid`` is False.

@@ -5,7 +5,7 @@ frames the VO sees, fed one at a time (:meth:`OpenCvOdometry.add`, or
 :meth:`OpenCvOdometry.tee` around the VO's frame iterator: only the previous frame is
 kept). Its relative transforms are chained into camera poses, taken into the level base
 frame with the VO's extrinsic and projected onto the plane (:func:`planar_poses`), and
-become an :class:`~vo_eval.evaluation.Estimate` without bounds, evaluated like any method.
+become an :class:`~vo_eval.eval.evaluation.Estimate` without bounds, evaluated like any method.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.config import CameraConfig, ExtrinsicConfig, SensorConfig
-from vo_eval.evaluation import Estimate, pose_estimate
-from vo_eval.features import camera_matrix, camera_to_base_rotation
+from vo_eval.eval.evaluation import Estimate, pose_estimate
 from vo_eval.frames import RGBDFrame
 from vo_eval.schema import OPENCV_RGBD
+from vo_eval.vo.features import camera_matrix, camera_to_base_rotation
 
 
 class OdometryKind(enum.Enum):
@@ -34,7 +34,7 @@ class OdometryKind(enum.Enum):
 
 def base_extrinsic(extrinsic: ExtrinsicConfig) -> NDArray[np.float64]:
     """E (4, 4) with p_base = E p_cam: the rotation and offset the VO's features take
-    (``vo_eval.features.FeatureExtractor``)."""
+    (``vo_eval.vo.features.FeatureExtractor``)."""
     e = np.eye(4)
     e[:3, :3] = camera_to_base_rotation(extrinsic)
     e[:3, 3] = extrinsic.offset_m

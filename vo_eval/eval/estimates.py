@@ -2,11 +2,11 @@
 ``--estimate NAME=PATH|TOPIC`` (another VO's or SLAM's output).
 
 Each is a :class:`~vo_eval.trajectory.Trajectory3D` on the camera's clock. It becomes an
-:class:`~vo_eval.evaluation.Estimate` at the trial's N frame stamps — position
+:class:`~vo_eval.eval.evaluation.Estimate` at the trial's N frame stamps — position
 interpolated linearly, rotation by slerp (scipy), between the two samples around each
 frame — projected on the floor with a given vertical and body forward axis
-(:func:`vo_eval.groundtruth.planar_track`, as the ground truth is), and evaluated by
-:func:`vo_eval.evaluation.evaluate_method` like a VO weighting, without bounds.
+(:func:`vo_eval.eval.groundtruth.planar_track`, as the ground truth is), and evaluated by
+:func:`vo_eval.eval.evaluation.evaluate_method` like a VO weighting, without bounds.
 
 A frame is *covered* when it lies within the trajectory's span (1 ms of slack at the ends,
 :data:`END_TOLERANCE_NS`) and its two neighbouring samples are at most
@@ -32,8 +32,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from vo_eval.config import Vertical
 from vo_eval.errors import ConfigError, EvaluationError
-from vo_eval.evaluation import Estimate
-from vo_eval.groundtruth import PlanarTrack, choose_vertical, planar_track
+from vo_eval.eval.evaluation import Estimate
+from vo_eval.eval.groundtruth import PlanarTrack, choose_vertical, planar_track
 from vo_eval.schema import FAILED, METHOD_ORDER, OTHER_SOURCES
 from vo_eval.trajectory import Trajectory3D
 
@@ -144,7 +144,7 @@ class NamedTrajectory:
 def estimate_from_track(name: str, track: PlanarTrack) -> Estimate:
     """A planar track at a trial's N frame stamps as an :class:`Estimate` without bounds:
     poses ``[Θ, X, Z] = [ψ − π/2, x, y]`` (the inverse of
-    :func:`vo_eval.evaluation.vo_pose_2d`), steps of chord length and heading change."""
+    :func:`vo_eval.eval.evaluation.vo_pose_2d`), steps of chord length and heading change."""
     xy, yaw = track.xy_m, track.yaw_rad
     return Estimate(
         name=name,

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from vo_eval.config import MatchingConfig
-from vo_eval.kinematics import predict_features
+from vo_eval.vo.kinematics import predict_features
 
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.intp]

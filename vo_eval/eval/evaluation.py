@@ -6,7 +6,7 @@ then ATE after SE(2) alignment, RPE at Δ = 1 s and drift in % of distance. Pure
 functions on arrays (numpy only); the trial runner calls them.
 
 Frames that are not evaluated (ground truth missing, ``valid = False`` from
-`vo_eval.groundtruth.interpolate_track`) are handled by evaluating on the valid frames
+`vo_eval.eval.groundtruth.interpolate_track`) are handled by evaluating on the valid frames
 only: the VO steps between two consecutive valid frames are summed
 (`sum_steps_between_valid`) and compared with the ground-truth increment between those
 two frames, which is what the VO measured over the excluded stretch.
@@ -24,11 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vo_eval.bounds import accumulate_bounds
 from vo_eval.config import EvaluationConfig
 from vo_eval.errors import EvaluationError
-from vo_eval.groundtruth import GroundTruthNoise, PlanarTrack
-from vo_eval.kinematics import pose_steps
+from vo_eval.eval.groundtruth import GroundTruthNoise, PlanarTrack
+from vo_eval.vo.bounds import accumulate_bounds
+from vo_eval.vo.kinematics import pose_steps
 
 
 @dataclass(frozen=True)
@@ -300,7 +300,7 @@ def percent_errors(
             and ``noise_factor``: below a floor, or below ``noise_factor`` times what the
             mocap noise alone gives, that side's percentages, R² and bound are NaN with a
             note.
-        noise: the trial's mocap noise (`vo_eval.groundtruth.ground_truth_noise`); None
+        noise: the trial's mocap noise (`vo_eval.eval.groundtruth.ground_truth_noise`); None
             or NaN totals skip the noise test.
     """
     s_n = float(series.S_gt_m[-1])
@@ -558,7 +558,7 @@ def pose_estimate(
     notes: tuple[str, ...] = (),
 ) -> Estimate:
     """An estimate known by its planar poses only (no bounds): its steps are the motions
-    that integrate to them (E15 inverted, :func:`vo_eval.kinematics.pose_steps`: L the
+    that integrate to them (E15 inverted, :func:`vo_eval.vo.kinematics.pose_steps`: L the
     displacement along the mid-heading, as the VO's L is).
 
     Args:

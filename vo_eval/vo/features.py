@@ -31,7 +31,7 @@ from vo_eval.config import (
     SensorConfig,
 )
 from vo_eval.errors import ConfigError
-from vo_eval.sensor import inverse_depth_error, location_errors_m, slope_depth_error_m
+from vo_eval.vo.sensor import inverse_depth_error, location_errors_m, slope_depth_error_m
 
 
 @dataclass(frozen=True)

@@ -16,14 +16,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vo_eval.bounds import correct_match_bounds, incorrect_match_bounds
-from vo_eval.combine import combine_matches
 from vo_eval.config import Config, Correspondence, PriorKind, Weighting
 from vo_eval.errors import ConfigError
-from vo_eval.features import FeatureExtractor, Features
-from vo_eval.kinematics import solve_one_point
-from vo_eval.matching import Matches, gate_tracks, match_features, predicted_regions
 from vo_eval.schema import method_column
+from vo_eval.vo.bounds import correct_match_bounds, incorrect_match_bounds
+from vo_eval.vo.combine import combine_matches
+from vo_eval.vo.features import FeatureExtractor, Features
+from vo_eval.vo.kinematics import solve_one_point
+from vo_eval.vo.matching import Matches, gate_tracks, match_features, predicted_regions
 
 StepFn = Callable[[int, int], "tuple[float, float] | None"]
 

@@ -7,7 +7,7 @@ Three stages of :func:`vo_eval.runner.evaluate_trial`, each with a typed result:
 2. :func:`synchronise` → :class:`ClockSync`: the mocap/camera clock offset from the yaw
    rates, the ground truth shifted by it when ``evaluation.apply_time_offset``;
 3. :func:`evaluation_window` → :class:`Window`: the frames evaluated, the ground truth
-   there (the :class:`~vo_eval.evaluation.Reference`), its noise and planarity.
+   there (the :class:`~vo_eval.eval.evaluation.Reference`), its noise and planarity.
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ from numpy.typing import NDArray
 
 from vo_eval.config import Config, EvaluationConfig, PriorKind
 from vo_eval.errors import EvaluationError
-from vo_eval.evaluation import BACKWARD_NOTE_SHARE, Reference, backward_share
-from vo_eval.frames import FrameSource
-from vo_eval.groundtruth import (
+from vo_eval.eval.evaluation import BACKWARD_NOTE_SHARE, Reference, backward_share
+from vo_eval.eval.groundtruth import (
     Planarity,
     PlanarTrack,
     VerticalChoice,
@@ -33,7 +32,8 @@ from vo_eval.groundtruth import (
     planarity,
     smooth_track,
 )
-from vo_eval.timesync import OffsetEstimate, estimate_time_offset
+from vo_eval.eval.timesync import OffsetEstimate, estimate_time_offset
+from vo_eval.frames import FrameSource
 from vo_eval.trajectory import Trajectory3D
 
 
@@ -104,7 +104,7 @@ def shift_ground_truth(gt: GroundTruth, offset_s: float, ev: EvaluationConfig) -
 
 @dataclass(frozen=True)
 class ClockSync:
-    """The mocap/camera clock offset from the yaw rates (``vo_eval.timesync``).
+    """The mocap/camera clock offset from the yaw rates (``vo_eval.eval.timesync``).
 
     Attributes:
         estimate: what the correlation found.
