@@ -535,9 +535,9 @@ def plot_matches(ax: Axes, frames_df: pd.DataFrame) -> None:
     if fallback is not None and fallback.any():
         ax.vlines(t[fallback], 0.0, 1.0, transform=ax.get_xaxis_transform(), colors="#d62728",
                   lw=0.8, alpha=0.6, zorder=0)
-        ax.plot(t[fallback], np.ones(int(fallback.sum())), "v", color="#d62728", ms=5,
+        ax.plot(t[fallback], np.ones(n_fb := int(fallback.sum())), "v", color="#d62728", ms=5,
                 transform=ax.get_xaxis_transform(), clip_on=False,
-                label=f"no match: fell back to the prior ({int(fallback.sum())} frames)")
+                label=f"no match: fell back to the prior ({n_fb} frame{'s' * (n_fb != 1)})")
     elif fallback is not None:
         ax.plot([], [], ls="none", label="no frame fell back to the prior")
     # Head room so the legend sits above the data rather than on it.
