@@ -67,6 +67,7 @@ from vo_eval.schema import (
     GroundTruthSeries,
     MethodSeries,
     SummaryRow,
+    ordered_methods,
     series_columns,
 )
 from vo_eval.timing import Laps
@@ -402,10 +403,12 @@ def evaluate_trial(
     note(*window.notes)
     others, other_notes = other_estimates(name, source, cfg, gt, odo.stamps_ns, window,
                                           external)  # fmt: skip
-    if opencv is not None:  # after the wheel odometry (schema.OTHER_SOURCES)
+    if opencv is not None:
         cv_est = opencv.estimate(extrinsic)
-        at = sum(e.name == WHEEL_ODOMETRY for e, _, _ in others)
-        others.insert(at, (cv_est, list(cv_est.notes), "cv2.Odometry RGB_DEPTH on the frames"))
+        others.append((cv_est, list(cv_est.notes), "cv2.Odometry RGB_DEPTH on the frames"))
+        # The rows in the schema's order: the tool's own sources, then the estimates as given.
+        order = ordered_methods(e.name for e, _, _ in others)
+        others.sort(key=lambda o: order.index(o[0].name))
     note(*other_notes, *(n for _, said, _ in others for n in said))
     stats = odometry_stats(odo)
     # Every method against the same ground truth.

@@ -48,7 +48,6 @@ WHEEL_ODOMETRY = "wheel_odometry"
 # the user's ``--estimate`` rows follow in the order given.
 OPENCV_RGBD = "opencv_rgbd"  # cv2.Odometry RGB_DEPTH on the VO's frames (vo_eval.eval.baselines)
 OTHER_SOURCES: tuple[str, ...] = (WHEEL_ODOMETRY, OPENCV_RGBD)
-ROW_ORDER: tuple[str, ...] = (*METHOD_ORDER, *OTHER_SOURCES)  # rows and legends
 
 
 class Goal(enum.StrEnum):
