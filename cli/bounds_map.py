@@ -8,10 +8,7 @@ import click
 
 from vo_eval.config import load_config
 from vo_eval.paths import Output, check_io
-
-# Imported at the top for the options' defaults (the module brings numpy, scipy and
-# matplotlib with it); only `vo-eval bounds-map` imports this module.
-from vo_eval.report.bounds_map import BoundsMapParams, write_bounds_map
+from vo_eval.report.bounds_map_params import BoundsMapParams
 from vo_eval.report.formats import FORMATS
 
 from ._common import handle_errors
@@ -80,5 +77,7 @@ def bounds_map(
         z_max_m=z_max,
         image_width_px=image_width,
     )
+    from vo_eval.report.bounds_map import write_bounds_map  # numpy, matplotlib: here
+
     path = write_bounds_map(out, cfg.camera, cfg.sensor, params, fmt)
     click.echo(f"wrote {path}")

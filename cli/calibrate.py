@@ -11,7 +11,7 @@ import click
 
 # Imported at the top for the options' defaults (the package brings numpy, scipy and
 # OpenCV with it); only `vo-eval calibrate-noise` imports this module.
-from vo_eval.calibration import CalibrationOptions
+from vo_eval.calibration.options import CalibrationOptions
 
 from ._common import handle_errors
 

@@ -139,8 +139,6 @@ def run(
     started = time.perf_counter()
     from vo_eval.app.run import run as run_trials
     from vo_eval.eval.estimates import parse_estimate
-    from vo_eval.io.summary import read_summary_csv
-    from vo_eval.report.tables import render_console
 
     topics = topics_from_options(topic_flags)
     sets = _with_shorthands(overrides, prior=prior, detector=detector, gt_file=gt_file,
@@ -156,6 +154,8 @@ def run(
         on_trial=_TrialBar() if parallel and tty else None,
         topics=topics, mcap_out=mcap_out, estimates=specs, started=started,
     )
+    from vo_eval.io.summary import read_summary_csv  # pandas: loaded as the trials ran
+    from vo_eval.report.tables import render_console
     click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     _print_outcome(outcome, mcap_out, timing)
     if outcome.failures:

@@ -7,23 +7,22 @@ import math
 import numpy as np
 import pytest
 
-from vo_eval.calibration import (
-    CalibrationOptions,
-    FeatureTracker,
-    Observations,
-    StationarySegmenter,
+from vo_eval.calibration.fits import (
     coverage_quantile,
     fit_depth_coefficient,
-    grid_pixels,
     huber_location,
-    image_signature,
-    pixel_depth_statistics,
-    pose_at,
     quantization_from_steps,
-    rotation_angle_rad,
-    summarise,
-    track_statistics,
 )
+from vo_eval.calibration.options import CalibrationOptions
+from vo_eval.calibration.raw_depth import grid_pixels, pixel_depth_statistics
+from vo_eval.calibration.stationarity import (
+    StationarySegmenter,
+    image_signature,
+    pose_at,
+    rotation_angle_rad,
+)
+from vo_eval.calibration.summary import summarise
+from vo_eval.calibration.tracking import FeatureTracker, Observations, track_statistics
 from vo_eval.config import CameraConfig, SensorConfig
 from vo_eval.errors import ConfigError, EvaluationError
 from vo_eval.vo.features import Features, back_project

@@ -17,7 +17,8 @@ from conftest import ROOT, shared_dataset
 from vo_eval.cli import main
 
 from vo_eval.app.calibrate import calibrate_noise
-from vo_eval.calibration import CalibrationOptions, huber_location
+from vo_eval.calibration.fits import huber_location
+from vo_eval.calibration.options import CalibrationOptions
 from vo_eval.config import load_config
 from vo_eval.io.convert import convert_to_mcap as tum_to_mcap
 from vo_eval.sim.config import load_sim_config, replace_in

@@ -28,9 +28,6 @@ from vo_eval import __version__
 # alone is about 2× `import click` (the target is 4× for `vo-eval --help`).
 HEAVY = ("matplotlib", "scipy", "cv2", "mcap", "mcap_ros2", "rosbags", "apsw")
 HELP_FORBIDDEN = (*HEAVY, "numpy", "pandas")
-# Their options' defaults live in library modules: BoundsMapParams (report.bounds_map:
-# numpy, scipy, matplotlib), CalibrationOptions (the calibration package: numpy, scipy, cv2).
-HEAVY_OPTIONS = {"bounds-map", "calibrate-noise"}
 
 _PROBE = """
 import json, sys
@@ -66,7 +63,7 @@ def test_the_group_loads_no_library(tmp_path: Path, args: list[str]) -> None:
     assert loaded.isdisjoint(HELP_FORBIDDEN), sorted(loaded & set(HELP_FORBIDDEN))
 
 
-@pytest.mark.parametrize("name", sorted(set(COMMANDS) - HEAVY_OPTIONS))
+@pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_a_commands_help_loads_no_library(tmp_path: Path, name: str) -> None:
     loaded = _loaded(tmp_path, name, "--help")
     assert loaded.isdisjoint(HELP_FORBIDDEN), sorted(loaded & set(HELP_FORBIDDEN))
@@ -99,6 +96,53 @@ def test_inspect_loads_only_its_logs_reader(tmp_path: Path) -> None:
         assert reader in loaded
         forbidden = {"matplotlib", "scipy", "cv2", "pandas", *logs} - {reader}
         assert loaded.isdisjoint(forbidden), (reader, sorted(loaded & forbidden))
+
+
+_FIRST_FRAME_PROBE = """
+import json, sys
+from pathlib import Path
+from vo_eval.app import run as app_run
+from vo_eval.config import load_config
+from vo_eval.io.tum import TumSource
+
+LIBS = ("scipy", "pandas", "matplotlib")
+seen = {}
+loaders = TumSource.frame_loaders
+
+def recording(self):
+    for k, load in enumerate(loaders(self)):
+        if k == 0:
+            seen["first_frame"] = [m for m in LIBS if m in sys.modules]
+        yield load
+
+TumSource.frame_loaders = recording
+seen["imported"] = [m for m in LIBS if m in sys.modules]
+trial = Path(sys.argv[2])
+spec = app_run.TrialSpec("t", trial, load_config([], dataset_dir=trial))
+app_run.run_and_draw(spec, figures=sys.argv[3] == "1")
+seen["after"] = [m for m in LIBS if m in sys.modules]
+Path(sys.argv[1]).write_text(json.dumps(seen))
+"""
+
+
+@pytest.mark.parametrize("figures", [False, True])
+def test_a_trial_decodes_before_it_imports_scipy_pandas_or_matplotlib(
+    tmp_path: Path, figures: bool
+) -> None:
+    """The libraries a trial needs after its frames are read load once the decoding has
+    started, so that their import overlaps it (app.executors.HEAVY_MODULES)."""
+    from conftest import cut_sample
+
+    trial = cut_sample(tmp_path / "t", 6)
+    out = tmp_path / "probe.json"
+    proc = subprocess.run(
+        [sys.executable, "-c", _FIRST_FRAME_PROBE, str(out), str(trial), str(int(figures))],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    seen = json.loads(out.read_text())
+    assert seen["imported"] == [] and seen["first_frame"] == []
+    assert seen["after"] == (["scipy", "pandas", "matplotlib"] if figures else ["scipy"])
 
 
 # ------------------------------------------------------------------ the table of commands

@@ -223,7 +223,7 @@ def test_a_failing_plotting_warm_up_fails_the_trial_not_silently(
         raise RuntimeError("font cache unreadable")
 
     monkeypatch.setattr(figures, "warm_up", broken)
-    monkeypatch.setattr(app_run, "run_trial", lambda spec, progress=None: spec)
+    monkeypatch.setattr(app_run, "run_trial", lambda spec, progress=None, decoding=None: spec)
     spec = app_run.TrialSpec("t", Path("t"), load_config([]))
     with pytest.raises(RuntimeError, match="font cache unreadable"):
         app_run.run_and_draw(spec, figures=True)

@@ -33,23 +33,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval import __version__
-from vo_eval.calibration import (
-    CalibrationOptions,
-    Change,
-    Estimate,
-    FeatureTracker,
-    NoiseCalibration,
+from vo_eval.calibration.fits import Estimate
+from vo_eval.calibration.options import CalibrationOptions
+from vo_eval.calibration.raw_depth import (
     PixelStats,
-    StationarySegmenter,
-    Window,
     concat_pixel_stats,
     grid_pixels,
-    image_signature,
     pixel_depth_statistics,
-    pose_at,
-    summarise,
-    track_statistics,
 )
+from vo_eval.calibration.stationarity import (
+    Change,
+    StationarySegmenter,
+    Window,
+    image_signature,
+    pose_at,
+)
+from vo_eval.calibration.summary import NoiseCalibration, summarise
+from vo_eval.calibration.tracking import FeatureTracker, track_statistics
 from vo_eval.config import (
     Config,
     Correspondence,

@@ -15,6 +15,7 @@ import itertools
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -109,6 +110,16 @@ class SerialExecutor(Executor[T, R]):
 
 
 # --------------------------------------------------------------------------- threads
+
+# The libraries a trial needs that reading and decoding its frames do not, imported only
+# once its decoding has started (:func:`running`), so that importing them (about a
+# second, holding the GIL) overlaps the decoding (which releases it) instead of delaying
+# it. FIRST: what the ground truth and the VO's first frame need, imported in the trial's
+# thread straight away; LATER: the evaluation's, imported on a background thread while
+# the VO runs. The worker processes' fork server imports both (ProcessExecutor).
+FIRST_MODULES = ("scipy.special", "scipy.spatial", "scipy.spatial.transform")
+LATER_MODULES = ("scipy.signal",)
+HEAVY_MODULES = FIRST_MODULES + LATER_MODULES
 
 _DONE = object()
 _one_thread = False
@@ -317,20 +328,39 @@ def decoded_frames(
     return _sharing_cores(frames, cfg.decode_threads)
 
 
+def running(frames: Generator[T, None, None]) -> Iterator[T]:
+    """``frames`` with its first item already asked for, so that a pool behind it
+    (:func:`decode_in_order`) is decoding from now on, not from when the caller first
+    reads; the caller still closes ``frames`` itself."""
+    first = next(frames, _DONE)
+    return frames if first is _DONE else itertools.chain([cast(T, first)], frames)
+
+
+# How often the GIL changes hands while frames decode on other threads (Python's default
+# is 5 ms). A decode thread returning from OpenCV, which released the GIL, waits up to this
+# long for it whenever a busy thread (the VO, an import) holds it, and it does so about ten
+# times a frame: at 5 ms the pool decoded several times slower beside such a thread
+# (python benchmarks/gil_convoy.py).
+DECODE_SWITCH_INTERVAL_S = 0.0005
+
+
 def _sharing_cores(
     frames: Generator[RGBDFrame, None, None], decode_threads: int
 ) -> Generator[RGBDFrame, None, None]:
-    """``frames``, with OpenCV's thread pool shrunk to the cores the decode threads leave
-    while they are iterated (on 2 cores, 1): the VO's parallel loops would otherwise
-    wait for stripes queued behind the decoding, on a core it holds."""
-    before = cv2.getNumThreads()
+    """``frames``, while they are iterated with OpenCV's thread pool shrunk to the cores
+    the decode threads leave (on 2 cores, 1: the VO's parallel loops would otherwise
+    wait for stripes queued behind the decoding, on a core it holds) and the GIL handed
+    over every ``DECODE_SWITCH_INTERVAL_S``."""
+    before = cv2.getNumThreads(), sys.getswitchinterval()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     cv2.setNumThreads(max(1, (cores or 1) - decode_threads))
+    sys.setswitchinterval(min(before[1], DECODE_SWITCH_INTERVAL_S))
     try:
         yield from frames
     finally:
         frames.close()
-        cv2.setNumThreads(before)
+        cv2.setNumThreads(before[0])
+        sys.setswitchinterval(before[1])
 
 
 # --------------------------------------------------------------------------- processes
@@ -370,7 +400,7 @@ class ProcessExecutor(Executor[T, R]):
 
     def __enter__(self) -> ProcessExecutor[T, R]:
         ctx = get_context("forkserver")
-        ctx.set_forkserver_preload(["vo_eval.app.run"])
+        ctx.set_forkserver_preload(["vo_eval.app.run", *HEAVY_MODULES])
         self._pool = ProcessPoolExecutor(
             max_workers=self.jobs,
             mp_context=ctx,

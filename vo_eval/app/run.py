@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import importlib
 import json
 import platform
 import sys
@@ -34,6 +35,8 @@ from numpy.typing import NDArray
 
 from vo_eval import __version__
 from vo_eval.app.executors import (
+    FIRST_MODULES,
+    LATER_MODULES,
     DaskExecutor,
     DecodeTiming,
     InBackground,
@@ -42,6 +45,7 @@ from vo_eval.app.executors import (
     decoded_frames,
     detecting,
     make_executor,
+    running,
 )
 from vo_eval.app.plan import TrialSpec, plan_trials, split_sweep
 from vo_eval.config import (
@@ -131,14 +135,19 @@ class _ExternalGroundTruth:
         return self._source.camera()
 
 
-def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> TrialResult:
+def run_trial(
+    spec: TrialSpec,
+    progress: ProgressFactory | None = None,
+    decoding: Callable[[], None] | None = None,
+) -> TrialResult:
     """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says);
     its ``timing_s``: ``open``, ``prepare``, ``vo`` (the frame loop less ``decode_wait``,
     the time it waited for frames), ``decode_cpu`` (CPU time of the decoding and of the
     features' per-frame detection, :func:`detecting`, on whichever threads) and
-    ``evaluation``."""
+    ``evaluation``. ``decoding`` is called as soon as the frames are decoding, before
+    the ground truth is prepared (:func:`run_and_draw`: the imports)."""
     laps = Laps()
-    decoding = DecodeTiming()
+    timing = DecodeTiming()
     topics = spec.topics
     if any(e.topic is not None for e in spec.estimates):
         topics = dataclasses.replace(
@@ -155,18 +164,21 @@ def run_trial(spec: TrialSpec, progress: ProgressFactory | None = None) -> Trial
         # The features' per-frame half is detected where each frame is decoded.
         tracked = spec.cfg.matching.correspondence is Correspondence.TRACKED
         detect = detecting(spec.cfg.features, tracked)
-        with contextlib.closing(decoded_frames(source, spec.cfg.input, decoding, detect)) as frames:
-            res = evaluate_trial(spec.name, source, spec.cfg, bar, frames, external=external)
+        with contextlib.closing(decoded_frames(source, spec.cfg.input, timing, detect)) as frames:
+            ahead = running(frames)
+            if decoding is not None:
+                decoding()
+            res = evaluate_trial(spec.name, source, spec.cfg, bar, ahead, external=external)
     t = res.timing_s
-    timing = {
+    stages = {
         "open": laps.seconds["open"],
         "prepare": t["prepare"],
-        "decode_cpu": decoding.decode_cpu_s,
-        "decode_wait": decoding.wait_s,
-        "vo": t["frames"] - decoding.wait_s,
+        "decode_cpu": timing.decode_cpu_s,
+        "decode_wait": timing.wait_s,
+        "vo": t["frames"] - timing.wait_s,
         "evaluation": t["evaluation"],
     }
-    return dataclasses.replace(res, timing_s=timing)
+    return dataclasses.replace(res, timing_s=stages)
 
 
 # matplotlib's style (rcParams) is global: trials that share a process (a dask worker's
@@ -184,8 +196,13 @@ class TrialOutput:
     figures: dict[str, bytes] = field(default_factory=dict)
 
 
-def _plotting() -> ModuleType:
-    """``vo_eval.report.figures``, imported and warmed up (``figures.warm_up``)."""
+def _later_imports(figures: bool) -> ModuleType | None:
+    """``LATER_MODULES`` imported, then (with ``figures``) ``vo_eval.report.figures``,
+    imported and warmed up (``figures.warm_up``) and returned."""
+    for name in LATER_MODULES:
+        importlib.import_module(name)
+    if not figures:
+        return None
     from vo_eval.report import figures as plots
 
     with _DRAWING, plots.figure_style():
@@ -199,16 +216,27 @@ def run_and_draw(
     """:func:`run_trial`, then (with ``figures``) the trial's figures; ``timing_s`` gains
     ``import`` and ``figures``.
 
-    Meanwhile matplotlib is imported and warmed up on a background thread (it needs the
-    GIL; the decoding and OpenCV's work in the VO do not), so the figures start warm;
-    ``import`` is how long the figures then waited for it. A failure there is raised here.
+    Once the trial is decoding, the libraries it needs next are imported: the VO's here
+    (``FIRST_MODULES``), the evaluation's and matplotlib (warmed up) on a background
+    thread while the VO runs (imports need the GIL; the decoding and OpenCV's work in
+    the VO do not), one thread after the other, never two at once. ``import`` is how
+    long the figures then waited for them. A failure there is raised here.
     """
-    plotting = InBackground(_plotting, "vo-eval-plotting") if figures else None
-    res = run_trial(spec, progress)
-    if plotting is None:
+    loading: list[InBackground[ModuleType | None]] = []
+
+    def decoding() -> None:
+        for name in FIRST_MODULES:
+            importlib.import_module(name)
+        later = functools.partial(_later_imports, figures)
+        loading.append(InBackground(later, "vo-eval-imports"))
+
+    res = run_trial(spec, progress, decoding)
+    if not figures:
         return TrialOutput(res)
     laps = Laps()
-    plots = plotting.result()
+    # A trial that never decoded (run_trial replaced in a test) imports them here.
+    plots = loading[0].result() if loading else _later_imports(figures)
+    assert plots is not None
     import pandas as pd  # imported by the plotting thread's figures module: free here
 
     laps.lap("import")

@@ -28,7 +28,6 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation, Slerp
 
 from vo_eval.config import Vertical
 from vo_eval.errors import ConfigError, EvaluationError
@@ -183,6 +182,8 @@ def interpolate_poses(
     tq = (np.clip(q, t[0], t[-1]) - t[0]).astype(np.float64)
     tt = (t - t[0]).astype(np.float64)
     position = np.column_stack([np.interp(tq, tt, col) for col in traj.position_m.T])
+    from scipy.spatial.transform import Rotation, Slerp  # here: app.executors.HEAVY_MODULES
+
     rotations = Rotation.from_quat(traj.quat_xyzw)
     quat = rotations[np.zeros(q.shape[0], np.intp)].as_quat() if n == 1 else (
         Slerp(tt, rotations)(tq).as_quat()

@@ -19,12 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import savgol_filter
-from scipy.spatial.transform import Rotation
 
 from vo_eval.config import EvaluationConfig, Smoothing, Vertical
 from vo_eval.errors import EvaluationError
 from vo_eval.trajectory import Trajectory3D
+
+# scipy is imported in the functions that use it: a run starts decoding its frames before
+# it loads (vo_eval.app.executors.HEAVY_MODULES).
 
 # Plane test of `auto` (RMS spreads σ1 ≥ σ2 ≥ σ3 of the positions along their principal
 # directions): the positions span a plane when σ2 ≥ _PLANE_MIN_SPREAD_M (the second
@@ -200,6 +201,8 @@ def _rotation_axis(quat_xyzw: NDArray[np.float64]) -> tuple[NDArray[np.float64],
         (3,) unit axis (sign arbitrary), number of pairs used, concordance λ1 / trace of
         Σ θ² a aᵀ (1 when all axes agree; NaN when no pair rotated enough).
     """
+    from scipy.spatial.transform import Rotation
+
     rot = Rotation.from_quat(quat_xyzw)
     n = len(rot)
     anchors = np.unique(np.linspace(0, n - 1, min(n, _ROT_MAX_ANCHORS)).astype(np.intp))
@@ -301,6 +304,8 @@ def planar_track(
     height = traj.position_m @ basis[2]
     if len(traj) == 0:
         return PlanarTrack(traj.stamp_ns, xy, np.zeros(0), height)
+    from scipy.spatial.transform import Rotation
+
     quat = traj.quat_xyzw
     axis = heading_axis(traj, up, forward_axis)
     yaw = np.empty(len(traj))
@@ -323,6 +328,8 @@ def heading_axis(
         return _unit(forward_axis, "forward_axis")
     if len(traj) == 0:
         raise EvaluationError(f"{traj.source}: no poses to choose a heading axis from")
+    from scipy.spatial.transform import Rotation
+
     up_unit = _unit(up, "up")
     # Σ |body axis · up| per axis: up in body coordinates, a chunk at a time
     tilt = np.zeros(3)
@@ -369,6 +376,8 @@ def _smooth_segment(
         for j, col in enumerate(data):
             out[:, j] = col
         return
+    from scipy.signal import savgol_filter
+
     grid = np.linspace(t_s[0], t_s[-1], m)
     resampled = out if m == len(t_s) else np.empty((m, len(data)))
     for j, col in enumerate(data):
@@ -604,6 +613,8 @@ def planarity(
         )
     height = traj.position_m[mask] @ u
     quat = traj.quat_xyzw[mask]
+    from scipy.spatial.transform import Rotation
+
     start_inv = Rotation.from_quat(quat[0]).inv()
     swing_deg = np.empty(quat.shape[0])
     for part in _chunks(quat.shape[0]):

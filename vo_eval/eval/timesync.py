@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
+
+# scipy is imported in the functions that use it: a run starts decoding its frames before
+# it loads (vo_eval.app.executors.HEAVY_MODULES).
 
 # A yaw rate whose standard deviation is below this is flat (the robot does not turn,
 # or the signal is synthetic and constant): its correlation is undefined. Real sensors'
@@ -221,6 +223,8 @@ def _lagged_sums(
     widened by k_max. The rates are computed again here rather than kept from pass 1:
     that would hold whole-grid arrays, and recomputing costs less than the correlations.
     """
+    from scipy import signal
+
     sums = np.zeros((6, 2 * k_max + 1))
     for j0, j1 in grid.blocks():
         x, mx = grid.rate(vo, j0, j1)

@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from vo_eval.eval.evaluation import vo_pose_2d
 from vo_eval.io.files import atomic_write, format_cell
@@ -75,6 +74,8 @@ def series_columns(result: TrialResult) -> dict[str, Any]:
 
 def yaw_quat(yaw: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
     """(n,) yaw about +z → (n, 4) quaternions xyzw."""
+    from scipy.spatial.transform import Rotation  # here: app.executors.HEAVY_MODULES
+
     return np.asarray(
         Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_quat(), dtype=np.float64
     )  # xyzw

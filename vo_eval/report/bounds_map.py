@@ -20,7 +20,6 @@ The field of view is ``x ∈ [−z c_x/f_x, z (W − c_x)/f_x]``, W the image wi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +31,7 @@ from matplotlib.ticker import MaxNLocator
 
 from vo_eval.config import CameraConfig, SensorConfig
 from vo_eval.errors import ReportError
+from vo_eval.report.bounds_map_params import BoundsMapParams
 from vo_eval.report.figures import FORMATS, figure_style, save_figure
 from vo_eval.vo.bounds import correct_match_bounds, incorrect_match_bounds
 from vo_eval.vo.kinematics import predict_features, solve_one_point
@@ -39,51 +39,6 @@ from vo_eval.vo.matching import matching_region, max_prior_displacement
 from vo_eval.vo.sensor import location_errors_m
 
 FloatGrid = np.ndarray[Any, np.dtype[np.float64]]
-
-
-@dataclass(frozen=True)
-class BoundsMapParams:
-    """The motion, prior box and grid of Fig. 9 (defaults: the paper's caption).
-
-    Attributes:
-        L_m: chord length of the motion (and the prior), m (caption: 1.2 cm).
-        theta12_rad: heading change, rad (caption: 0.02).
-        alpha_rad: prior heading error half-width α_max, rad (caption: 0.03).
-        delta_m: prior distance error half-width δ_max, m (caption: 0.8 cm).
-        k_b: matching-region scale K_B (caption: 1.4).
-        z_min_m, z_max_m: depth range, m.
-        image_width_px: image width for the horizontal field of view, px.
-        n_x, n_z: grid samples across and along the view.
-    """
-
-    L_m: float = 0.012
-    theta12_rad: float = 0.02
-    alpha_rad: float = 0.03
-    delta_m: float = 0.008
-    k_b: float = 1.4
-    z_min_m: float = 0.5
-    z_max_m: float = 5.0
-    image_width_px: float = 640.0
-    n_x: int = 161
-    n_z: int = 181
-
-    def validate(self) -> None:
-        """Raise :class:`ReportError` naming the first unusable value."""
-        checks = (
-            ("L", self.L_m, self.L_m >= 0),
-            ("delta", self.delta_m, self.delta_m >= 0),
-            ("alpha", self.alpha_rad, self.alpha_rad >= 0),
-            ("k_b", self.k_b, self.k_b > 0),
-            ("z_min", self.z_min_m, self.z_min_m > 0),
-            ("z_max", self.z_max_m, self.z_max_m > self.z_min_m),
-            ("image_width", self.image_width_px, self.image_width_px > 0),
-            ("theta12", self.theta12_rad, abs(self.theta12_rad) < math.pi / 2),
-        )
-        for name, value, ok in checks:
-            if not (ok and math.isfinite(value)):
-                raise ReportError(f"bounds map: {name} = {value!r} is out of range")
-        if self.n_x < 2 or self.n_z < 2:
-            raise ReportError(f"bounds map: grid {self.n_x}×{self.n_z} needs ≥ 2 samples a side")
 
 
 @dataclass(frozen=True)

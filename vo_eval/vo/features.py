@@ -20,7 +20,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy import special
 
 from vo_eval.config import (
     CameraConfig,
@@ -286,6 +285,8 @@ class _Design:
 
 @functools.lru_cache(maxsize=8)
 def _window_design(window: int) -> _Design:
+    from scipy import special  # here: app.executors.HEAVY_MODULES
+
     off = np.arange(window, dtype=np.float64) - window // 2
     vv, uu = np.meshgrid(off, off, indexing="ij")
     u, v = uu.ravel(), vv.ravel()

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from vo_eval.config import MatchingConfig
 from vo_eval.vo.kinematics import predict_features
@@ -222,6 +221,8 @@ def _candidates(
     empty = np.zeros(0, dtype=np.intp)
     if good_p.size == 0 or good_c.size == 0:
         return empty, empty
+    from scipy.spatial import cKDTree  # here: app.executors.HEAVY_MODULES
+
     reach = float(np.max(eps[good_p]))
     pairs = cKDTree(pred[good_p]).sparse_distance_matrix(
         cKDTree(cur[good_c]), reach, p=np.inf, output_type="ndarray"

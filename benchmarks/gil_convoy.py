@@ -1,0 +1,127 @@
+"""The decode pool beside a thread that holds the GIL, at two GIL switch intervals.
+
+OpenCV releases the GIL while it decodes an image or detects corners; each time a decode
+thread comes back from it, it needs the GIL again, and while another thread is busy in
+Python (the VO's numpy work, an import) it waits up to ``sys.getswitchinterval()`` for it
+(Python's default: 5 ms), about ten times a frame. ``vo_eval.app.executors`` shortens the
+interval to ``DECODE_SWITCH_INTERVAL_S`` while its pool decodes.
+
+1. The pool alone, then beside a pure-Python busy thread (the worst case), at 5 ms and at
+   ``DECODE_SWITCH_INTERVAL_S``: wall seconds for ``--frames`` frames of a real recording.
+2. The whole trial (``app.run.run_and_draw`` with figures, in a fresh interpreter each
+   time) at each interval: its wall time against single-thread decoding of the same
+   frames, alternated ``--repeat`` times, medians.
+
+    python benchmarks/gil_convoy.py [TUM_FOLDER] [--frames 200] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import cv2
+from end_to_end import decode, first_frames, frame_files
+
+from vo_eval.app import executors
+from vo_eval.config import load_config
+from vo_eval.io.tum import TumSource
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT.parent / "shared" / "datasets" / "tum_fr1_xyz"
+CONFIG = ROOT / "configs" / "tum_fr1.toml"
+
+_TRIAL = """
+import sys, time
+from pathlib import Path
+start = time.perf_counter()
+from vo_eval.app import executors
+executors.DECODE_SWITCH_INTERVAL_S = float(sys.argv[2])
+from vo_eval.app.run import TrialSpec, run_and_draw
+from vo_eval.config import load_config
+trial = Path(sys.argv[1])
+cfg = load_config([Path(sys.argv[3])], dataset_dir=trial)
+out = run_and_draw(TrialSpec(trial.name, trial, cfg), figures=True)
+assert out.figures and len(out.result.odometry) > 1
+print(time.perf_counter() - start)
+"""
+
+
+def busy(stop: threading.Event) -> None:
+    """Pure Python until ``stop``: holds the GIL whenever it may."""
+    total = 0
+    while not stop.is_set():
+        for i in range(1000):
+            total += i * i
+
+
+def pool_seconds(trial: Path, interval_s: float, beside_busy: bool) -> float:
+    """Wall seconds for the decode pool (with the per-frame detection) to hand over every
+    frame of ``trial`` to a reader that does nothing else."""
+    executors.DECODE_SWITCH_INTERVAL_S = interval_s
+    cfg = load_config([CONFIG], dataset_dir=trial)
+    stop = threading.Event()
+    hog = threading.Thread(target=busy, args=(stop,), daemon=True)
+    if beside_busy:
+        hog.start()
+    start = time.perf_counter()
+    with TumSource(trial, cfg) as src:
+        frames = executors.decoded_frames(src, cfg.input, None,
+                                          executors.detecting(cfg.features, True))
+        count = sum(1 for _ in frames)
+    wall = time.perf_counter() - start
+    stop.set()
+    if beside_busy:
+        hog.join()
+    assert count > 1
+    return wall
+
+
+def trial_seconds(trial: Path, interval_s: float) -> float:
+    proc = subprocess.run([sys.executable, "-c", _TRIAL, str(trial), str(interval_s),
+                           str(CONFIG)], check=True, capture_output=True, text=True)
+    return float(proc.stdout.split()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("trial", nargs="?", type=Path, default=DEFAULT)
+    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    short = executors.DECODE_SWITCH_INTERVAL_S
+    intervals = {"5 ms (Python's default)": 0.005, f"{short * 1e3:g} ms (the pool's)": short}
+    print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout}")
+    with tempfile.TemporaryDirectory() as tmp:
+        trial = first_frames(args.trial, Path(tmp) / args.trial.name, args.frames)
+        pairs = frame_files(trial, [CONFIG])
+        print(f"{len(pairs)} frames of {args.trial.name}; medians of {args.repeat}")
+        pool: dict[tuple[str, bool], list[float]] = {}
+        whole: dict[str, list[float]] = {name: [] for name in intervals}
+        decodes = []
+        for _ in range(args.repeat):
+            decodes.append(decode(pairs)[0])
+            for name, interval in intervals.items():
+                for hog in (False, True):
+                    pool.setdefault((name, hog), []).append(pool_seconds(trial, interval, hog))
+                whole[name].append(trial_seconds(trial, interval))
+        d = statistics.median(decodes)
+        print(f"decode, one thread: {d:.2f} s")
+        for (name, hog), walls in pool.items():
+            print(f"  pool at {name:<24} {'beside a busy thread' if hog else 'alone':<21}: "
+                  f"{statistics.median(walls):6.2f} s")
+        for name, walls in whole.items():
+            ratios = [w / x for w, x in zip(walls, decodes, strict=True)]
+            print(f"  whole trial at {name:<24}: {statistics.median(walls):6.2f} s = "
+                  f"{statistics.median(ratios):.2f}x decode")
+
+
+if __name__ == "__main__":
+    main()
