@@ -80,3 +80,16 @@ def test_registry_recognises_and_dispatches(sample_copy: Path, tmp_path: Path) -
         inspect(sample_copy)
     with pytest.raises(InputError, match="no such file"):
         inspect(tmp_path / "missing")
+
+
+def test_topic_options_given_for_a_tum_folder_are_noted_as_ignored(sample_copy: Path) -> None:
+    """A run over logs and folders passes its topic options to every trial; a folder has
+    no topics, and its notes say which options it ignored instead of dropping them."""
+    tum = next(r for r in READERS if r.name == "tum")
+    cfg = Config()
+    assert tum.open(sample_copy, cfg, None).notes == []
+    assert tum.open(sample_copy, cfg, TopicOptions()).notes == []
+    given = TopicOptions(rgb_topic="/camera/rgb", gt_child_frame="cam", use_log_time=True)
+    assert tum.open(sample_copy, cfg, given).notes == [
+        "--rgb-topic, --gt-child-frame, --use-log-time ignored: a TUM RGB-D folder has no topics"
+    ]

@@ -20,7 +20,7 @@ from vo_eval.errors import InputError
 from vo_eval.frames import FrameSource
 from vo_eval.io.ros.container import is_mcap, is_ros1_bag, is_rosbag2
 from vo_eval.io.ros.inspect import LogInspection
-from vo_eval.io.topics import TopicOptions
+from vo_eval.io.topics import ROLE_OPTION, TopicOptions
 from vo_eval.io.tum import TumSource, is_tum_folder
 from vo_eval.paths import check_input
 
@@ -83,8 +83,23 @@ def _inspect_bag(path: Path, topics: TopicOptions | None) -> LogInspection:
     return inspect_bag(path, topics)
 
 
+def _open_tum(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSource:
+    """A TUM folder; topic options given for it (a run over logs and folders) are noted
+    on its rows as ignored rather than dropped without a word."""
+    source = TumSource(path, cfg)
+    given = [] if topics is None else [
+        "--" + name.replace("_", "-")
+        for name in (*ROLE_OPTION.values(), "gt_child_frame", "gt_parent_frame")
+        if getattr(topics, name) is not None
+    ] + [f"--{name.replace('_', '-')}" for name in ("use_log_time", "gt_is_odometry")
+         if getattr(topics, name)]  # fmt: skip
+    if given:
+        source.notes.append(f"{', '.join(given)} ignored: a TUM RGB-D folder has no topics")
+    return source
+
+
 READERS: tuple[Reader, ...] = (
-    Reader("tum", "a TUM RGB-D folder (rgb.txt)", is_tum_folder, lambda p, c, _: TumSource(p, c)),
+    Reader("tum", "a TUM RGB-D folder (rgb.txt)", is_tum_folder, _open_tum),
     Reader("mcap", "an .mcap file", is_mcap, _open_mcap, _inspect_mcap),
     Reader("bag", "a ROS 1 .bag file", is_ros1_bag, _open_bag, _inspect_bag),
     Reader("rosbag2", "a rosbag2 folder (metadata.yaml)", is_rosbag2, _open_bag, _inspect_bag),
