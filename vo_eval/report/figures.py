@@ -19,30 +19,26 @@ so a figure never disagrees with its table.
 from __future__ import annotations
 
 import contextlib
-import io
 import math
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, BinaryIO, cast
+from typing import Any, cast
 
 import matplotlib as mpl
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from vo_eval.errors import ReportError
 from vo_eval.eval.evaluation import zero_intercept_fit
-from vo_eval.io.files import atomic_write
 from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
 from vo_eval.paths import open_input
+from vo_eval.report.figure_output import DPI, figure_bytes, new_figure, save_figure, suptitle_y
 from vo_eval.report.formats import FORMATS
 from vo_eval.schema import FAILED, OTHER_SOURCES, method_column, methods_with, ordered_methods
-
-DPI = 150
 
 # Paper-like defaults: serif-free, legible at the written size (~10 cm wide per panel).
 STYLE: dict[str, Any] = {
@@ -57,6 +53,12 @@ STYLE: dict[str, Any] = {
     "grid.linewidth": 0.5,
     "lines.linewidth": 1.4,
     "savefig.dpi": DPI,
+    # What savefig would take from a matplotlibrc, pinned: a PNG is rendered without it.
+    "figure.facecolor": "white",
+    "savefig.facecolor": "auto",
+    "savefig.edgecolor": "auto",
+    "savefig.transparent": False,
+    "savefig.bbox": "standard",
     "svg.hashsalt": "vo-eval",  # fixed clip-path ids: an unchanged folder re-renders identically
 }
 
@@ -70,17 +72,20 @@ _EXTRA_COLORS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf
 # Rows of other sources (wheel odometry, estimates) also get a marker, in the same order
 # as their colours, so that lines stay apart where colours are close or lines overlap.
 _EXTRA_MARKERS = ("o", "s", "^", "D", "v", "P")
+# The axis labels with mathtext, named once so that warm_up parses these very strings
+# (the parser keeps what it parsed, by string and font size).
+_LABELS = {
+    "S_vo": r"cumulative distance $\Sigma L$ (m)",
+    "Theta_vo": r"cumulative heading $\Sigma\theta_{12}$ (rad)",
+    "S_gt": r"mocap distance $S_{gt}$ (m)",
+    "e_dt": r"distance error $e_{dt}$ (m)",
+    "Psi_gt": r"mocap total turning $\Psi_{gt}$ (rad)",
+    "e_h": r"heading error $e_h$ (rad)",
+    "e_dt_pct": r"distance error $e_{dt}$ (% of distance)",
+    "e_h_pct": r"heading error $e_h$ (% of total turning)",
+}
 # Legend entries per row beyond which a figure's legend goes below its panels.
 _LEGEND_COLUMNS = 4
-
-# Figure metadata that would otherwise embed the creation time (SVG/PDF), so
-# re-rendering an unchanged folder gives the same file.
-_METADATA: dict[str, dict[str, Any]] = {
-    "png": {"Software": None},
-    "svg": {"Date": None, "Creator": None},
-    "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
-}
-
 
 def _extra_index(method: str, methods: Sequence[str]) -> int:
     """Style slot of a method without a fixed colour: the tool's own other sources
@@ -203,8 +208,8 @@ def plot_cumulative(
     """
     t, t_label = _time_axis(series_df)
     for ax, vo, gt, label in (
-        (ax_dist, "S_vo_m", "S_gt_m", r"cumulative distance $\Sigma L$ (m)"),
-        (ax_head, "Theta_vo_rad", "Theta_gt_rad", r"cumulative heading $\Sigma\theta_{12}$ (rad)"),
+        (ax_dist, "S_vo_m", "S_gt_m", _LABELS["S_vo"]),
+        (ax_head, "Theta_vo_rad", "Theta_gt_rad", _LABELS["Theta_vo"]),
     ):
         ax.plot(t, _col(series_df, gt), color=MOCAP_COLOR, lw=2.2, alpha=0.8, label="mocap")
         for m in methods:
@@ -246,10 +251,8 @@ def plot_cumulative_errors(
     psi_gt = _col(series_df, "Psi_gt_rad")
     for i, (ax, x, field, x_label, y_label) in enumerate(
         (
-            (ax_dist, s_gt, "e_dt_m", r"mocap distance $S_{gt}$ (m)",
-             r"distance error $e_{dt}$ (m)"),
-            (ax_head, psi_gt, "e_h_rad", r"mocap total turning $\Psi_{gt}$ (rad)",
-             r"heading error $e_h$ (rad)"),
+            (ax_dist, s_gt, "e_dt_m", _LABELS["S_gt"], _LABELS["e_dt"]),
+            (ax_head, psi_gt, "e_h_rad", _LABELS["Psi_gt"], _LABELS["e_h"]),
         )
     ):
         finite_x = x[np.isfinite(x)]
@@ -294,7 +297,7 @@ def cumulative_figure(
 ) -> Figure:
     """Fig. 5/7 for one trial: 2×2, cumulative series on top, errors with fits below."""
     many = len(methods) > 3
-    fig = Figure(figsize=(10.0, 8.4 if many else 7.6), layout="constrained")
+    fig = new_figure(10.0, 8.4 if many else 7.6)
     axes = fig.subplots(2, 2)
     plot_cumulative(axes[0, 0], axes[0, 1], series_df, methods, legend=not many)
     fits = plot_cumulative_errors(axes[1, 0], axes[1, 1], series_df, methods, slopes_pct,
@@ -307,10 +310,10 @@ def cumulative_figure(
         ]
         handles.append(Line2D([], [], color="0.3", ls="--", lw=1.2))
         labels.append("zero-intercept fit")
-        fig.legend(handles, labels, loc="outside lower center", ncols=3, frameon=False,
+        fig.legend(handles, labels, loc="lower center", ncols=3, frameon=False,
                    fontsize=7.5, columnspacing=1.0, handlelength=1.8)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=suptitle_y(fig))
     return fig
 
 
@@ -321,13 +324,13 @@ _METRIC = {
     "distance": (
         "distance_error_pct",
         "distance_bound_pct",
-        r"distance error $e_{dt}$ (% of distance)",
+        _LABELS["e_dt_pct"],
         "(a) distance travelled",
     ),
     "heading": (
         "heading_error_pct",
         "heading_bound_pct",
-        r"heading error $e_h$ (% of total turning)",
+        _LABELS["e_h_pct"],
         "(b) heading",
     ),
 }
@@ -456,15 +459,15 @@ def percent_errors_figure(summary_df: pd.DataFrame, title: str = "") -> Figure:
     """Fig. 6/8 for a run: distance (top) and heading (bottom) percent errors."""
     n_trials = int(summary_df["trial"].nunique())
     width = max(8.5, min(16.0, 2.0 + 0.9 * (n_trials + 1)))
-    fig = Figure(figsize=(width, 7.0), layout="constrained")
+    fig = new_figure(width, 7.0)
     ax_d, ax_h = fig.subplots(2, 1)
     plot_percent_errors(ax_d, summary_df, "distance", legend=False)
     plot_percent_errors(ax_h, summary_df, "heading", legend=False)
     ax_h.set_xlabel("trial")
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=suptitle_y(fig))
     handles, labels = percent_error_legend(ax_d)
-    fig.legend(handles, labels, loc="outside lower center",
+    fig.legend(handles, labels, loc="lower center",
                ncols=min(len(labels), _LEGEND_COLUMNS + 1), frameon=False, columnspacing=1.2)
     return fig
 
@@ -508,7 +511,7 @@ def plot_trajectory(
 def trajectory_figure(series_df: pd.DataFrame, title: str = "") -> Figure:
     """Top-view trajectory of one trial."""
     wide = len(series_methods(series_df)) > 3
-    fig = Figure(figsize=(8.4 if wide else 6.4, 6.0), layout="constrained")
+    fig = new_figure(8.4 if wide else 6.4, 6.0)
     ax = fig.subplots()
     plot_trajectory(ax, series_df)
     ax.set_title(title or "top view, VO aligned to mocap by SE(2)")
@@ -550,7 +553,7 @@ def plot_matches(ax: Axes, frames_df: pd.DataFrame) -> None:
 
 def matches_figure(frames_df: pd.DataFrame, title: str = "") -> Figure:
     """Matches per frame of one trial."""
-    fig = Figure(figsize=(10.0, 3.4), layout="constrained")
+    fig = new_figure(10.0, 3.4)
     ax = fig.subplots()
     plot_matches(ax, frames_df)
     ax.set_title(title or "3-D spatial matches per frame")
@@ -560,40 +563,20 @@ def matches_figure(frames_df: pd.DataFrame, title: str = "") -> Figure:
 # --------------------------------------------------------------------------- writing
 
 
-def save_figure(fig: Figure, path: Path, fmt: str) -> Path:
-    """Render ``fig`` atomically to ``path`` in ``fmt`` (png, svg, pdf) with Agg."""
-    if fmt not in FORMATS:
-        raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
-    atomic_write(path, lambda fh: _print(fig, fh, fmt))
-    return path
-
-
-def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
-    """``fig`` rendered in ``fmt``: the bytes :func:`save_figure` writes."""
-    buffer = io.BytesIO()
-    _print(fig, buffer, fmt)
-    return buffer.getvalue()
-
-
-def _print(fig: Figure, fh: BinaryIO, fmt: str) -> None:
-    if not isinstance(fig.canvas, FigureCanvasAgg):
-        FigureCanvasAgg(fig)  # no pyplot, no backend switching; svg and pdf print from it too
-    fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
-
-
 def warm_up() -> None:
     """Pay matplotlib's first-use costs now (the font files and their glyph caches, the
-    mathtext parser, the PNG writer), by rendering a small figure with what ours use: a
-    run calls this on another thread while its VO runs, so that its first figure does not
-    pay them after the trial. Use inside :func:`figure_style`, like any drawing."""
-    fig = Figure(figsize=(2.0, 1.5), layout="constrained")
+    mathtext of every axis label, the PNG writer), by rendering a small figure with what
+    ours use: a run calls this on another thread while its VO runs, so that its figures do
+    not pay them after the trial. Use inside :func:`figure_style`, like any drawing."""
+    fig = new_figure(2.0, 1.5)
     ax = fig.subplots()
-    ax.plot([0.0, 1.0], [0.0, 1.0], label=r"$\Sigma\theta_{12}$ $e_{dt}$ $S_{gt}$ $\Psi_{gt}$")
-    ax.set_xlabel(r"cumulative distance $\Sigma L$ (m)")
-    ax.set_ylabel("error (m)")
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="legend")
+    ax.set_xlabel(_LABELS["S_vo"])
+    for label in _LABELS.values():  # at the axis labels' size, placed off the figure
+        fig.text(2.0, 2.0, label, fontsize=mpl.rcParams["axes.labelsize"])
     ax.set_title("(a) title")
     ax.legend(loc="best")
-    fig.suptitle("warm-up")
+    fig.suptitle("warm-up", y=suptitle_y(fig))
     figure_bytes(fig)
 
 

@@ -1,0 +1,134 @@
+"""How the report layer lays out and writes its figures: one layout pass, one render.
+
+A figure made by :func:`new_figure` carries :class:`FitLayout`, so whoever saves it gets
+it laid out. :func:`save_figure` and :func:`figure_bytes` render a PNG once with Agg and
+encode the pixels themselves (``savefig`` would first draw the figure without output to
+lay it out, then draw it again, then compress the pixels slowly); SVG and PDF go
+through ``savefig``.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.layout_engine import TightLayoutEngine
+from matplotlib.mathtext import MathTextParser
+
+from vo_eval.errors import ReportError
+from vo_eval.io.files import atomic_write
+from vo_eval.report.formats import FORMATS
+
+DPI = 150
+
+# Figure metadata that would otherwise embed the creation time (SVG/PDF), so
+# re-rendering an unchanged folder gives the same file.
+_METADATA: dict[str, dict[str, Any]] = {
+    "png": {"Software": None},
+    "svg": {"Date": None, "Creator": None},
+    "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
+}
+
+# The constrained layout's pads: 3 pt at the figure's edges, and between neighbouring
+# panels' labels 2 × 3 pt plus 2 % of the figure.
+_EDGE_PT = 3.0
+_GAP_FRACTION = 0.02
+
+
+
+class FitLayout(TightLayoutEngine):
+    """Every label, title and legend of the axes fits, at the constrained layout's pads,
+    measured once (matplotlib's tight layout; the constrained one measures twice, and
+    ``savefig`` draws once more to run it); a legend of the figure itself sits at the
+    bottom (``loc="lower center"``), below the axes."""
+
+    def execute(self, fig: Any) -> None:
+        width_pt, height_pt = (72.0 * float(s) for s in fig.get_size_inches())
+        size = float(mpl.rcParams["font.size"])  # the tight layout's unit of padding
+        self.set(
+            pad=_EDGE_PT / size,
+            w_pad=(2.0 * _EDGE_PT + _GAP_FRACTION * width_pt) / size,
+            h_pad=(2.0 * _EDGE_PT + _GAP_FRACTION * height_pt) / size,
+            rect=(0.0, _legends_top(fig) + _EDGE_PT / height_pt, 1.0, 1.0),
+        )
+        super().execute(fig)
+
+
+def _legends_top(fig: Figure) -> float:
+    """Top of the figure's own legends, as a fraction of its height (0 without any)."""
+    tops = [lg.get_window_extent().y1 / fig.bbox.height for lg in fig.legends]
+    return max(tops, default=0.0)
+
+
+def new_figure(width_in: float, height_in: float) -> Figure:
+    """An empty figure of that size at :data:`DPI`, with :class:`FitLayout`, on Agg."""
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout=FitLayout())
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def suptitle_y(fig: Figure) -> float:
+    """Where a figure's title goes (``fig.suptitle(..., y=)``): the edge pad below the top,
+    as the constrained layout puts it (the default, 2 % below, leaves a gap)."""
+    return 1.0 - _EDGE_PT / (72.0 * float(fig.get_figheight()))
+
+
+def save_figure(fig: Figure, path: Path, fmt: str) -> Path:
+    """Render ``fig`` atomically to ``path`` in ``fmt`` (png, svg, pdf) with Agg."""
+    if fmt not in FORMATS:
+        raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
+    atomic_write(path, lambda fh: _print(fig, fh, fmt))
+    return path
+
+
+def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
+    """``fig`` rendered in ``fmt``: the bytes :func:`save_figure` writes."""
+    buffer = io.BytesIO()
+    _print(fig, buffer, fmt)
+    return buffer.getvalue()
+
+
+def _print(fig: Figure, fh: BinaryIO, fmt: str) -> None:
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)  # no pyplot, no backend switching; svg and pdf print from it too
+    if fmt != "png":
+        fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
+        return
+    if fig.dpi != DPI:
+        fig.set_dpi(DPI)
+    canvas: Any = fig.canvas  # FigureCanvasAgg, whose methods the stubs leave untyped
+    # One mathtext parser for every figure: a renderer's own forgets what it parsed when
+    # the renderer goes, with its figure.
+    canvas.get_renderer().mathtext_parser = _MATHTEXT
+    canvas.draw()  # lays the figure out (its layout engine) and renders it
+    fh.write(png_bytes(np.asarray(canvas.buffer_rgba())))
+
+
+_MATHTEXT = MathTextParser("path")  # what RendererAgg makes its own
+
+
+def png_bytes(rgba: np.ndarray[Any, np.dtype[np.uint8]]) -> bytes:
+    """A PNG of an ``(h, w, 4)`` RGBA image (RGB when it is opaque, as every figure of ours
+    is) with the resolution :data:`DPI` recorded, as ``savefig`` writes it."""
+    import cv2
+
+    opaque = bool((rgba[..., 3] == 255).all())
+    code = cv2.COLOR_RGBA2BGR if opaque else cv2.COLOR_RGBA2BGRA
+    # Without the row filters (plots are mostly flat colour) zlib at level 3 gives about
+    # the file of matplotlib's level 6 in a quarter of the time.
+    params = [cv2.IMWRITE_PNG_COMPRESSION, 3, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(rgba, code), params)
+    if not ok:  # only on a broken OpenCV build: nothing half-written
+        raise ReportError(f"cannot encode a {rgba.shape[1]}×{rgba.shape[0]} PNG")
+    data = encoded.tobytes()
+    ppm = int(DPI / 0.0254 + 0.5)  # pixels per metre, like PIL
+    body = b"pHYs" + struct.pack(">IIB", ppm, ppm, 1)
+    chunk = struct.pack(">I", 9) + body + struct.pack(">I", zlib.crc32(body))
+    return data[:33] + chunk + data[33:]  # after the signature (8) and IHDR (25)
