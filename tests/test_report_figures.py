@@ -98,7 +98,14 @@ def test_plot_percent_errors(results: Path) -> None:
     ax = fig.subplots()
     plot_percent_errors(ax, summary, "distance")
     assert len(ax.patches) == len(METHODS) * (len(TRIALS) + 1)  # bars incl. the mean group
-    assert len(ax.collections) >= 2 * len(METHODS)  # ± bound ticks per method
+    # ± bound ticks: per method one line of "_" markers at +d and -d of each trial and the mean
+    ticks = [ln for ln in ax.get_lines()
+             if ln.get_marker() == "_" and len(ln.get_ydata()) > 1]  # not the error bar's caps
+    assert len(ticks) == len(METHODS)
+    for m, line in zip(METHODS, ticks, strict=True):
+        bounds = summary.loc[summary["method"] == m, "distance_bound_pct"].to_numpy(float)
+        bounds = np.append(bounds, bounds.mean())
+        assert np.asarray(line.get_ydata(), float) == pytest.approx(np.concatenate([bounds, -bounds]))
     assert [t.get_text() for t in ax.get_xticklabels()] == [*TRIALS, "mean of 2"]
     with pytest.raises(ReportError, match="unknown metric"):
         plot_percent_errors(ax, summary, "speed")

@@ -13,7 +13,7 @@ import io
 import struct
 import zlib
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, cast
 
 import matplotlib as mpl
 import numpy as np
@@ -49,6 +49,9 @@ class FitLayout(TightLayoutEngine):
     ``savefig`` draws once more to run it); a legend of the figure itself sits at the
     bottom (``loc="lower center"``), below the axes."""
 
+    def __init__(self) -> None:
+        super().__init__(rect=cast(Any, None))  # as Figure.tight_layout: a rect costs a second pass
+
     def execute(self, fig: Any) -> None:
         width_pt, height_pt = (72.0 * float(s) for s in fig.get_size_inches())
         size = float(mpl.rcParams["font.size"])  # the tight layout's unit of padding
@@ -56,15 +59,11 @@ class FitLayout(TightLayoutEngine):
             pad=_EDGE_PT / size,
             w_pad=(2.0 * _EDGE_PT + _GAP_FRACTION * width_pt) / size,
             h_pad=(2.0 * _EDGE_PT + _GAP_FRACTION * height_pt) / size,
-            rect=(0.0, _legends_top(fig) + _EDGE_PT / height_pt, 1.0, 1.0),
         )
+        tops = [lg.get_window_extent().y1 / fig.bbox.height for lg in fig.legends]
+        if tops:
+            self.set(rect=(0.0, max(tops) + _EDGE_PT / height_pt, 1.0, 1.0))
         super().execute(fig)
-
-
-def _legends_top(fig: Figure) -> float:
-    """Top of the figure's own legends, as a fraction of its height (0 without any)."""
-    tops = [lg.get_window_extent().y1 / fig.bbox.height for lg in fig.legends]
-    return max(tops, default=0.0)
 
 
 def new_figure(width_in: float, height_in: float) -> Figure:

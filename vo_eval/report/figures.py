@@ -400,9 +400,9 @@ def plot_percent_errors(
         ax.errorbar(x[-1:], values[-1:], yerr=[std] if math.isfinite(std) else None,
                     fmt="none", ecolor="black", elinewidth=1.0, capsize=3, zorder=3)
         shown = np.where(bounds <= y_max, bounds, np.nan)
-        for sign in (1.0, -1.0):
-            ax.scatter(x, sign * shown, marker="_", s=(72.0 * width * 2.2) ** 2 / 4.0,
-                       color="black", linewidths=1.6, zorder=4)
+        # ±d as one line of markers (a scatter per sign cost more to build and draw).
+        ax.plot(np.concatenate([x, x]), np.concatenate([shown, -shown]), "_", ls="none",
+                ms=72.0 * width * 2.2 / 2.0, mew=1.6, color="black", zorder=4)
         hidden = np.isfinite(bounds) & (bounds > y_max)
         if hidden.any():
             for sign, marker in ((1.0, "^"), (-1.0, "v")):
