@@ -37,7 +37,6 @@ from vo_eval.app.plan import plan_trials
 from vo_eval.app.run import run_trial
 from vo_eval.io.results import frames_columns, series_columns
 from vo_eval.report import figures as plots
-from vo_eval.report.figure_output import DPI
 from vo_eval.runner import TrialResult
 
 
@@ -53,7 +52,7 @@ def old_png(fig: Figure) -> bytes:
     """``fig`` as the figures were saved before: constrained layout, ``savefig``."""
     fig.set_layout_engine("constrained")
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
+    fig.savefig(buffer, format="png", dpi=plots.DPI, metadata={"Software": None})
     return buffer.getvalue()
 
 

@@ -64,6 +64,21 @@ class FitLayout(TightLayoutEngine):
         if tops:
             self.set(rect=(0.0, max(tops) + _EDGE_PT / height_pt, 1.0, 1.0))
         super().execute(fig)
+        for ax in fig.axes:
+            _pin_title(ax)
+
+
+def _pin_title(ax: Any) -> None:
+    """An Axes title left where the layout found it, at the top (y = 1), when nothing can
+    push it up (a y offset text such as ``1e-5``; ticks on top), so that the draw does not
+    measure the y axis again to find that out."""
+    title = ax.title
+    if (title.get_text() and title.get_position()[1] == 1.0
+            and not ax.yaxis.get_offset_text().get_text()
+            and ax.xaxis.get_ticks_position() == "bottom"
+            and ax.xaxis.get_label_position() == "bottom"):
+        ax.set_title(title.get_text(), y=1.0, fontproperties=title.get_fontproperties(),
+                     color=title.get_color())
 
 
 def new_figure(width_in: float, height_in: float) -> Figure:
