@@ -93,10 +93,10 @@ def main() -> None:
         decodes: list[float] = []
         runs: dict[str, list[dict[str, tuple[float, float]]]] = {"new": [], "old": []}
         renders: dict[str, Callable[[Figure], bytes]] = {"new": plots.figure_bytes, "old": old_png}
-        for _ in range(args.repeat):
+        for k in range(args.repeat):
             decodes.append(decode(pairs)[1])
-            for name, render in renders.items():
-                runs[name].append(timed(res, render))
+            for name in sorted(renders, reverse=k % 2 == 1):  # each goes first half the time
+                runs[name].append(timed(res, renders[name]))
     dc = statistics.median(decodes)
     print(f"\n{args.trial.name}, first {args.frames} colour frames ({len(pairs)} pairs); "
           f"medians of {args.repeat}")
