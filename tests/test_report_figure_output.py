@@ -5,15 +5,20 @@ that decode to the pixels Agg rendered, at the recorded resolution."""
 from __future__ import annotations
 
 import io
+import shutil
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from click.testing import CliRunner
+from conftest import cut_sample
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
 from PIL import Image
+from vo_eval.cli import main
 
 from vo_eval.report.figure_output import DPI, figure_bytes, new_figure, png_bytes
 from vo_eval.report.figures import (
@@ -149,3 +154,18 @@ def test_png_bytes_keep_every_channel(alpha: int | None) -> None:
         decoded = np.asarray(img.convert("RGBA"))
         assert img.mode == ("RGB" if alpha == 255 else "RGBA")
     assert np.array_equal(decoded, rgba)
+
+
+def test_a_runs_figures_are_the_bytes_report_draws_from_its_files(tmp_path: Path) -> None:
+    """`run` draws from the arrays it holds, after warming matplotlib up on another thread;
+    `report` draws from the CSV files, cold: the layout and the shared mathtext parser
+    must not make the two differ."""
+    trial = cut_sample(tmp_path / "t", 12)
+    result = CliRunner().invoke(main, ["run", str(trial), "--out", str(tmp_path / "R")])
+    assert result.exit_code == 0, result.output
+    drawn = {p.name: p.read_bytes() for p in (tmp_path / "R" / "figures").iterdir()}
+    shutil.copytree(tmp_path / "R", tmp_path / "again")
+    result = CliRunner().invoke(main, ["report", str(tmp_path / "again"), "-q"])
+    assert result.exit_code == 0, result.output
+    again = {p.name: p.read_bytes() for p in (tmp_path / "again" / "figures").iterdir()}
+    assert len(drawn) == 4 and again == drawn
