@@ -1,8 +1,9 @@
 """Figures like the paper's, drawn from a results folder (docs/ARCHITECTURE.md).
 
 Every ``plot_*`` function draws into Axes it is given; the ``*_figure`` functions
-build a :class:`matplotlib.figure.Figure` (no pyplot, rendered by Agg) and
-:func:`write_figures` writes them under ``<results>/figures/``:
+build a :class:`matplotlib.figure.Figure` (no pyplot, rendered by Agg, laid out and
+written as :mod:`vo_eval.report.figure_output` says) and :func:`write_figures` writes
+them under ``<results>/figures/``:
 
 - ``<trial>_cumulative`` — Fig. 5/7: cumulative distance ΣL and heading Σθ12 of
   every method against mocap, and the errors e_dt(S_gt), e_h(Ψ_gt) with their
