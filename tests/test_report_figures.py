@@ -105,7 +105,8 @@ def test_plot_percent_errors(results: Path) -> None:
     for m, line in zip(METHODS, ticks, strict=True):
         bounds = summary.loc[summary["method"] == m, "distance_bound_pct"].to_numpy(float)
         bounds = np.append(bounds, bounds.mean())
-        assert np.asarray(line.get_ydata(), float) == pytest.approx(np.concatenate([bounds, -bounds]))
+        expected = np.concatenate([bounds, -bounds])
+        assert np.asarray(line.get_ydata(), float) == pytest.approx(expected)
     assert [t.get_text() for t in ax.get_xticklabels()] == [*TRIALS, "mean of 2"]
     with pytest.raises(ReportError, match="unknown metric"):
         plot_percent_errors(ax, summary, "speed")
