@@ -115,14 +115,18 @@ def _print(fig: Figure, fh: BinaryIO, fmt: str) -> None:
     if fmt != "png":
         fig.savefig(fh, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
         return
-    if fig.dpi != DPI:
-        fig.set_dpi(DPI)
-    canvas: Any = fig.canvas  # FigureCanvasAgg, whose methods the stubs leave untyped
-    # One mathtext parser for every figure: a renderer's own forgets what it parsed when
-    # the renderer goes, with its figure.
-    canvas.get_renderer().mathtext_parser = _MATHTEXT
-    canvas.draw()  # lays the figure out (its layout engine) and renders it
-    fh.write(png_bytes(np.asarray(canvas.buffer_rgba())))
+    dpi = fig.dpi  # a figure of new_figure is at DPI already; another gets it back after
+    fig.set_dpi(DPI)
+    try:
+        canvas: Any = fig.canvas  # FigureCanvasAgg, whose methods the stubs leave untyped
+        # One mathtext parser for every figure: a renderer's own forgets what it parsed
+        # when the renderer goes, with its figure.
+        canvas.get_renderer().mathtext_parser = _MATHTEXT
+        canvas.draw()  # lays the figure out (its layout engine) and renders it
+        data = png_bytes(np.asarray(canvas.buffer_rgba()))
+    finally:
+        fig.set_dpi(dpi)
+    fh.write(data)
 
 
 _MATHTEXT = MathTextParser("path")  # what RendererAgg makes its own
