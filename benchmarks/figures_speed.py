@@ -12,7 +12,10 @@ thread:
   ``savefig`` in an extra draw without output, and matplotlib's PNG writer).
 
 Medians of CPU (``time.process_time``) and wall seconds, per figure and in all, with
-their ratio to the decode CPU and the old path's ratio to the new.
+their ratio to the decode CPU and the old path's ratio to the new. The old path is
+rebuilt on today's figures, so it is close to, not exactly, the old code; for the old
+code itself run this script on an older tree (``git archive <commit> vo_eval | tar -x -C
+/tmp/old`` and ``PYTHONPATH=/tmp/old``): its "new" column is then that tree's figures.
 
     python benchmarks/figures_speed.py [TUM_FOLDER] [--frames 200] [--repeat 5]
 """
