@@ -29,9 +29,8 @@ from vo_eval.report.formats import FORMATS
 DPI = 150
 
 # Figure metadata that would otherwise embed the creation time (SVG/PDF), so
-# re-rendering an unchanged folder gives the same file.
+# re-rendering an unchanged folder gives the same file (a PNG of png_bytes has none).
 _METADATA: dict[str, dict[str, Any]] = {
-    "png": {"Software": None},
     "svg": {"Date": None, "Creator": None},
     "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
 }
@@ -40,7 +39,6 @@ _METADATA: dict[str, dict[str, Any]] = {
 # panels' labels 2 × 3 pt plus 2 % of the figure.
 _EDGE_PT = 3.0
 _GAP_FRACTION = 0.02
-
 
 
 class FitLayout(TightLayoutEngine):
