@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import gc
 import importlib
 import json
 import platform
@@ -196,18 +197,36 @@ class TrialOutput:
     figures: dict[str, bytes] = field(default_factory=dict)
 
 
+@contextlib.contextmanager
+def _loading_libraries() -> Iterator[None]:
+    """No garbage collection while libraries are imported, and their objects kept out of
+    every later one (``gc.freeze``). Their hundreds of thousands of functions, classes and
+    constants are never garbage, yet the allocations of importing them set off full
+    collections that walk them all, holding the GIL (three in a 200-frame run, 0.2-0.3 s
+    together)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+        gc.freeze()
+
+
 def _later_imports(figures: bool) -> ModuleType | None:
     """``LATER_MODULES`` imported, then (with ``figures``) ``vo_eval.report.figures``,
     imported and warmed up (``figures.warm_up``) and returned."""
-    for name in LATER_MODULES:
-        importlib.import_module(name)
-    if not figures:
-        return None
-    from vo_eval.report import figures as plots
+    with _loading_libraries():
+        for name in LATER_MODULES:
+            importlib.import_module(name)
+        if not figures:
+            return None
+        from vo_eval.report import figures as plots
 
-    with _DRAWING, plots.figure_style():
-        plots.warm_up()
-    return plots
+        with _DRAWING, plots.figure_style():
+            plots.warm_up()
+        return plots
 
 
 def run_and_draw(
@@ -225,8 +244,9 @@ def run_and_draw(
     loading: list[InBackground[ModuleType | None]] = []
 
     def decoding() -> None:
-        for name in FIRST_MODULES:
-            importlib.import_module(name)
+        with _loading_libraries():
+            for name in FIRST_MODULES:
+                importlib.import_module(name)
         later = functools.partial(_later_imports, figures)
         loading.append(InBackground(later, "vo-eval-imports"))
 
