@@ -167,6 +167,7 @@ def run_trial(
         detect = detecting(spec.cfg.features, tracked)
         with contextlib.closing(decoded_frames(source, spec.cfg.input, timing, detect)) as frames:
             ahead = running(frames)
+            first_wait_s = timing.wait_s  # for the first frame, before the VO's clock
             if decoding is not None:
                 decoding()
             res = evaluate_trial(spec.name, source, spec.cfg, bar, ahead, external=external)
@@ -176,7 +177,7 @@ def run_trial(
         "prepare": t["prepare"],
         "decode_cpu": timing.decode_cpu_s,
         "decode_wait": timing.wait_s,
-        "vo": t["frames"] - timing.wait_s,
+        "vo": t["frames"] - (timing.wait_s - first_wait_s),
         "evaluation": t["evaluation"],
     }
     return dataclasses.replace(res, timing_s=stages)
