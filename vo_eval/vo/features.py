@@ -57,14 +57,14 @@ def depth_step_m(depth_m: NDArray[np.float32]) -> float:
     gives a negligible step. Read from the data, not from ``camera.depth_scale``, which a
     log's CameraInfo may state for another encoding.
     """
-    rows = np.asarray(depth_m[::8], dtype=np.float64)
-    pair = np.abs(np.diff(rows, axis=1))
-    pair = pair[np.isfinite(pair) & (pair > 0) & (rows[:, 1:] > 0) & (rows[:, :-1] > 0)]
-    sample = np.asarray(depth_m[::8, ::8], dtype=np.float64).ravel()
-    values = np.unique(sample[np.isfinite(sample) & (sample > 0)])
-    steps = [float(pair.min())] if pair.size else []
-    steps += [float(np.min(np.diff(values)))] if values.size > 1 else []
-    return min(steps, default=0.0)
+    rows = depth_m[::8]
+    ok = (rows > 0) & (rows < np.inf)  # a positive finite reading
+    with np.errstate(invalid="ignore"):  # inf − inf: a pair that ``ok`` leaves out anyway
+        pair = np.abs(np.subtract(rows[:, 1:], rows[:, :-1], dtype=np.float64))
+    pair = np.where((pair > 0) & ok[:, 1:] & ok[:, :-1], pair, np.inf)
+    values = np.unique(np.asarray(rows[:, ::8][ok[:, ::8]], dtype=np.float64))
+    step = min(float(pair.min(initial=np.inf)), float(np.min(np.diff(values), initial=np.inf)))
+    return step if step < np.inf else 0.0
 
 
 @dataclass(frozen=True)
@@ -269,6 +269,9 @@ class _Design:
     Attributes:
         plane, quad: (n, 3) and (n, 6) bases ``1, u, v`` and ``1, u, v, u², uv, v²``.
         plane_pinv, quad_pinv: their pseudo-inverses, (3, n) and (6, n).
+        quad_outer: (n, 36) ``quad[i] ⊗ quad[i]`` flattened: a window's normal matrix
+            is ``mask @ quad_outer`` (small integers, so exact in any order); the plane's
+            is its top-left 3 × 3 block.
         hat: ``max_i Σ_j |H_ij|`` of the plane's hat matrix: a fitted value is
             ``Σ_j H_ij w_j``, so readings each off by at most ``e`` from a true plane
             leave residuals of at most ``(1 + hat) e``.
@@ -280,6 +283,7 @@ class _Design:
     quad: NDArray[np.float64]
     plane_pinv: NDArray[np.float64]
     quad_pinv: NDArray[np.float64]
+    quad_outer: NDArray[np.float64]
     hat: float
     f_crit: NDArray[np.float64]
 
@@ -302,26 +306,79 @@ def _window_design(window: int) -> _Design:
         quad=quad,
         plane_pinv=np.asarray(np.linalg.pinv(plane), dtype=np.float64),
         quad_pinv=np.asarray(np.linalg.pinv(quad), dtype=np.float64),
+        quad_outer=(quad[:, :, None] * quad[:, None, :]).reshape(u.size, -1),
         hat=float(np.max(np.sum(np.abs(hat), axis=1))),
         f_crit=np.asarray(f_crit, dtype=np.float64),
     )
 
 
 def _masked_fit(
-    basis: NDArray[np.float64], w: NDArray[np.float64], m: NDArray[np.float64]
+    basis: NDArray[np.float64],
+    gram: NDArray[np.float64],
+    rhs: NDArray[np.float64],
+    w: NDArray[np.float64],
+    m: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Least squares of ``w`` (k, n) on ``basis`` (n, p) over the readings ``m`` (k, n):
-    coefficients (k, p) and residuals (k, n), 0 where there is no reading."""
-    xm = basis[None, :, :] * m[:, :, None]
-    gram = np.einsum("knp,knq->kpq", xm, xm)
-    rhs = np.einsum("knp,kn->kp", xm, w)[..., None]
+    """Least squares of ``w`` (k, n) on ``basis`` (n, p) over the readings ``m`` (k, n),
+    given the normal equations ``gram`` (k, p, p) and ``rhs`` (k, p): coefficients (k, p)
+    and residuals (k, n), 0 where there is no reading."""
     try:
-        coef = np.linalg.solve(gram, rhs)[..., 0]
+        coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
     except np.linalg.LinAlgError:
         # A window whose readings leave the basis degenerate (all on a few rows): the
         # least-norm fits instead of an exception mid-frame.
-        coef = (np.linalg.pinv(gram) @ rhs)[..., 0]
+        coef = (np.linalg.pinv(gram) @ rhs[..., None])[..., 0]
     return coef, (w - coef @ basis.T) * m
+
+
+@dataclass(frozen=True)
+class _WindowFits:
+    """The least-squares fits of the windows of :func:`plane_depth` that have one.
+
+    Attributes:
+        rows: (f,) the windows fitted (all readings valid, or at least half and 12).
+        n_valid: (f,) their valid readings.
+        coef: (f, 3) the plane's coefficients ``a, b_u, b_v`` in ``w = a + b_u u + b_v v``.
+        res_max: (f,) the plane's largest absolute residual.
+        rss_plane, rss_quad: (f,) the residual sums of squares of the plane and the quadric.
+    """
+
+    rows: NDArray[np.intp]
+    n_valid: NDArray[np.intp]
+    coef: NDArray[np.float64]
+    res_max: NDArray[np.float64]
+    rss_plane: NDArray[np.float64]
+    rss_quad: NDArray[np.float64]
+
+
+def _fit_windows(
+    inv: NDArray[np.float64], valid: NDArray[np.bool_], design: _Design
+) -> _WindowFits:
+    """Plane and quadric fits of the windows ``inv`` (k, n) over their ``valid`` readings."""
+    plane, quad = design.plane, design.quad
+    n_win = plane.shape[0]
+    k = inv.shape[0]
+    count = np.count_nonzero(valid, axis=1)
+    coef = np.full((k, 3), np.nan)
+    res_max, rss_p, rss_q = np.full(k, np.nan), np.full(k, np.nan), np.full(k, np.nan)
+    enough = count >= max(0.5 * n_win, 12)
+    full = np.flatnonzero(count == n_win)  # the common case: fixed operators for the grid
+    if full.size:
+        inv_f = inv[full]
+        coef[full] = coef_f = inv_f @ design.plane_pinv.T
+        res_f = inv_f - coef_f @ plane.T
+        res_max[full], rss_p[full] = np.max(np.abs(res_f), axis=1), np.sum(res_f**2, axis=1)
+        rss_q[full] = np.sum((inv_f - (inv_f @ design.quad_pinv.T) @ quad.T) ** 2, 1)
+    part = np.flatnonzero(enough & (count < n_win))
+    if part.size:
+        inv_m, m = inv[part], valid[part].astype(np.float64)
+        gram = (m @ design.quad_outer).reshape(part.size, 6, 6)
+        rhs = np.einsum("np,kn->kp", quad, inv_m)
+        coef[part], res_m = _masked_fit(plane, gram[:, :3, :3], rhs[:, :3], inv_m, m)
+        res_max[part], rss_p[part] = np.max(np.abs(res_m), axis=1), np.sum(res_m**2, axis=1)
+        rss_q[part] = np.sum(_masked_fit(quad, gram, rhs, inv_m, m)[1] ** 2, axis=1)
+    rows = np.flatnonzero(enough | (count == n_win))
+    return _WindowFits(rows, count[rows], coef[rows], res_max[rows], rss_p[rows], rss_q[rows])
 
 
 def plane_depth(
@@ -373,33 +430,21 @@ def plane_depth(
     inside = np.flatnonzero((cu >= r) & (cu < w - r) & (cv >= r) & (cv < h - r))
     if inside.size == 0:
         return out
-    off = np.arange(-r, r + 1)
-    patch = depth_m[
-        cv[inside, None, None] + off[None, :, None], cu[inside, None, None] + off[None, None, :]
-    ].reshape(inside.size, -1).astype(np.float64)
+    # Every window of the image as a strided view (no copy), gathered at the windows'
+    # top-left corners (sliding_window_view, without its per-call checks).
+    s_v, s_u = depth_m.strides
+    windows = np.lib.stride_tricks.as_strided(
+        depth_m, (h - 2 * r, w - 2 * r, window_px, window_px), (s_v, s_u, s_v, s_u),
+        writeable=False,
+    )
+    patch = windows[cv[inside] - r, cu[inside] - r].reshape(inside.size, -1).astype(np.float64)
     valid = np.isfinite(patch) & (patch > 0.0)
-    inv = np.where(valid, 1.0 / np.where(valid, patch, 1.0), 0.0)
+    inv = np.divide(1.0, patch, out=np.zeros_like(patch), where=valid)
     design = _window_design(window_px)
-    plane, quad = design.plane, design.quad
-    k_all = inv.shape[0]
-    coef_p = np.full((k_all, 3), np.nan)
-    res_p = np.zeros_like(inv)
-    rss_q = np.full(k_all, np.nan)
-    count = valid.sum(axis=1)
-    full = count == plane.shape[0]
-    if full.any():  # the common case: fixed operators for the whole grid
-        coef_p[full] = inv[full] @ design.plane_pinv.T
-        res_p[full] = inv[full] - coef_p[full] @ plane.T
-        rss_q[full] = np.sum((inv[full] - (inv[full] @ design.quad_pinv.T) @ quad.T) ** 2, 1)
-    part = ~full & (count >= max(0.5 * plane.shape[0], 12))
-    if part.any():
-        m = valid[part].astype(np.float64)
-        coef_p[part], res_p[part] = _masked_fit(plane, inv[part], m)
-        rss_q[part] = np.sum(_masked_fit(quad, inv[part], m)[1] ** 2, axis=1)
-    fitted = full | part
-    sel = inside[fitted]
-    dof = count[fitted] - 6
-    a, bu, bv = coef_p[fitted, 0], coef_p[fitted, 1], coef_p[fitted, 2]
+    fits = _fit_windows(inv, valid, design)
+    sel = inside[fits.rows]
+    dof = fits.n_valid - 6
+    a, bu, bv = fits.coef[:, 0], fits.coef[:, 1], fits.coef[:, 2]
     du = uv_px[sel, 0] - cu[sel]
     dv = uv_px[sel, 1] - cv[sel]
     w_at = a + bu * du + bv * dv  # the plane at the exact position
@@ -409,12 +454,11 @@ def plane_depth(
     out.dz_du[sel] = -bu * z**2
     out.dz_dv[sel] = -bv * z**2
     tol = tolerance_w(z)
-    within = np.max(np.abs(res_p[fitted]), axis=1) <= (1.0 + design.hat) * tol
-    rss_p = np.sum(res_p[fitted] ** 2, axis=1)
+    within = fits.res_max <= (1.0 + design.hat) * tol
     # The noise: the window's own, but not below the sensor model's σ (E2 is a ≈3σ bound),
     # so that a sensor noisier in structure than in spread does not count as curvature.
-    noise = np.maximum(rss_q[fitted] / dof, (tol / 3.0) ** 2)
-    f_stat = (rss_p - rss_q[fitted]) / 3.0 / noise
+    noise = np.maximum(fits.rss_quad / dof, (tol / 3.0) ** 2)
+    f_stat = (fits.rss_plane - fits.rss_quad) / 3.0 / noise
     crit = design.f_crit[dof]
     out.flat[sel] = pos & within & (f_stat <= crit)
     return out

@@ -85,11 +85,11 @@ def predict_features(p_prev: ArrayLike, L_hat: ArrayLike, theta_hat: ArrayLike) 
 
     Args:
         p_prev: (N, 2) ``[x, z]`` in frame k−1, m.
-        L_hat: chord length, m; scalar or (N,).
-        theta_hat: heading change, rad (> 0 left); scalar or (N,).
+        L_hat: chord length, m; scalar, (N,), or (M, 1) for M priors at once.
+        theta_hat: heading change, rad (> 0 left); scalar, (N,), or (M, 1).
 
     Returns:
-        (N, 2) predicted ``[x̂_k, ẑ_k]``, m.
+        (N, 2) predicted ``[x̂_k, ẑ_k]`` ((M, N, 2) for M priors), m.
     """
     prev = _planar(p_prev)
     L = np.asarray(L_hat, dtype=np.float64)
@@ -97,7 +97,7 @@ def predict_features(p_prev: ArrayLike, L_hat: ArrayLike, theta_hat: ArrayLike) 
     xs = prev[:, 0] + L * np.sin(t / 2.0)  # E18
     zs = prev[:, 1] - L * np.cos(t / 2.0)
     c, s = np.cos(t), np.sin(t)
-    return np.stack(np.broadcast_arrays(c * xs + s * zs, -s * xs + c * zs), axis=1)
+    return np.stack(np.broadcast_arrays(c * xs + s * zs, -s * xs + c * zs), axis=-1)
 
 
 def integrate_poses(theta12: ArrayLike, L: ArrayLike) -> FloatArray:

@@ -149,12 +149,12 @@ def max_prior_displacement(
         (N, 2) ``[ex_max, ez_max]`` ≥ 0, m.
     """
     prev = np.asarray(p_prev, dtype=np.float64).reshape(-1, 2)
-    # E19 box corners and the α = 0 edge midpoints.
-    corners = [(d, a) for d in (-delta_max, delta_max) for a in (-alpha_max, 0.0, alpha_max)]
-    disp = np.stack(
-        [np.abs(prior_displacement_exact(prev, L_hat, theta_hat, d, a)) for d, a in corners]
-    )
-    out: FloatArray = disp.max(axis=0)
+    # E19 box corners and the α = 0 edge midpoints, all predicted at once (E18):
+    # prior_displacement_exact at each of them.
+    delta = np.repeat([-delta_max, delta_max], 3)
+    alpha = np.tile([-alpha_max, 0.0, alpha_max], 2)
+    at_corners = predict_features(prev, (L_hat + delta)[:, None], (theta_hat + alpha)[:, None])
+    out: FloatArray = np.abs(at_corners - predict_features(prev, L_hat, theta_hat)).max(axis=0)
     return out
 
 
