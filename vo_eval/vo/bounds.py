@@ -207,15 +207,14 @@ def incorrect_match_bounds(
     x0, z0, x1, z1 = prev[:, 0], prev[:, 1], cur[:, 0], cur[:, 1]
     a = np.where(ok, x0 - x1, np.nan)
     b = z0 + z1
-    corners = [(sx * 2.0 * ex, sz * 2.0 * ez) for sx in (-1.0, 1.0) for sz in (-1.0, 1.0)]
-    e35 = np.full(a.shape, -np.inf)
-    degenerate = ~ok
-    for dxj, dzj in corners:
-        cross = -b * dxj - a * dzj  # u1 v2 − u2 v1
-        dot = b * (b + dzj) + a * (a - dxj)  # u1 v1 + u2 v2
-        degenerate |= ~(dot > 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e35 = np.maximum(e35, 2.0 * np.abs(cross) / dot)  # E35
+    # The four E31 box corners (Δx, Δz) = (±2ε_x, ±2ε_z), one row each.
+    dxj = np.array([[-1.0], [-1.0], [1.0], [1.0]]) * 2.0 * ex
+    dzj = np.array([[-1.0], [1.0], [-1.0], [1.0]]) * 2.0 * ez
+    cross = -b * dxj - a * dzj  # u1 v2 − u2 v1
+    dot = b * (b + dzj) + a * (a - dxj)  # u1 v1 + u2 v2
+    degenerate = ~ok | np.any(~(dot > 0.0), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e35 = np.max(2.0 * np.abs(cross) / dot, axis=0, initial=-np.inf)  # E35
     e35 = np.where(degenerate, np.nan, e35)
 
     s = np.abs(z0) + np.abs(z1)

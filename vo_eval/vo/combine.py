@@ -100,7 +100,8 @@ def combine_matches(
     dth = np.asarray(d_theta12, dtype=np.float64).reshape(-1)
     dln = np.asarray(d_L, dtype=np.float64).reshape(-1)
     keep = np.isfinite(th) & np.isfinite(ln)
-    th, ln, dth, dln = th[keep], ln[keep], dth[keep], dln[keep]
+    if not keep.all():
+        th, ln, dth, dln = th[keep], ln[keep], dth[keep], dln[keep]
     n = int(th.shape[0])
     if n == 0:
         nan = float("nan")

@@ -298,14 +298,15 @@ def odometry_step(
     l_hat, th_hat = prior
     record.prior_L_m, record.prior_theta_rad = l_hat, th_hat
     matches, cur = correspond(prev, cur, prior, cfg, tracker)
-    p_prev = prev.xyz_m[matches.prev_idx][:, [0, 2]]
-    p_cur = cur.xyz_m[matches.cur_idx][:, [0, 2]]
+    # The planar [x, z] columns of the matched rows (strided views).
+    p_prev = prev.xyz_m[matches.prev_idx][:, ::2]
+    p_cur = cur.xyz_m[matches.cur_idx][:, ::2]
     sol = solve_one_point(p_prev, p_cur)  # E12–E14
     bounds = correct_match_bounds(  # E23–E25
         p_prev,
         p_cur,
-        prev.err_m[matches.prev_idx][:, [0, 2]],
-        cur.err_m[matches.cur_idx][:, [0, 2]],
+        prev.err_m[matches.prev_idx][:, ::2],
+        cur.err_m[matches.cur_idx][:, ::2],
         sol,
     )
     ok = sol.valid & np.isfinite(bounds.d_L_m) & np.isfinite(bounds.d_theta12)
@@ -319,16 +320,16 @@ def odometry_step(
             record.dtheta12_rad[m] = cfg.matching.alpha_max_rad
             record.weight_fallback[m] = False
         return
-    record.median_L_m = float(np.median(sol.L_m[ok]))
-    record.median_theta_rad = float(np.median(sol.theta12[ok]))
+    theta12, length = sol.theta12[ok], sol.L_m[ok]
+    d_theta12, d_length = bounds.d_theta12[ok], bounds.d_L_m[ok]
+    median = np.median(np.stack([length, theta12]), axis=1)
+    record.median_L_m, record.median_theta_rad = float(median[0]), float(median[1])
     wrong = incorrect_match_bounds(p_prev, p_cur, matches.eps_x, matches.eps_z, sol)
     wrong_l, wrong_th = wrong.eL_max_e34[ok], wrong.etheta_max_e42[ok]
     record.eL_max_m = float(np.mean(wrong_l))
     record.etheta_max_rad = float(np.mean(wrong_th))
     for m in cfg.methods:
-        motion = combine_matches(
-            sol.theta12[ok], sol.L_m[ok], bounds.d_theta12[ok], bounds.d_L_m[ok], m
-        )
+        motion = combine_matches(theta12, length, d_theta12, d_length, m)
         record.L_m[m], record.theta12_rad[m] = motion.L_m, motion.theta12_rad
         record.dL_m[m], record.dtheta12_rad[m] = motion.d_L_m, motion.d_theta12_rad
         record.weight_fallback[m] = motion.weight_fallback
