@@ -539,6 +539,10 @@ class FeatureExtractor:
         self.rotation = camera_to_base_rotation(ext)
         self.offset = np.asarray(ext.offset_m, dtype=np.float64)
         self.detector = make_detector(features)
+        from vo_eval.malloc import retain_freed_memory  # a process setting, made once
+
+        # The detector's temporaries stay mapped from one frame to the next (page faults).
+        retain_freed_memory()
         self._depth_step = np.inf  # smallest depth step seen so far (tracking)
         self._k = camera_matrix(camera)
         self._dist = np.asarray(camera.distortion if features.undistort else (), np.float64)
