@@ -10,6 +10,9 @@ On the same real 640×480 frames, in one process, one core (CPU time, best of
   paper's re-detection and sub-pixel tracking): features → matching or tracking →
   1-pt solutions → bounds → all weightings (``FeatureExtractor`` + ``odometry_step``),
   excluding decode, and the ratio of each against re-detection;
+- of that, the per-frame work ``detect_frame`` does alone (grey image, keypoints and,
+  when tracking, the smoothed image and the depth resolution), which ``vo-eval run``
+  does on the decode threads, and the rest, which it does on the main thread;
 - ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) on the same decoded frame pairs.
 """
 
@@ -29,7 +32,7 @@ import numpy as np
 
 from vo_eval.config import Correspondence, load_config
 from vo_eval.io.tum import TumSource
-from vo_eval.vo.features import FeatureExtractor
+from vo_eval.vo.features import FeatureExtractor, detect_frame
 from vo_eval.vo.odometry import FrameRecord, make_prior, odometry_step
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +85,16 @@ def main() -> None:
             prev = cur
         return (time.process_time() - t) / (n - 1), matches / (n - 1)
 
+    def detect_pass(mode: Correspondence) -> float:
+        tracked = mode is Correspondence.TRACKED
+        detector = FeatureExtractor(cfg.features, cfg.camera, cfg.sensor, None, mode).detector
+        t = time.process_time()
+        for f in frames:
+            detect_frame(f.bgr, f.depth_m, cfg.features, tracked, detector)
+        return (time.process_time() - t) / n
+
     modes = {m: min(vo_pass(m) for _ in range(args.repeat)) for m in Correspondence}
+    detect_s = {m: min(detect_pass(m) for _ in range(args.repeat)) for m in Correspondence}
     vo_s = modes[Correspondence.REDETECT][0]
 
     k = np.array(
@@ -117,6 +129,12 @@ def main() -> None:
             f"VO stage, {mode.value:<9} (no decode) {sec * 1e3:8.2f} ms/frame   "
             f"= {sec / vo_s:5.2f}x re-detection, {mean_matches:.1f} matches a frame"
         )
+    for mode, sec in detect_s.items():
+        rest = modes[mode][0] - sec
+        print(
+            f"  of which detect_frame, {mode.value:<9} {sec * 1e3:8.2f} ms/frame   "
+            f"(decode threads; the rest {rest * 1e3:.2f} ms/frame: main thread)"
+        )
     for name, sec in timings.items():
         print(
             f"cv2.Odometry {name:<10}           {sec * 1e3:8.2f} ms/frame   "
@@ -124,6 +142,8 @@ def main() -> None:
         )
     for mode, (sec, _) in modes.items():
         print(f"VO stage {mode.value:<9} / decode       {sec / decode_s:8.2f}")
+    for mode, sec in detect_s.items():
+        print(f"detect_frame {mode.value:<9} / decode   {sec / decode_s:8.2f}")
 
 
 if __name__ == "__main__":
