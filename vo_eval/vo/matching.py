@@ -214,7 +214,8 @@ def _candidates(
 ) -> tuple[IndexArray, IndexArray]:
     """Pairs (previous, current) with the current feature inside the previous one's box.
 
-    A k-d tree in the max-norm returns the pairs within the largest half-extent; the
+    A k-d tree in the max-norm returns the pairs within the largest half-extent on each
+    axis (coordinates in units of it: the ball is the box that holds every region); the
     per-feature box then filters them exactly. Sorted by previous, then current index.
     """
     good_p = np.flatnonzero(np.all(np.isfinite(pred), axis=1) & np.all(np.isfinite(eps), axis=1))
@@ -222,14 +223,23 @@ def _candidates(
     empty = np.zeros(0, dtype=np.intp)
     if good_p.size == 0 or good_c.size == 0:
         return empty, empty
-    reach = float(np.max(eps[good_p]))
-    pairs = cKDTree(pred[good_p]).sparse_distance_matrix(
-        cKDTree(cur[good_c]), reach, p=np.inf, output_type="ndarray"
+    reach = np.max(eps[good_p], axis=0)
+    unit = np.where(reach > 0.0, reach, 1.0)
+    pred_u, cur_u = pred[good_p] / unit, cur[good_c] / unit
+    # A pair inside its box is within 1 in these units up to the rounding of the scaling,
+    # a few ulps of the largest coordinate: the margin keeps every such pair.
+    largest = max(float(np.max(np.abs(pred_u))), float(np.max(np.abs(cur_u))))
+    margin = 1e-9 + 4.0 * float(np.finfo(np.float64).eps) * largest
+    pairs = cKDTree(pred_u).sparse_distance_matrix(
+        cKDTree(cur_u), 1.0 + margin, p=np.inf, output_type="ndarray"
     )
     rows = good_p[pairs["i"]]
     cols = good_c[pairs["j"]]
-    inside = np.all(np.abs(cur[cols] - pred[rows]) <= eps[rows], axis=1)
-    rows, cols = rows[inside], cols[inside]
+    # The box test axis by axis, the vertical first: without a prior-box term (E22) it
+    # is usually the narrowest.
+    for axis in (1, 0, 2):
+        inside = np.abs(cur[cols, axis] - pred[rows, axis]) <= eps[rows, axis]
+        rows, cols = rows[inside], cols[inside]
     order = np.lexsort((cols, rows))
     return rows[order].astype(np.intp), cols[order].astype(np.intp)
 
