@@ -323,11 +323,11 @@ def _masked_fit(
     given the normal equations ``gram`` (k, p, p) and ``rhs`` (k, p): coefficients (k, p)
     and residuals (k, n), 0 where there is no reading."""
     try:
-        coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
+        coef = np.asarray(np.linalg.solve(gram, rhs[..., None])[..., 0], dtype=np.float64)
     except np.linalg.LinAlgError:
         # A window whose readings leave the basis degenerate (all on a few rows): the
         # least-norm fits instead of an exception mid-frame.
-        coef = (np.linalg.pinv(gram) @ rhs[..., None])[..., 0]
+        coef = np.asarray((np.linalg.pinv(gram) @ rhs[..., None])[..., 0], dtype=np.float64)
     return coef, (w - coef @ basis.T) * m
 
 
