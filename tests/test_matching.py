@@ -244,3 +244,30 @@ def test_a_track_is_a_match_only_inside_its_region(axis: int) -> None:
     assert m.distance[0] == pytest.approx(0.99 * err[0, axis])
     # The same points as re-detected features: the 3-D matching admits the same one.
     assert match_features(prev, err, tracked[:2], 0.0, 0.0, _box_cfg()).prev_idx.tolist() == [0]
+
+
+@pytest.mark.parametrize("vertical_m", [0.01, 0.0])
+def test_features_on_the_region_boundary_are_candidates_whatever_the_rounding(
+    vertical_m: float,
+) -> None:
+    """The k-d tree searches in units of each axis's largest half-extent; a pair that the
+    box admits must not be lost to the rounding of that scaling. Each current feature is
+    exactly on its box's boundary in x (the box is the step the subtraction gives), where
+    x in those units sits just below a power of two, so that the scaled step rounds up
+    past 1 for some; with and without a vertical extent. The matches are those of the
+    brute-force box test and a plain greedy."""
+    rng = np.random.default_rng(26)
+    n = 400
+    step = 0.0123456
+    x = (2.0 ** rng.integers(10, 20, n) - rng.uniform(0.0, 1.0, n)) * step
+    prev = np.column_stack([x, rng.uniform(0.0, 1.0, n), rng.uniform(1.0, 2.0, n)])
+    cur = prev + np.array([step, 0.0, 0.0])
+    err = np.abs(cur - prev)
+    err[:, 1], err[:, 2] = vertical_m, 0.01
+    got = match_features(prev, err, cur, 0.0, 0.0, _box_cfg())
+    diff = cur[None, :, :] - prev[:, None, :]
+    inside = (np.abs(diff) <= err[:, None, :]).all(axis=2)
+    assert inside.diagonal().all()
+    dist = np.where(inside, np.linalg.norm(diff, axis=2), np.inf)
+    want = _greedy_reference(dist)
+    assert set(zip(got.prev_idx.tolist(), got.cur_idx.tolist(), strict=True)) == want
