@@ -12,12 +12,13 @@ Three stages of :func:`vo_eval.runner.evaluate_trial`, each with a typed result:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vo_eval.config import Config, EvaluationConfig, PriorKind
+from vo_eval.config import Config, EvaluationConfig, PriorKind, Smoothing
 from vo_eval.errors import EvaluationError
 from vo_eval.eval.evaluation import BACKWARD_NOTE_SHARE, Reference, backward_share
 from vo_eval.eval.groundtruth import (
@@ -47,14 +48,22 @@ class GroundTruth:
         forward: the body axis the VO heading refers to (``evaluation.gt_forward_axis``),
             or None to choose one.
         planar: ``raw`` projected on the floor (the mocap noise is read from it).
-        track: ``planar`` smoothed before differencing: what the metrics use.
+        smoothing_window_s, smoothing: how :attr:`track` smooths it.
     """
 
     raw: Trajectory3D
     vertical: VerticalChoice
     forward: tuple[float, float, float] | None
     planar: PlanarTrack
-    track: PlanarTrack
+    smoothing_window_s: float
+    smoothing: Smoothing
+
+    @functools.cached_property
+    def track(self) -> PlanarTrack:
+        """``planar`` smoothed before differencing: what the metrics use. Smoothed when
+        first asked for, after the VO unless the prior is the ground truth's: scipy.signal
+        is then loaded (app.executors.LATER_MODULES)."""
+        return smooth_track(self.planar, self.smoothing_window_s, self.smoothing)
 
 
 def _shift(traj: Trajectory3D, offset_s: float) -> Trajectory3D:
@@ -75,9 +84,7 @@ def _on_the_floor(
     ev: EvaluationConfig,
 ) -> GroundTruth:
     planar = planar_track(raw, vertical.up, forward)
-    return GroundTruth(
-        raw, vertical, forward, planar, smooth_track(planar, ev.smoothing_window_s, ev.smoothing)
-    )
+    return GroundTruth(raw, vertical, forward, planar, ev.smoothing_window_s, ev.smoothing)
 
 
 def prepare_ground_truth(name: str, source: FrameSource, ev: EvaluationConfig) -> GroundTruth:
