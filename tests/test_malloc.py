@@ -8,9 +8,9 @@ import platform
 import cv2
 import numpy as np
 
-from vo_eval.config import CameraConfig, FeatureConfig, SensorConfig
+from vo_eval.config import FeatureConfig
 from vo_eval.malloc import retain_freed_memory
-from vo_eval.vo.features import FeatureExtractor
+from vo_eval.vo.features import detect_keypoints
 
 
 def _page_faults_per_detection(images: list[np.ndarray], calls: int) -> list[int]:
@@ -24,8 +24,10 @@ def _page_faults_per_detection(images: list[np.ndarray], calls: int) -> list[int
     return faults
 
 
-def test_a_feature_extractor_keeps_the_detectors_memory_mapped_between_frames() -> None:
-    FeatureExtractor(FeatureConfig(), CameraConfig(), SensorConfig())
+def test_detecting_keypoints_keeps_the_detectors_memory_mapped_between_frames() -> None:
+    # The first detection sets it, wherever it runs (the decode pool detects before any
+    # FeatureExtractor exists).
+    detect_keypoints(np.zeros((48, 64), np.uint8), FeatureConfig())
     if platform.libc_ver()[0] != "glibc":
         assert retain_freed_memory() is False  # nothing to set: nothing was changed
         return

@@ -30,6 +30,7 @@ from vo_eval.config import (
     SensorConfig,
 )
 from vo_eval.errors import ConfigError
+from vo_eval.malloc import retain_freed_memory
 from vo_eval.vo.sensor import inverse_depth_error, location_errors_m, slope_depth_error_m
 
 
@@ -109,6 +110,9 @@ def detect_keypoints(
     Returns:
         (N, 2) pixel coordinates (u, v).
     """
+    # The detector's temporaries stay mapped from one frame to the next, on whichever
+    # thread detects (a process setting, made at the first call).
+    retain_freed_memory()
     if cfg.detector is Detector.GFTT:
         pts = cv2.goodFeaturesToTrack(
             gray,
@@ -540,10 +544,6 @@ class FeatureExtractor:
         self.rotation = camera_to_base_rotation(ext)
         self.offset = np.asarray(ext.offset_m, dtype=np.float64)
         self.detector = make_detector(features)
-        from vo_eval.malloc import retain_freed_memory  # a process setting, made once
-
-        # The detector's temporaries stay mapped from one frame to the next (page faults).
-        retain_freed_memory()
         self._depth_step = np.inf  # smallest depth step seen so far (tracking)
         self._k = camera_matrix(camera)
         self._dist = np.asarray(camera.distortion if features.undistort else (), np.float64)
