@@ -11,6 +11,7 @@ or inspected, so reading one kind of input does not load every other kind's libr
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ from vo_eval.errors import InputError
 from vo_eval.frames import FrameSource
 from vo_eval.io.ros.container import is_mcap, is_ros1_bag, is_rosbag2
 from vo_eval.io.ros.inspect import LogInspection
-from vo_eval.io.topics import ROLE_OPTION, TopicOptions
+from vo_eval.io.topics import TopicOptions
 from vo_eval.io.tum import TumSource, is_tum_folder
 from vo_eval.paths import check_input
 
@@ -87,12 +88,12 @@ def _open_tum(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSour
     """A TUM folder; topic options given for it (a run over logs and folders) are noted
     on its rows as ignored rather than dropped without a word."""
     source = TumSource(path, cfg)
+    # Every option off its default (`--estimate NAME=/topic` fails on its own, by name).
     given = [] if topics is None else [
-        "--" + name.replace("_", "-")
-        for name in (*ROLE_OPTION.values(), "gt_child_frame", "gt_parent_frame")
-        if getattr(topics, name) is not None
-    ] + [f"--{name.replace('_', '-')}" for name in ("use_log_time", "gt_is_odometry")
-         if getattr(topics, name)]  # fmt: skip
+        "--" + f.name.replace("_", "-")
+        for f in dataclasses.fields(topics)
+        if f.name != "estimate_topics" and getattr(topics, f.name) != f.default
+    ]
     if given:
         source.notes.append(f"{', '.join(given)} ignored: a TUM RGB-D folder has no topics")
     return source
