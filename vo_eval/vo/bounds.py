@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vo_eval.vo.kinematics import OnePointSolution, solve_one_point
+from vo_eval.vo.kinematics import OnePointSolution, planar_points, solve_one_point
 
 FloatArray = NDArray[np.float64]
 
@@ -49,10 +49,6 @@ class IncorrectMatchBounds:
     etheta_e35: FloatArray
     etheta_e39: FloatArray
     etheta_max_e42: FloatArray
-
-
-def _planar(p: ArrayLike) -> FloatArray:
-    return np.asarray(p, dtype=np.float64).reshape(-1, 2)
 
 
 def _l_jacobian(
@@ -105,8 +101,8 @@ def correct_match_bounds(
     Returns:
         The bounds; NaN where ``solution.valid`` is False.
     """
-    prev, cur = _planar(p_prev), _planar(p_cur)
-    e0, e1 = _planar(err_prev), _planar(err_cur)
+    prev, cur = planar_points(p_prev), planar_points(p_cur)
+    e0, e1 = planar_points(err_prev), planar_points(err_cur)
     a = prev[:, 0] - cur[:, 0]
     b = prev[:, 1] + cur[:, 1]
     rho2 = np.where(solution.valid, a**2 + b**2, np.nan)
@@ -195,7 +191,7 @@ def incorrect_match_bounds(
     Returns:
         The bounds; NaN where ``solution.valid`` is False or a denominator is ≤ 0.
     """
-    prev, cur = _planar(p_prev), _planar(p_cur)
+    prev, cur = planar_points(p_prev), planar_points(p_cur)
     ex = np.asarray(eps_x, dtype=np.float64).reshape(-1)
     ez = np.asarray(eps_z, dtype=np.float64).reshape(-1)
     ok = solution.valid

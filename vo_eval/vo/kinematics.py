@@ -43,7 +43,8 @@ class OnePointSolution:
     used_e14: BoolArray
 
 
-def _planar(p: ArrayLike) -> FloatArray:
+def planar_points(p: ArrayLike) -> FloatArray:
+    """Level-plane points ``(x, z)`` (or their errors) as an (N, 2) float64 array."""
     return np.asarray(p, dtype=np.float64).reshape(-1, 2)
 
 
@@ -58,7 +59,7 @@ def solve_one_point(p_prev: ArrayLike, p_cur: ArrayLike) -> OnePointSolution:
         The per-match solution; rows with non-finite input or ``z_{k-1} + z_k ≤ 0``
         are NaN with ``valid`` False.
     """
-    prev, cur = _planar(p_prev), _planar(p_cur)
+    prev, cur = planar_points(p_prev), planar_points(p_cur)
     x0, z0, x1, z1 = prev[:, 0], prev[:, 1], cur[:, 0], cur[:, 1]
     num = z0 + z1
     valid = np.isfinite(prev).all(axis=1) & np.isfinite(cur).all(axis=1) & (num > 0.0)
@@ -91,7 +92,7 @@ def predict_features(p_prev: ArrayLike, L_hat: ArrayLike, theta_hat: ArrayLike) 
     Returns:
         (N, 2) predicted ``[x̂_k, ẑ_k]`` ((M, N, 2) for M priors), m.
     """
-    prev = _planar(p_prev)
+    prev = planar_points(p_prev)
     L = np.asarray(L_hat, dtype=np.float64)
     t = np.asarray(theta_hat, dtype=np.float64)
     xs = prev[:, 0] + L * np.sin(t / 2.0)  # E18
