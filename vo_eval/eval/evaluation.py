@@ -277,6 +277,17 @@ def _floor_note(
     return ""
 
 
+def _fit_and_bound(
+    note: str, truth: NDArray[np.float64], error: NDArray[np.float64], final_bound: float
+) -> tuple[Fit, float]:
+    """One side of :func:`percent_errors`: the zero-intercept fit of ``error`` on ``truth``
+    and the accumulated bound in % of the final truth (Fig. 6: E26 over S_gt, E27 over
+    Ψ_gt); NaN throughout when ``note`` says the truth is below its floor or its noise."""
+    if note:
+        return Fit(math.nan, math.nan, math.nan), math.nan
+    return zero_intercept_fit(truth, error), 100.0 * final_bound / float(truth[-1])
+
+
 def _within(error_pct: float, bound_pct: float) -> bool | None:
     if math.isnan(error_pct) or math.isnan(bound_pct):
         return None
@@ -305,7 +316,6 @@ def percent_errors(
     """
     s_n = float(series.S_gt_m[-1])
     psi_n = float(series.Psi_gt_rad[-1])
-    nan_fit = Fit(math.nan, math.nan, math.nan)
     if noise is None:
         noise = GroundTruthNoise(math.nan, math.nan, math.nan, math.nan, 0)
 
@@ -313,20 +323,14 @@ def percent_errors(
         "distance", s_n, cfg.min_distance_m, "m", noise.distance_m,
         f"{1e3 * noise.position_sigma_m:.2g} mm per axis", cfg.noise_factor,
     )
-    if distance_note:
-        dist, dist_bound = nan_fit, math.nan
-    else:
-        dist = zero_intercept_fit(series.S_gt_m, series.e_dt_m)
-        dist_bound = 100.0 * d_L_final_m / s_n  # Fig. 6, E26
+    dist, dist_bound = _fit_and_bound(distance_note, series.S_gt_m, series.e_dt_m, d_L_final_m)
     heading_note = _floor_note(
         "heading", psi_n, cfg.min_heading_rad, "rad", noise.heading_rad,
         f"{1e3 * noise.yaw_sigma_rad:.2g} mrad", cfg.noise_factor,
     )
-    if heading_note:
-        head, head_bound = nan_fit, math.nan
-    else:
-        head = zero_intercept_fit(series.Psi_gt_rad, series.e_h_rad)
-        head_bound = 100.0 * d_theta12_final_rad / psi_n  # Fig. 6, E27
+    head, head_bound = _fit_and_bound(
+        heading_note, series.Psi_gt_rad, series.e_h_rad, d_theta12_final_rad
+    )
 
     return TrialErrors(
         gt_distance_m=s_n,
