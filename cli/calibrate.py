@@ -9,8 +9,7 @@ from pathlib import Path
 
 import click
 
-# Imported at the top for the options' defaults (the package brings numpy, scipy and
-# OpenCV with it); only `vo-eval calibrate-noise` imports this module.
+# The options' defaults; the module imports no library, so `--help` loads none.
 from vo_eval.calibration.options import CalibrationOptions
 
 from ._common import handle_errors
