@@ -63,15 +63,17 @@ def main() -> None:
             "vo-eval compare --help": [exe, "compare", "--help"],
             "vo-eval inspect --help": [exe, "inspect", "--help"],
             "vo-eval run --help": [exe, "run", "--help"],
+            "vo-eval bounds-map --help": [exe, "bounds-map", "--help"],
+            "vo-eval calibrate-noise --help": [exe, "calibrate-noise", "--help"],
             "vo-eval check RESULTS": [exe, "check", str(results), "--baseline", str(baseline)],
         }
         times = {name: best_of(args.repeat, argv) for name, argv in cases.items()}
     wall0, cpu0 = times['python -c "import click"']
     print(f"best of {args.repeat}, fresh interpreters; ratios against import click")
-    print(f"{'command':<26} {'wall ms':>8} {'ratio':>6} {'cpu ms':>8} {'ratio':>6}")
+    print(f"{'command':<30} {'wall ms':>8} {'ratio':>6} {'cpu ms':>8} {'ratio':>6}")
     for name, (wall, cpu) in times.items():
         ms = f"{1e3 * wall:8.1f} {wall / wall0:6.2f} {1e3 * cpu:8.1f} {cpu / cpu0:6.2f}"
-        print(f"{name:<26} {ms}")
+        print(f"{name:<30} {ms}")
 
 
 if __name__ == "__main__":
