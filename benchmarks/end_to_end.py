@@ -14,13 +14,18 @@ recorded in ``run.json`` ``timing_s`` (medians too).
 2. The paper's 10-trial oval (``configs/benchmarks/paper_oval.toml``) simulated into a
    temporary folder with ``--oval-frames`` frames a trial, run with ``--jobs 2``.
 
+The package's bytecode is compiled first, as ``pip install`` does; without it
+(``--no-compile``) every run compiles vo-eval's modules again where bytecode is not
+written (``PYTHONDONTWRITEBYTECODE``, as on our CI machines).
+
     python benchmarks/end_to_end.py [TUM_FOLDER] [--frames 200 | --frames 0 (skip)]
-        [--repeat 3] [--oval-frames 120 | --oval-frames 0 (skip)]
+        [--repeat 3] [--oval-frames 120 | --oval-frames 0 (skip)] [--no-compile]
 """
 
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
 import resource
@@ -146,8 +151,14 @@ def main() -> None:
     parser.add_argument("--oval-frames", type=int, default=120,
                         help="frames per simulated oval trial (0: skip the oval)")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--no-compile", action="store_true",
+                        help="leave vo-eval's bytecode as it is (see above)")
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    if not args.no_compile:
+        for package in ("vo_eval", "cli"):
+            compileall.compile_dir(ROOT / package, quiet=1)
+    print(f"bytecode: {'as found' if args.no_compile else 'compiled first'}")
     print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)

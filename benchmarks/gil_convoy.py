@@ -11,6 +11,10 @@ interval to ``DECODE_SWITCH_INTERVAL_S`` while its pool decodes.
 2. The whole trial (``app.run.run_and_draw`` with figures, in a fresh interpreter each
    time) at each interval: its wall time against single-thread decoding of the same
    frames, alternated ``--repeat`` times, medians.
+3. Where a decode thread waits: each step of loading a frame, ms a frame, on its own and
+   beside the busy thread at the pool's interval. A step that lets the GIL go (a file
+   read, an OpenCV call, a numpy operation on a whole image) waits for it back each
+   time; one that lets it go many times a frame shows it most.
 
     python benchmarks/gil_convoy.py [TUM_FOLDER] [--frames 200] [--repeat 3]
 """
@@ -25,13 +29,18 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import cv2
+import numpy as np
 from end_to_end import decode, first_frames, frame_files
 
 from vo_eval.app import executors
 from vo_eval.config import load_config
+from vo_eval.io.images import image_size
 from vo_eval.io.tum import TumSource
+from vo_eval.paths import file_problem
+from vo_eval.vo.features import detect_frame
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "datasets" / "tum_fr1_xyz"
@@ -83,6 +92,45 @@ def pool_seconds(trial: Path, interval_s: float, beside_busy: bool) -> float:
     return wall
 
 
+def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str, float]:
+    """Seconds a frame spends in each step of its loading, on this thread, per frame."""
+    cfg = load_config([CONFIG], dataset_dir=pairs[0][0].parent.parent)
+    scale = np.float32(cfg.camera.depth_scale)  # uint16 ÷ float32: float32, as read_depth_png
+    stop = threading.Event()
+    hog = threading.Thread(target=busy, args=(stop,), daemon=True)
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(executors.DECODE_SWITCH_INTERVAL_S)
+    if beside_busy:
+        hog.start()
+    spent: dict[str, float] = {}
+
+    def timed(step: str, fn: Any, *args: Any) -> Any:
+        start = time.perf_counter()
+        value = fn(*args)
+        spent[step] = spent.get(step, 0.0) + time.perf_counter() - start
+        return value
+
+    def decoded(data: bytes, flags: int) -> Any:
+        return cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+
+    for rgb, depth in pairs:
+        timed("check the files", file_problem, rgb)
+        timed("check the files", file_problem, depth)
+        rgb_b = timed("read the bytes", rgb.read_bytes)
+        depth_b = timed("read the bytes", depth.read_bytes)
+        timed("header and CRCs", image_size, rgb_b)
+        timed("header and CRCs", image_size, depth_b)
+        bgr = timed("decode colour", decoded, rgb_b, cv2.IMREAD_COLOR)
+        raw = timed("decode depth", decoded, depth_b, cv2.IMREAD_UNCHANGED)
+        depth_m = timed("depth to metres", np.divide, raw, scale)
+        timed("detection", detect_frame, bgr, depth_m, cfg.features, True)
+    stop.set()
+    if beside_busy:
+        hog.join()
+    sys.setswitchinterval(before)
+    return {step: s / len(pairs) for step, s in spent.items()}
+
+
 def trial_seconds(trial: Path, interval_s: float) -> float:
     proc = subprocess.run([sys.executable, "-c", _TRIAL, str(trial), str(interval_s),
                            str(CONFIG)], check=True, capture_output=True, text=True)
@@ -121,6 +169,11 @@ def main() -> None:
             ratios = [w / x for w, x in zip(walls, decodes, strict=True)]
             print(f"  whole trial at {name:<24}: {statistics.median(walls):6.2f} s = "
                   f"{statistics.median(ratios):.2f}x decode")
+        alone, beside = step_seconds(pairs, False), step_seconds(pairs, True)
+        print(f"a frame's loading, step by step (ms a frame; beside a busy thread at "
+              f"{short * 1e3:g} ms):")
+        for step, s in alone.items():
+            print(f"  {step:<16}: {s * 1e3:6.2f} alone, {beside[step] * 1e3:6.2f} beside")
 
 
 if __name__ == "__main__":

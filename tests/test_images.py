@@ -97,6 +97,52 @@ def test_damaged_png_is_refused_before_libpng_sees_it(
         decode_image(data, cv2.IMREAD_COLOR, "f.png", ImageLimit(1 << 24))
 
 
+def _idat_chunks(data: bytes) -> list[tuple[int, int]]:
+    """(offset of its data, length) of every IDAT chunk of a PNG."""
+    out, pos = [], 8
+    while pos < len(data):
+        length, kind = struct.unpack_from(">I4s", data, pos)
+        if kind == b"IDAT":
+            out.append((pos + 8, length))
+        pos += 12 + length
+    return out
+
+
+@pytest.mark.parametrize("where", ["first", "past 5 kB", "last"])
+def test_a_flipped_byte_anywhere_in_a_large_chunk_fails_its_crc(
+    no_decoder: None, where: str
+) -> None:
+    data = png(_noise(640, 480))
+    start, length = _idat_chunks(data)[0]
+    assert length > 5 * 1024  # the CRC runs over such a chunk in pieces
+    at = start + {"first": 0, "past 5 kB": 5 * 1024 + 3, "last": length - 1}[where]
+    damaged = data[:at] + bytes([data[at] ^ 0x40]) + data[at + 1 :]
+    with pytest.raises(InputError, match="fails its CRC"):
+        decode_image(damaged, cv2.IMREAD_COLOR, "f.png", ImageLimit(1 << 24))
+
+
+def test_the_crc_check_never_lets_the_gil_go(monkeypatch: pytest.MonkeyPatch) -> None:
+    """CPython's zlib.crc32 releases the GIL for more than 5 kB; a decode thread coming
+    back from it waits behind the VO's thread. The header check hands it no more."""
+    import zlib
+
+    import vo_eval.io.images as images
+
+    sizes: list[int] = []
+
+    class Recording:
+        @staticmethod
+        def crc32(data: Any, value: int = 0) -> int:
+            sizes.append(len(data))
+            return zlib.crc32(data, value)
+
+    monkeypatch.setattr(images, "zlib", Recording)
+    data = png(_noise(640, 480))
+    assert image_size(data) == ("PNG", 640, 480)
+    assert sizes and max(sizes) <= 5 * 1024
+    assert sum(sizes) == sum(length + 4 for _, length in _idat_chunks(data)) + 17 + 4
+
+
 def test_cut_jpeg_is_refused(no_decoder: None) -> None:
     data = _jpeg(64, 48)
     with pytest.raises(InputError, match="JPEG is cut short"):

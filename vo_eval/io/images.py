@@ -63,6 +63,21 @@ class ImageLimit:
         return ""
 
 
+# CPython's zlib.crc32 lets the GIL go for any buffer over 5 kB and a PNG's IDAT chunks
+# are 8 kB, about 80 a frame; coming back from each, a decode thread waits for the GIL
+# behind the VO's thread (up to the switch interval). Pieces of at most 5 kB keep it: the
+# CRC itself takes about 0.1 ms a frame (python benchmarks/gil_convoy.py, "header").
+_CRC_PIECE = 5 * 1024
+
+
+def _crc32(chunk: memoryview) -> int:
+    """zlib's CRC-32 of ``chunk``, computed without releasing the GIL."""
+    crc = 0
+    for start in range(0, len(chunk), _CRC_PIECE):
+        crc = zlib.crc32(chunk[start : start + _CRC_PIECE], crc)
+    return crc
+
+
 def _png_size(data: bytes) -> tuple[int, int]:
     """Width and height of a PNG, after checking every chunk's CRC up to ``IEND``."""
     view = memoryview(data)  # slices without copies
@@ -77,7 +92,7 @@ def _png_size(data: bytes) -> tuple[int, int]:
         if end > len(data):
             raise ValueError(f"PNG is cut short inside its {kind!r} chunk")
         (crc,) = struct.unpack_from(">I", data, end - 4)
-        if zlib.crc32(view[pos + 4 : end - 4]) != crc:
+        if _crc32(view[pos + 4 : end - 4]) != crc:
             raise ValueError(f"PNG {kind!r} chunk fails its CRC (damaged file)")
         if size is None:
             if kind != "IHDR" or length < 8:

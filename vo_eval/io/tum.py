@@ -223,7 +223,9 @@ def read_depth_png(path: Path, scale: float, limit: ImageLimit) -> NDArray[np.fl
             f"{path}: depth image must be 16-bit single-channel, got {raw.dtype} "
             f"with shape {raw.shape}"
         )
-    return (raw.astype(np.float32) / np.float32(scale)).astype(np.float32)
+    # One pass (uint16 → float32, divided in float32): the same values as converting first.
+    metres: NDArray[np.float32] = np.divide(raw, np.float32(scale), dtype=np.float32)
+    return metres
 
 
 def read_image(path: Path, flags: int, limit: ImageLimit) -> NDArray[np.generic]:

@@ -509,9 +509,9 @@ def detect_frame(
     n_detected = uv.shape[0]
     if tracked:
         sigma = cfg.track_smoothing_px
-        smooth = np.asarray(gray if sigma == 0 else cv2.GaussianBlur(gray, (0, 0), sigma))
-        return Detection((cfg, True), uv, n_detected, smooth.astype(np.uint8),
-                         depth_step_m(depth_m))
+        smooth = np.asarray(gray if sigma == 0 else cv2.GaussianBlur(gray, (0, 0), sigma),
+                            np.uint8)  # already uint8: no copy
+        return Detection((cfg, True), uv, n_detected, smooth, depth_step_m(depth_m))
     if cfg.subpixel and n_detected:
         uv = refine_subpixel(gray, uv)
     return Detection((cfg, False), uv, n_detected, gray)
