@@ -14,7 +14,9 @@ interval to ``DECODE_SWITCH_INTERVAL_S`` while its pool decodes.
 3. Where a decode thread waits: each step of loading a frame, ms a frame, on its own and
    beside the busy thread at the pool's interval. A step that lets the GIL go (a file
    read, an OpenCV call, a numpy operation on a whole image) waits for it back each
-   time; one that lets it go many times a frame shows it most.
+   time; one that lets it go many times a frame shows it most. "(whole chunks)": the
+   header check as it was before commit f086de5, each chunk's CRC in one call, which
+   CPython's zlib makes without the GIL for more than 5 kB.
 
     python benchmarks/gil_convoy.py [TUM_FOLDER] [--frames 200] [--repeat 3]
 """
@@ -37,6 +39,7 @@ from end_to_end import decode, first_frames, frame_files
 
 from vo_eval.app import executors
 from vo_eval.config import load_config
+from vo_eval.io import images
 from vo_eval.io.images import image_size
 from vo_eval.io.tum import TumSource
 from vo_eval.paths import file_problem
@@ -103,6 +106,7 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
     if beside_busy:
         hog.start()
     spent: dict[str, float] = {}
+    piece = images._CRC_PIECE
 
     def timed(step: str, fn: Any, *args: Any) -> Any:
         start = time.perf_counter()
@@ -120,6 +124,10 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
         depth_b = timed("read the bytes", depth.read_bytes)
         timed("header and CRCs", image_size, rgb_b)
         timed("header and CRCs", image_size, depth_b)
+        images._CRC_PIECE = 1 << 30  # each chunk's CRC in one zlib.crc32 call, as before
+        timed("  (whole chunks)", image_size, rgb_b)
+        timed("  (whole chunks)", image_size, depth_b)
+        images._CRC_PIECE = piece
         bgr = timed("decode colour", decoded, rgb_b, cv2.IMREAD_COLOR)
         raw = timed("decode depth", decoded, depth_b, cv2.IMREAD_UNCHANGED)
         depth_m = timed("depth to metres", np.divide, raw, scale)
