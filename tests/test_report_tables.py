@@ -253,3 +253,32 @@ def test_a_note_that_names_its_trial_is_not_labelled_again() -> None:
         "Sensor error model: simulated: slalom/trial_00.",
         "Sensor error model: simulated: slalom/trial_01.",
     ]
+
+
+def test_a_trials_own_notes_reach_the_summary_once() -> None:
+    """run.json's ``trials[].notes`` (levelling, ignored options, the planarity measure)
+    are listed in summary.md's notes; one a row already carries is not repeated, and the
+    planarity measure replaces the generic warning's words."""
+    df = _rows(("a", ""), ("b", ""))
+    df["planar_warning"] = pd.array([True, False], dtype="boolean")
+    df["notes"] = ["steps back; short log", ""]
+    run = {"trials": [
+        {"name": "a", "config": {}, "notes": [
+            "not planar: out-of-plane range 0.3 m > 0.05 m",
+            "levelled from the accelerometer: pitch 3 deg",
+            "short log",
+        ]},
+        {"name": "b", "config": {}, "notes": ["--rgb-topic ignored:\n a TUM folder"]},
+        {"name": "c", "config": {}},  # failed: no notes
+    ]}  # fmt: skip
+    assert notes(df, run) == [
+        "Warning: trial a is not planar: out-of-plane range 0.3 m > 0.05 m.",
+        "a: steps back; short log",
+        "a: levelled from the accelerometer: pitch 3 deg",
+        "b: --rgb-topic ignored: a TUM folder",
+    ]
+    # A run.json from before trials had notes: the generic warning, the rows' notes.
+    assert notes(df, {"trials": [{"name": "a", "config": {}}]}) == [
+        "Warning: trial a is not planar (out-of-plane motion or tilt above limit).",
+        "a: steps back; short log",
+    ]

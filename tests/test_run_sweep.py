@@ -93,12 +93,11 @@ def test_summary_notes_give_each_sweep_values_config(sample_copy: Path, tmp_path
     assert f"{detector} feature coordinates undistorted (features.undistort=true)." in notes
     assert f"{detector} no undistortion (features.undistort=false)." in notes
     assert "- Motion prior: constant_velocity." in notes  # shared by both: once, unlabelled
-    # The handheld sample is not planar: each trial's warning reaches the notes.
+    # The handheld sample is not planar: each trial's warning reaches the notes, with the
+    # extent its trial measured.
     for value in ("true", "false"):
-        assert (
-            f"- Warning: trial sample@features.undistort={value} is not planar "
-            "(out-of-plane motion or tilt above limit)."
-        ) in notes
+        warning = f"- Warning: trial sample@features.undistort={value} is not planar: "
+        assert sum(n.startswith(warning) and "out-of-plane range" in n for n in notes) == 1
     code, _, stderr = invoke("report", out, "--no-figures", "--quiet")
     assert code == 0, stderr
     assert (out / "summary.md").read_text() == md

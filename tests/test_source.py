@@ -93,3 +93,18 @@ def test_topic_options_given_for_a_tum_folder_are_noted_as_ignored(sample_copy: 
     assert tum.open(sample_copy, cfg, given).notes == [
         "--rgb-topic, --gt-child-frame, --use-log-time ignored: a TUM RGB-D folder has no topics"
     ]
+
+
+def test_a_run_says_in_its_summary_which_options_a_tum_folder_ignored(
+    sample_copy: Path, tmp_path: Path
+) -> None:
+    from click.testing import CliRunner
+    from vo_eval.cli import main
+
+    out = tmp_path / "r"
+    res = CliRunner().invoke(main, ["run", str(sample_copy), "--out", str(out), "--no-figures",
+                                    "--rgb-topic", "/camera/rgb"])
+    assert res.exit_code == 0, res.output
+    text = (out / "summary.md").read_text(encoding="utf-8")
+    assert f"- {sample_copy.name}: --rgb-topic ignored: a TUM RGB-D folder has no topics" in text
+    assert "levelled from the accelerometer" in text  # the trial's other notes too

@@ -86,7 +86,8 @@ def _inspect_bag(path: Path, topics: TopicOptions | None) -> LogInspection:
 
 def _open_tum(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSource:
     """A TUM folder; topic options given for it (a run over logs and folders) are noted
-    on its rows as ignored rather than dropped without a word."""
+    as ignored in its trial's notes (``run.json``, the notes of ``summary.md``) rather
+    than dropped without a word."""
     source = TumSource(path, cfg)
     # Every option off its default (`--estimate NAME=/topic` fails on its own, by name).
     given = [] if topics is None else [

@@ -226,17 +226,50 @@ def _who(labels: list[str], every: list[str]) -> str:
     return "; ".join(labels)
 
 
+_NOT_PLANAR = "not planar: "  # how the runner's planarity note starts
+
+
 def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
     """Plain-text notes for a summary: how the run was set up (each trial's own config, so
-    a sweep's values are all there) and what to watch for (planarity, each row's notes)."""
+    a sweep's values are all there) and what to watch for: planarity (with the trial's
+    measured extent when ``run.json`` has it), each row's notes, then each trial's own
+    notes from ``run.json`` (``trials[].notes``: its levelling, a sync or window
+    adjustment, options its source ignored) that no row repeats."""
     out = _merged(_trials_setup(df, run))
+    said = _trial_notes(run)
     planar = df[df["planar_warning"].fillna(False).astype(bool)]
-    for trial in dict.fromkeys(planar["trial"]):
-        out.append(
-            f"Warning: trial {trial} is not planar (out-of-plane motion or tilt above limit)."
+    for trial in dict.fromkeys(str(t) for t in planar["trial"]):
+        why = next((n for n in said.get(trial, []) if n.startswith(_NOT_PLANAR)), None)
+        if why is None:
+            out.append(
+                f"Warning: trial {trial} is not planar (out-of-plane motion or tilt above limit)."
+            )
+        else:
+            out.append(f"Warning: trial {trial} is {why}.")
+    rows = _row_notes(df) if "notes" in df.columns else []
+    out.extend(rows)
+    for trial, texts in said.items():
+        # A row's notes are its trial's and its own, joined with "; ": a trial note found
+        # in one of them is said already.
+        mine = [r for r in rows if r.startswith((f"{trial}: ", f"{trial} / "))]
+        out.extend(
+            f"{trial}: {n}" for n in texts
+            if not n.startswith(_NOT_PLANAR) and not any(n in r for r in mine)
         )
-    if "notes" in df.columns:
-        out.extend(_row_notes(df))
+    return out
+
+
+def _trial_notes(run: Mapping[str, Any]) -> dict[str, list[str]]:
+    """Each trial's own notes in ``run.json`` (``trials[].notes``), in the run's order."""
+    entries = run.get("trials")
+    out: dict[str, list[str]] = {}
+    for e in entries if isinstance(entries, list) else []:
+        if not isinstance(e, Mapping) or not isinstance(e.get("name"), str):
+            continue
+        texts = e.get("notes")
+        if isinstance(texts, list):
+            out[e["name"]] = [" ".join(t.split()) for t in texts if isinstance(t, str)
+                              and t.strip()]
     return out
 
 
