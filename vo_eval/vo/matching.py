@@ -69,10 +69,10 @@ def prior_displacement_exact(
     Args:
         p_prev: (N, 2) features in frame k−1, m.
         L_hat, theta_hat: the prior, m and rad; scalar or (N,).
-        delta, alpha: prior errors, m and rad; scalar or (N,).
+        delta, alpha: prior errors, m and rad; scalar, (N,), or (M, 1) for M at once.
 
     Returns:
-        (N, 2) ``[ex, ez]``, m.
+        (N, 2) ``[ex, ez]`` ((M, N, 2) for M prior errors), m.
     """
     L = np.asarray(L_hat, dtype=np.float64)
     t = np.asarray(theta_hat, dtype=np.float64)
@@ -103,10 +103,10 @@ def prior_displacement_e20_e21(
     Args:
         p_hat: (N, 2) predicted ``[x̂_k, ẑ_k]`` (E18 at the prior), m.
         L_hat, theta_hat: the prior, m and rad; scalar or (N,).
-        delta, alpha: prior errors, m and rad; scalar or (N,).
+        delta, alpha: prior errors, m and rad; scalar, (N,), or (M, 1) for M at once.
 
     Returns:
-        (N, 2) ``[ex, ez]``, m.
+        (N, 2) ``[ex, ez]`` ((M, N, 2) for M prior errors), m.
     """
     ph = np.asarray(p_hat, dtype=np.float64).reshape(-1, 2)
     L = np.asarray(L_hat, dtype=np.float64)
@@ -148,12 +148,11 @@ def max_prior_displacement(
         (N, 2) ``[ex_max, ez_max]`` ≥ 0, m.
     """
     prev = np.asarray(p_prev, dtype=np.float64).reshape(-1, 2)
-    # E19 box corners and the α = 0 edge midpoints, all predicted at once (E18):
-    # prior_displacement_exact at each of them.
-    delta = np.repeat([-delta_max, delta_max], 3)
-    alpha = np.tile([-alpha_max, 0.0, alpha_max], 2)
-    at_corners = predict_features(prev, (L_hat + delta)[:, None], (theta_hat + alpha)[:, None])
-    out: FloatArray = np.abs(at_corners - predict_features(prev, L_hat, theta_hat)).max(axis=0)
+    # E19 box corners and the α = 0 edge midpoints, all six at once.
+    delta = np.repeat([-delta_max, delta_max], 3)[:, None]
+    alpha = np.tile([-alpha_max, 0.0, alpha_max], 2)[:, None]
+    disp = prior_displacement_exact(prev, L_hat, theta_hat, delta, alpha)
+    out: FloatArray = np.abs(disp).max(axis=0)
     return out
 
 
