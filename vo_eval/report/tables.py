@@ -169,12 +169,7 @@ _Setup = tuple[str, str, dict[str, str]]  # trial, its sweep run_label (or ""), 
 def _trials_setup(df: pd.DataFrame, run: Mapping[str, Any]) -> list[_Setup]:
     """Each trial that ran with its setup notes, from its own config in ``run.json``
     (``trials[].config``; a run.json without it: the run's ``config``)."""
-    entries = run.get("trials")
-    by_name = {
-        e["name"]: e
-        for e in (entries if isinstance(entries, list) else [])
-        if isinstance(e, Mapping) and isinstance(e.get("name"), str)
-    }
+    by_name = _trial_entries(run)
     ran = df[df["method"].astype(str) != FAILED]
     out = []
     for trial in dict.fromkeys(str(t) for t in (ran if len(ran) else df)["trial"]):
@@ -259,17 +254,23 @@ def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
     return out
 
 
+def _trial_entries(run: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """``run.json``'s trial entries by name, in the run's order (malformed ones skipped)."""
+    entries = run.get("trials")
+    return {
+        e["name"]: e
+        for e in (entries if isinstance(entries, list) else [])
+        if isinstance(e, Mapping) and isinstance(e.get("name"), str)
+    }
+
+
 def _trial_notes(run: Mapping[str, Any]) -> dict[str, list[str]]:
     """Each trial's own notes in ``run.json`` (``trials[].notes``), in the run's order."""
-    entries = run.get("trials")
     out: dict[str, list[str]] = {}
-    for e in entries if isinstance(entries, list) else []:
-        if not isinstance(e, Mapping) or not isinstance(e.get("name"), str):
-            continue
+    for name, e in _trial_entries(run).items():
         texts = e.get("notes")
         if isinstance(texts, list):
-            out[e["name"]] = [" ".join(t.split()) for t in texts if isinstance(t, str)
-                              and t.strip()]
+            out[name] = [" ".join(t.split()) for t in texts if isinstance(t, str) and t.strip()]
     return out
 
 
