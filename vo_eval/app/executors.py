@@ -337,10 +337,11 @@ def running(frames: Generator[T, None, None]) -> Iterator[T]:
 
 
 # How often the GIL changes hands while frames decode on other threads (Python's default
-# is 5 ms). A decode thread returning from OpenCV, which released the GIL, waits up to this
-# long for it whenever a busy thread (the VO, an import) holds it, and it does so about ten
-# times a frame: at 5 ms the pool decoded several times slower beside such a thread
-# (python benchmarks/gil_convoy.py).
+# is 5 ms). A decode thread returning from OpenCV, a file read or a whole-image numpy
+# operation, which released the GIL, waits up to this long for it whenever a busy thread
+# (the VO, an import) holds it, many times a frame: at 5 ms the pool decoded about three
+# times slower beside a pure-Python thread. The whole trial shows no difference beyond
+# run-to-run noise (python benchmarks/gil_convoy.py).
 DECODE_SWITCH_INTERVAL_S = 0.0005
 
 

@@ -66,7 +66,8 @@ class ImageLimit:
 # CPython's zlib.crc32 lets the GIL go for any buffer over 5 kB and a PNG's IDAT chunks
 # are 8 kB, about 80 a frame; coming back from each, a decode thread waits for the GIL
 # behind the VO's thread (up to the switch interval). Pieces of at most 5 kB keep it: the
-# CRC itself takes about 0.1 ms a frame (python benchmarks/gil_convoy.py, "header").
+# whole header check takes about 0.4 ms a frame, 0.9 ms beside a busy Python thread
+# against 7 ms in whole chunks (python benchmarks/gil_convoy.py, "header and CRCs").
 _CRC_PIECE = 5 * 1024
 
 
