@@ -52,8 +52,8 @@ COMMANDS: Mapping[str, LazyCommand] = {
     "inspect": LazyCommand(
         "inspect_cmd:inspect",
         "List the topics of the log LOG (an .mcap file, a ROS 1 .bag or a rosbag2 folder: "
-        "types, counts, rates, time span) and the topics `vo-eval run` would use with the "
-        "same topic options.",
+        "types, counts, rates, time span), the topics `vo-eval run` would use with the "
+        "same topic options, and the pose topics and TF transforms an --estimate could name.",
     ),
     "report": LazyCommand(
         "report:report", "Rewrite RESULTS_DIR/summary.{md,json,tex} and figures/ from its files."

@@ -7,6 +7,7 @@ command that reads logs.
 from __future__ import annotations
 
 import datetime as dt
+import itertools
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -132,8 +133,35 @@ def render_inspection(result: LogInspection) -> str:
             lines.append(f"  {'  ' * depth}{parent} -> {child}  {kind}  {count}")
         if result.gt_chain:
             lines.append(f"ground truth frame: {result.gt_chain}")
+    lines.extend(_estimate_lines(result))
     lines.extend(f"note: {n}" for n in result.notes)
     return "\n".join(lines)
+
+
+def _estimate_lines(result: LogInspection) -> list[str]:
+    """The topics (and moving TF transforms) an ``--estimate NAME=/TOPIC`` could name,
+    besides the ground truth's."""
+    from vo_eval.io import topics as tp
+
+    gt = result.selection.get("gt")
+    odom = result.selection.get("odom")
+    kinds = {s.topic: tp.message_kind(s.type) for s in result.topics if s.count}
+    found: list[tuple[str, str]] = []
+    for topic, kind in kinds.items():
+        if kind in tp.ESTIMATE_TYPES and kind != tp.TF_MESSAGE and topic != gt:
+            found.append((topic, kind + ("  (also the wheel odometry)" if topic == odom else "")))
+    moving = [t for t, k in kinds.items() if k == tp.TF_MESSAGE and not t.endswith("_static")]
+    chain = result.gt_chain.split(" (", 1)[0].split(" -> ")  # "a -> b -> c (kinds)"
+    on_chain = set(itertools.pairwise(chain))
+    if len(moving) == 1:
+        for _, parent, child, kind, count in result.tf:
+            if kind == "moving" and (parent, child) not in on_chain:
+                found.append((f"{moving[0]}:{parent}->{child}", f"moving TF transform ({count})"))
+    if not found:
+        return []
+    width = max(len(name) for name, _ in found)
+    return ["", "--estimate NAME=TOPIC could name:",
+            *(f"  {name:<{width}}  {what}" for name, what in found)]
 
 
 @click.command("inspect")
@@ -142,8 +170,8 @@ def render_inspection(result: LogInspection) -> str:
 @handle_errors
 def inspect(log: Path, **kwargs: Any) -> None:
     """List the topics of the log LOG (an .mcap file, a ROS 1 .bag or a rosbag2 folder:
-    types, counts, rates, time span) and the topics `vo-eval run` would use with the same
-    topic options."""
+    types, counts, rates, time span), the topics `vo-eval run` would use with the same
+    topic options, and the pose topics and TF transforms an --estimate could name."""
     from vo_eval.io.source import inspect as inspect_log
 
     click.echo(render_inspection(inspect_log(log, topics_from_options(kwargs))))

@@ -154,9 +154,6 @@ def run(
         on_trial=_TrialBar() if parallel and tty else None,
         topics=topics, mcap_out=mcap_out, estimates=specs, started=started,
     )
-    from vo_eval.io.summary import read_summary_csv  # pandas: loaded as the trials ran
-    from vo_eval.report.tables import render_console
-    click.echo(render_console(read_summary_csv(outcome.out / "summary.csv")))
     _print_outcome(outcome, mcap_out, timing)
     if outcome.failures:
         raise SystemExit(EXIT_ERROR)
@@ -190,15 +187,32 @@ def _with_shorthands(
     return sets
 
 
-def _print_outcome(outcome: RunOutcome, mcap_out: Path | None, timing: bool) -> None:
-    """Where the results are, then on stderr the timing, warnings, bugs and failures."""
-    from vo_eval.app.run import timing_lines
+# The notes a run prints on stderr at most; summary.md has them all.
+MAX_NOTES = 12
 
+
+def _print_outcome(outcome: RunOutcome, mcap_out: Path | None, timing: bool) -> None:
+    """The table and where the results are, then on stderr the timing, what to watch for
+    in the numbers (the first :data:`MAX_NOTES` notes), warnings, bugs and failures."""
+    from vo_eval.app.run import timing_lines
+    from vo_eval.io.summary import read_run_json, read_summary_csv  # pandas: loaded already
+    from vo_eval.report.tables import render_console, watch_notes
+
+    summary = read_summary_csv(outcome.out / "summary.csv")
+    click.echo(render_console(summary))
+    notes = watch_notes(summary, read_run_json(outcome.out))
     click.echo(f"results: {outcome.out}")
     if mcap_out is not None:
         click.echo(f"trajectories for Foxglove: {mcap_out}")
     if timing:
         click.echo("\n".join(timing_lines(outcome)), err=True)
+    for text in notes[:MAX_NOTES]:
+        warning = text.removeprefix("Warning: ")
+        kind = "note" if warning == text else "warning"
+        click.echo(f"vo-eval: {kind}: {warning}", err=True)
+    if len(notes) > MAX_NOTES:
+        click.echo(f"vo-eval: note: {len(notes) - MAX_NOTES} more notes in "
+                   f"{outcome.out / 'summary.md'}", err=True)  # fmt: skip
     for name, text in outcome.warnings:
         click.echo(
             f"vo-eval: warning: trial {name}: {text}; its rows are marked truncated = true",

@@ -109,6 +109,21 @@ def pose(stamp: int, x: float, frame: str = "world") -> dict[str, Any]:
     }
 
 
+def odom(stamp: int, x: float) -> dict[str, Any]:
+    """A nav_msgs/Odometry message at (x, 2, 3), still."""
+    p = pose(stamp, x)
+    twist = {
+        "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+        "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
+    }
+    return {
+        "header": p["header"],
+        "child_frame_id": "base_link",
+        "pose": {"pose": p["pose"], "covariance": [0.0] * 36},
+        "twist": {"twist": twist, "covariance": [0.0] * 36},
+    }
+
+
 def rgbd_log(
     path: Path,
     n: int = 3,
@@ -393,19 +408,6 @@ def test_tf_child_and_parent_selection(tmp_path: Path) -> None:
 
 
 def test_transform_stamped_and_odometry(tmp_path: Path) -> None:
-    def odom(stamp: int, x: float) -> dict[str, Any]:
-        p = pose(stamp, x)
-        twist = {
-            "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
-            "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
-        }
-        return {
-            "header": p["header"],
-            "child_frame_id": "base_link",
-            "pose": {"pose": p["pose"], "covariance": [0.0] * 36},
-            "twist": {"twist": twist, "covariance": [0.0] * 36},
-        }
-
     ts = tf_msg(T0, ("world", "robot", 4.0))["transforms"][0]
     extra = [("/mocap/tf", "geometry_msgs/msg/TransformStamped", T0, ts)] + [
         ("/odom", "nav_msgs/msg/Odometry", T0 + k, odom(T0 + k * 10**7, k * 0.5)) for k in range(4)
@@ -717,6 +719,7 @@ def test_inspect_lists_topics_and_choice(tmp_path: Path) -> None:
     gt = [
         ("/vrpn_mocap/a/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0)),
         ("/vrpn_mocap/b/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0)),
+        ("/odom", "nav_msgs/msg/Odometry", T0, odom(T0, 0.0)),
     ]
     log = rgbd_log(tmp_path / "log.mcap", n=5, extra=gt)
     result = inspect_mcap(log)
@@ -731,6 +734,10 @@ def test_inspect_lists_topics_and_choice(tmp_path: Path) -> None:
     assert "ambiguous: /vrpn_mocap/a/pose, /vrpn_mocap/b/pose" in out.output
     chosen = CliRunner().invoke(main, ["inspect", str(log), "--gt-topic", "/vrpn_mocap/b/pose"])
     assert "gt           /vrpn_mocap/b/pose  (explicit)" in chosen.output
+    # the other pose topic is what an --estimate could name; the ground truth's is not
+    listed = chosen.output.split("--estimate NAME=TOPIC could name:\n", 1)[1].splitlines()
+    assert listed == ["  /odom               nav_msgs/msg/Odometry  (also the wheel odometry)",
+                      "  /vrpn_mocap/a/pose  geometry_msgs/msg/PoseStamped"]  # fmt: skip
     # ambiguity is an error for a run
     with pytest.raises(InputError, match="choose one with --gt-topic"):
         McapSource(log, Config()).open()

@@ -108,3 +108,28 @@ def test_a_run_says_in_its_summary_which_options_a_tum_folder_ignored(
     text = (out / "summary.md").read_text(encoding="utf-8")
     assert f"- {sample_copy.name}: --rgb-topic ignored: a TUM RGB-D folder has no topics" in text
     assert "levelled from the accelerometer" in text  # the trial's other notes too
+    # and on stderr, where a user sees them beside the table (which stays on stdout)
+    name = sample_copy.name
+    assert f"vo-eval: warning: trial {name} is not planar: out-of-plane range" in res.stderr
+    assert f"vo-eval: note: {name}: --rgb-topic ignored" in res.stderr
+    assert "vo-eval:" not in res.stdout
+
+
+def test_a_run_prints_its_first_notes_and_says_where_the_rest_are(
+    sample_copy: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from click.testing import CliRunner
+    from vo_eval.cli import main
+    from vo_eval.cli.run import MAX_NOTES
+
+    from vo_eval.report import tables
+
+    many = [f"note {k}" for k in range(MAX_NOTES + 3)]
+    monkeypatch.setattr(tables, "watch_notes", lambda df, run: many)
+    out = tmp_path / "r"
+    res = CliRunner().invoke(main, ["run", str(sample_copy), "--out", str(out), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    printed = [ln for ln in res.stderr.splitlines() if ln.startswith("vo-eval: note: ")]
+    assert printed == [f"vo-eval: note: note {k}" for k in range(MAX_NOTES)] + [
+        f"vo-eval: note: 3 more notes in {out / 'summary.md'}"
+    ]

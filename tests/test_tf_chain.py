@@ -132,6 +132,20 @@ def test_inspect_shows_the_tf_tree(tmp_path: Path, kind: str) -> None:
     ) in out.output
 
 
+def test_inspect_lists_the_moving_transforms_an_estimate_could_name(tmp_path: Path) -> None:
+    bag = _bag(tmp_path, "ros1", moving_camera=True)
+    out = CliRunner().invoke(main, ["inspect", str(bag)])
+    assert out.exit_code == 0, out.output
+    listed = out.output.split("--estimate NAME=TOPIC could name:\n", 1)[1].splitlines()
+    # not world -> kinect: the ground truth's chain (the TUM preset)
+    assert [line.split()[0] for line in listed] == ["/tf:kinect->openni_camera",
+                           "/tf:openni_camera->openni_rgb_optical_frame"]  # fmt: skip
+    key = ("/tf", "kinect", "openni_camera")  # as listed, it reads
+    with BagSource(bag, Config(), TopicOptions(estimate_topics=(key,))) as src:
+        est = src.estimate(*key)
+    np.testing.assert_allclose(est.position_m, [[0.1 + 0.01 * k, 0.0, 0.0] for k in range(3)])
+
+
 def test_tree_errors_name_the_frames() -> None:
     tree = TfTree()
     ident = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)

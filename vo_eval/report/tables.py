@@ -226,11 +226,17 @@ _NOT_PLANAR = "not planar: "  # how the runner's planarity note starts
 
 def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
     """Plain-text notes for a summary: how the run was set up (each trial's own config, so
-    a sweep's values are all there) and what to watch for: planarity (with the trial's
-    measured extent when ``run.json`` has it), each row's notes, then each trial's own
-    notes from ``run.json`` (``trials[].notes``: its levelling, a sync or window
-    adjustment, options its source ignored) that no row repeats."""
-    out = _merged(_trials_setup(df, run))
+    a sweep's values are all there), then :func:`watch_notes`."""
+    return _merged(_trials_setup(df, run)) + watch_notes(df, run)
+
+
+def watch_notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
+    """What to watch for in a run's numbers (``vo-eval run`` prints them on stderr too):
+    planarity (with the trial's measured extent when ``run.json`` has it), each row's
+    notes, then each trial's own notes from ``run.json`` (``trials[].notes``: its
+    levelling, a sync or window adjustment, options its source ignored) that no row
+    repeats."""
+    out: list[str] = []
     said = _trial_notes(run)
     planar = df[df["planar_warning"].fillna(False).astype(bool)]
     for trial in dict.fromkeys(str(t) for t in planar["trial"]):
