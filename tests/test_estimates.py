@@ -229,6 +229,46 @@ def test_an_uncovered_evaluated_frame_is_an_error() -> None:
         trajectory_estimate("x", traj, stamps, np.ones(3, bool), (0, 0, 1), (1, 0, 0), 0.5)
 
 
+def test_an_estimate_beside_the_ground_truths_span_is_refused_before_the_vo() -> None:
+    from vo_eval.eval.estimates import NamedTrajectory, check_estimates_reach
+
+    gt = np.array([10, 20], dtype=np.int64) * 10**9  # the ground truth: 10 s to 20 s
+
+    def est(t0_s: float, t1_s: float) -> list[NamedTrajectory]:
+        stamps = np.array([round(t0_s * 1e9), round(t1_s * 1e9)], dtype=np.int64)
+        still = np.tile([0, 0, 0, 1.0], (2, 1))
+        return [NamedTrajectory("x", Trajectory3D(stamps, np.zeros((2, 3)), still, "e.txt"))]
+
+    check_estimates_reach(est(15, 30), gt, 0.0)  # overlaps: checked frame by frame later
+    check_estimates_reach(est(20.0005, 30), gt, 0.0)  # within END_TOLERANCE_NS (1 ms)
+    for t0 in (20.002, 20.4):
+        check_estimates_reach(est(t0, 30), gt, 0.5)  # a clock offset may still bring it in
+        with pytest.raises(EvaluationError, match=r"e\.txt: estimate 'x' spans .* outside the "
+                           r"ground truth's 10\.000 s to 20\.000 s.*covers no frame"):  # fmt: skip
+            check_estimates_reach(est(t0, 30), gt, 0.0)
+    with pytest.raises(EvaluationError, match=r"±0\.5 s of clock offset still to be estimated"):
+        check_estimates_reach(est(0, 9.4), gt, 0.5)
+
+
+def test_a_run_refuses_an_estimate_of_another_clock_before_its_vo(
+    trial: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vo_eval.runner
+
+    def no_vo(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the VO ran")
+
+    monkeypatch.setattr(vo_eval.runner, "run_vo", no_vo)
+    later = tmp_path / "later.txt"  # the exact truth, an hour late
+    later.write_text("".join(
+        f"{float(ln.split()[0]) + 3600:.9f} {ln.split(' ', 1)[1]}\n"
+        for ln in (trial / "truth.txt").read_text().splitlines() if ln and ln[0] != "#"
+    ))  # fmt: skip
+    _refused(["run", str(trial), *ONE_METHOD, "--out", str(tmp_path / "out"), "--estimate",
+              f"x={later}"], str(later), "covers no frame")  # fmt: skip
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_wheel_prior_without_wheel_odometry_says_where_it_looks(tmp_path: Path) -> None:
     """The shipped sample has no odometry.txt: the wheel prior is refused in one line that
     says what counts as wheel odometry and how to name a topic."""

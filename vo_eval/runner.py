@@ -42,6 +42,7 @@ from vo_eval.eval.baselines import OpenCvOdometry
 from vo_eval.eval.estimates import (
     WHEEL_FORWARD_AXIS,
     NamedTrajectory,
+    check_estimates_reach,
     odometry_vertical,
     trajectory_estimate,
 )
@@ -61,6 +62,7 @@ from vo_eval.eval.reference import (
     prepare_ground_truth,
     synchronise,
 )
+from vo_eval.eval.timesync import MAX_OFFSET_S
 from vo_eval.frames import FrameSource, RGBDFrame
 from vo_eval.schema import (
     WHEEL_ODOMETRY,
@@ -382,6 +384,8 @@ def evaluate_trial(
     cfg, camera_note = logged_camera(source, cfg)
     note(camera_note)
     gt = prepare_ground_truth(name, source, ev)
+    # An estimate that cannot cover any frame is refused before the VO's minutes.
+    check_estimates_reach(external, gt.raw.stamp_ns, MAX_OFFSET_S if ev.apply_time_offset else 0)
     prior, prior_source = make_trial_prior(name, source, cfg, gt)
     extrinsic, level_note = levelled_extrinsic(name, source, cfg)
     note(level_note)

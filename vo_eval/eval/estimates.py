@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -193,6 +194,35 @@ def interpolate_poses(
 
 def _seconds(stamp_ns: int) -> str:
     return f"{stamp_ns * 1e-9:.3f} s"
+
+
+def check_estimates_reach(
+    estimates: Sequence[NamedTrajectory], gt_stamps_ns: NDArray[np.int64], slack_s: float
+) -> None:
+    """Refuse, before the VO runs, an estimate that can cover no evaluated frame: the frames
+    evaluated lie within the ground truth's span (``gt_stamps_ns``, on the camera's clock),
+    give or take ``slack_s`` of a clock offset still to be applied, and the estimate's
+    span does not meet it. One that meets it is checked frame by frame after the VO
+    (:func:`trajectory_estimate`).
+
+    Raises:
+        EvaluationError: naming the estimate, its file or topic and both spans.
+    """
+    if not len(gt_stamps_ns):
+        return
+    reach = round(slack_s * 1e9) + END_TOLERANCE_NS
+    lo, hi = int(gt_stamps_ns[0]) - reach, int(gt_stamps_ns[-1]) + reach
+    for named in estimates:
+        t = named.trajectory.stamp_ns
+        if len(t) and (int(t[-1]) < lo or int(t[0]) > hi):
+            also = f", ±{slack_s:g} s of clock offset still to be estimated" if slack_s else ""
+            raise EvaluationError(
+                f"{named.trajectory.source}: estimate {named.name!r} spans "
+                f"{_seconds(int(t[0]))} to {_seconds(int(t[-1]))}, outside the ground truth's "
+                f"{_seconds(int(gt_stamps_ns[0]))} to {_seconds(int(gt_stamps_ns[-1]))} (on "
+                f"the camera's clock{also}): it covers no frame to evaluate (an estimate is "
+                "stamped on the camera's clock)"
+            )
 
 
 def trajectory_estimate(

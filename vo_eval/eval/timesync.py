@@ -271,12 +271,16 @@ def _refine_peak(r: NDArray[np.float64]) -> tuple[int, float, bool]:
     return i, frac, edge
 
 
+# How far the run's clock offset estimate searches (``evaluation.apply_time_offset``).
+MAX_OFFSET_S = 0.5
+
+
 def estimate_time_offset(
     vo_stamps_ns: ArrayLike,
     vo_heading_rad: ArrayLike,
     gt_stamps_ns: ArrayLike,
     gt_yaw_rad: ArrayLike,
-    max_offset_s: float = 0.5,
+    max_offset_s: float = MAX_OFFSET_S,
     step_s: float = 0.001,
     *,
     window_s: float | None = None,
