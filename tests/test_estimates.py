@@ -189,6 +189,57 @@ def test_hostile_estimates_are_refused_in_one_line(trial: Path, tmp_path: Path) 
     assert not (tmp_path / "out").exists()
 
 
+def _write_poses(path: Path, stamps: list[str], rot: np.ndarray, xyz: np.ndarray) -> None:
+    from scipy.spatial.transform import Rotation
+
+    quat = Rotation.from_matrix(rot).as_quat()
+    path.write_text("".join(f"{t} " + " ".join(f"{v:.12f}" for v in (*p, *q)) + "\n"
+                            for t, p, q in zip(stamps, xyz, quat, strict=True)))  # fmt: skip
+
+
+def test_a_camera_trajectory_reads_like_the_truth_with_its_convention(tmp_path: Path) -> None:
+    """A visual SLAM's output: the simulated camera's exact poses (the renderer's own,
+    pitched 20° down, 0.1 m ahead of and 0.05 m left of the axle), in its first frame's
+    world and in another world turned and moved. With ``:camera`` both read as the exact
+    base poses do; read as the ground truth's convention they are far off and noted."""
+    from scipy.spatial.transform import Rotation
+
+    from vo_eval.sim.render import camera_in_world
+
+    table = {**SIM, "camera": {**SIM["camera"], "pitch_rad": 0.35, "left_m": 0.05}}
+    cfg = sim_config_from_table(table, "test")
+    trial = tmp_path / "trial"
+    simulate(cfg, trial)
+    stamps, xyz, yaw = _truth(trial)
+    cams = [camera_in_world(cfg.camera, np.array([x, y, a]))
+            for (x, y, _), a in zip(xyz, yaw, strict=True)]  # fmt: skip
+    r_wc = np.array([r for r, _ in cams])
+    o_w = np.array([o for _, o in cams])
+    first = r_wc[0].T  # the first camera frame's world, as ORB-SLAM writes it
+    _write_poses(tmp_path / "first.txt", stamps, first @ r_wc, (o_w - o_w[0]) @ first.T)
+    turn = Rotation.from_rotvec([0.4, -1.1, 0.7]).as_matrix()
+    _write_poses(tmp_path / "other.txt", stamps, turn @ r_wc, o_w @ turn.T + [3.0, -2.0, 1.0])
+    out = tmp_path / "out"
+    code, text = _run(["run", str(trial), "--out", str(out), *ONE_METHOD,
+                       "--estimate", f"truth={trial / 'truth.txt'}",
+                       "--estimate", f"first:camera={tmp_path / 'first.txt'}",
+                       "--estimate", f"other:camera={tmp_path / 'other.txt'}",
+                       "--estimate", f"plain={tmp_path / 'first.txt'}"])  # fmt: skip
+    assert code == 0, text
+    rows = _rows(out)
+    for name in ("first", "other"):
+        for metric in ("distance_error_pct", "heading_error_pct"):
+            assert abs(float(rows[name][metric]) - float(rows["truth"][metric])) < 0.01, name
+        assert "taken to the level base frame" in rows[name]["notes"]
+    plain = rows["plain"]
+    assert "from the vertical used" in plain["notes"]  # the note that flags another convention
+    assert abs(float(plain["heading_error_pct"])) > 10
+    import json
+
+    listed = json.loads((out / "run.json").read_text())["trials"][0]["estimates"]
+    assert [e["convention"] for e in listed] == ["world", "camera", "camera", "world"]
+
+
 def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
     assert parse_estimate("a=/odometry/filtered").topic == "/odometry/filtered"
     tf = parse_estimate("a=/tf:odom->base_link")
@@ -197,7 +248,10 @@ def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
     (tmp_path / "traj").write_text("")
     assert parse_estimate(f"a={tmp_path / 'traj'}").path == tmp_path / "traj"  # on disk
     assert parse_estimate("a=x.txt", base=tmp_path).path == tmp_path / "x.txt"
-    for bad in ("a", "a=", "=x.txt", "a=/tf:odom"):
+    assert parse_estimate("a:camera=/tmp/x.txt").convention == "camera"
+    assert parse_estimate("a=/tmp/x.txt").convention == "world"
+    assert parse_estimate("a:world=/odom").topic == "/odom"
+    for bad in ("a", "a=", "=x.txt", "a=/tf:odom", "a:optical=x.txt", "a:=x.txt", ":camera=x"):
         with pytest.raises(ConfigError):
             parse_estimate(bad)
 

@@ -111,12 +111,13 @@ def test_estimates_per_trial_and_from_the_command_line(root: Path) -> None:
 
     path = _write(
         root,
-        '[[trial]]\npath = "data/a"\nestimates = {orb = "orb.txt", ekf = "/odometry/filtered"}\n'
+        '[[trial]]\npath = "data/a"\n'
+        'estimates = {"orb:camera" = "orb.txt", ekf = "/odometry/filtered"}\n'
         '[[trial]]\npath = "data/b"\n',
     )
     a, b = load_manifest(path)
-    assert [(e.name, e.path, e.topic) for e in a.estimates] == [
-        ("orb", root / "orb.txt", None), ("ekf", None, "/odometry/filtered"),
+    assert [(e.name, e.path, e.topic, e.convention) for e in a.estimates] == [
+        ("orb", root / "orb.txt", None, "camera"), ("ekf", None, "/odometry/filtered", "world"),
     ]
     assert b.estimates == ()
     specs = plan_trials([path], estimates=[parse_estimate("tf=/tf:odom->base_link")])

@@ -40,8 +40,10 @@ from vo_eval.config import Config, EvaluationConfig, ExtrinsicConfig, PriorKind,
 from vo_eval.errors import EvaluationError, InputError
 from vo_eval.eval.baselines import OpenCvOdometry
 from vo_eval.eval.estimates import (
+    CAMERA,
     WHEEL_FORWARD_AXIS,
     NamedTrajectory,
+    camera_to_base,
     check_estimates_reach,
     odometry_vertical,
     trajectory_estimate,
@@ -73,7 +75,12 @@ from vo_eval.schema import (
     series_columns,
 )
 from vo_eval.timing import Laps
-from vo_eval.vo.features import FeatureExtractor, Features, level_from_gravity
+from vo_eval.vo.features import (
+    FeatureExtractor,
+    Features,
+    camera_to_base_rotation,
+    level_from_gravity,
+)
 from vo_eval.vo.kinematics import integrate_poses
 from vo_eval.vo.odometry import MotionPrior, OdometryResult, make_prior, run_odometry
 
@@ -281,6 +288,7 @@ def other_estimates(
     stamps_ns: NDArray[np.int64],
     window: Window,
     estimates: Sequence[NamedTrajectory] = (),
+    extrinsic: ExtrinsicConfig | None = None,
 ) -> tuple[list[tuple[Estimate, list[str], str]], list[str]]:
     """The other sources' estimates at the frames (:mod:`vo_eval.eval.estimates`), each with
     the notes saying how it was made and its file or topic, and the trial's notes (a row
@@ -289,8 +297,9 @@ def other_estimates(
     The wheel odometry (``evaluation.wheel_odometry_row``) is projected with its own
     vertical (as for the prior) and the base frame's x forward; a trial without it, or
     whose odometry does not cover the evaluated frames, has no such row (a note says
-    why). The ``estimates`` are in the ground truth's convention: its vertical and forward
-    axis.
+    why). The ``estimates`` are in the ground truth's convention (its vertical and forward
+    axis) or in the camera's (:func:`~vo_eval.eval.estimates.camera_to_base` with the
+    trial's ``extrinsic``, as levelled; default the config's).
 
     Raises:
         EvaluationError: an estimate does not cover the evaluated frames.
@@ -312,9 +321,19 @@ def other_estimates(
     if estimates:
         up = gt.vertical.up
         forward = heading_axis(gt.raw, up, gt.forward)
+        mount = extrinsic or cfg.camera.extrinsic
         for named in estimates:
-            est, said = trajectory_estimate(named.name, named.trajectory, stamps_ns, valid, up,
-                                            forward, ev.estimate_max_gap_s)
+            traj, its_up, its_forward = named.trajectory, up, forward
+            if named.convention == CAMERA:
+                traj, its_up, its_forward = camera_to_base(
+                    traj, camera_to_base_rotation(mount), mount.offset_m
+                )
+            est, said = trajectory_estimate(named.name, traj, stamps_ns, valid, its_up,
+                                            its_forward, ev.estimate_max_gap_s)  # fmt: skip
+            if named.convention == CAMERA:
+                said.append(f"{named.name}: camera poses (x right, y down, z forward) taken to "
+                            "the level base frame with the camera's mounting, as the VO "
+                            "levels it")  # fmt: skip
             out.append((est, said, named.trajectory.source))
     return out, notes
 
@@ -406,7 +425,7 @@ def evaluate_trial(
     window = evaluation_window(name, gt, odo.stamps_ns, ev)
     note(*window.notes)
     others, other_notes = other_estimates(name, source, cfg, gt, odo.stamps_ns, window,
-                                          external)  # fmt: skip
+                                          external, extrinsic)  # fmt: skip
     if opencv is not None:
         cv_est = opencv.estimate(extrinsic)
         others.append((cv_est, list(cv_est.notes), "cv2.Odometry RGB_DEPTH on the frames"))

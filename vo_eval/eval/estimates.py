@@ -50,6 +50,11 @@ END_TOLERANCE_NS = 1_000_000
 # An estimate whose own plane of motion tilts from the vertical used by more than this is
 # noted: it is probably in another convention (e.g. a camera-frame SLAM, y down).
 _PLANE_NOTE_DEG = 15.0
+# The conventions an estimate may be in (``--estimate NAME:CONVENTION=...``): the ground
+# truth's (its vertical and forward axis), or the camera's optical one (x right, y down,
+# z forward, any world: a visual SLAM's, whose world is often its first camera frame).
+WORLD, CAMERA = "world", "camera"
+CONVENTIONS = (WORLD, CAMERA)
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,7 @@ class EstimateSpec:
         topic: a pose topic of the trial's log (PoseStamped, PoseWithCovarianceStamped,
             Odometry, TransformStamped, TF), or None.
         tf_parent, tf_child: the transform of a TF topic (``/tf:parent->child``).
+        convention: :data:`WORLD` (the ground truth's) or :data:`CAMERA`.
     """
 
     name: str
@@ -69,6 +75,7 @@ class EstimateSpec:
     topic: str | None = None
     tf_parent: str | None = None
     tf_child: str | None = None
+    convention: str = WORLD
 
     @property
     def source(self) -> str:
@@ -81,7 +88,7 @@ class EstimateSpec:
     def as_dict(self) -> dict[str, str]:
         """For run.json."""
         kind = "file" if self.path is not None else "topic"
-        return {"name": self.name, kind: self.source}
+        return {"name": self.name, kind: self.source, "convention": self.convention}
 
 
 def check_estimate_name(name: str, where: str) -> None:
@@ -99,30 +106,40 @@ def check_estimate_name(name: str, where: str) -> None:
 
 
 def parse_estimate(text: str, where: str = "--estimate", base: Path | None = None) -> EstimateSpec:
-    """``NAME=PATH`` (a TUM trajectory file, relative to ``base`` if given) or ``NAME=TOPIC``.
+    """``NAME[:CONVENTION]=PATH`` (a TUM trajectory file, relative to ``base`` if given) or
+    ``NAME[:CONVENTION]=TOPIC``; CONVENTION is one of :data:`CONVENTIONS` (default world).
 
     A value is a topic when it starts with ``/``, holds only the characters of a ROS name
     (letters, digits, ``_``, ``/``, ``~``; ``/tf:parent->child`` picks a transform of a TF
     topic) and names nothing on disk; anything else is a path.
 
     Raises:
-        ConfigError: no ``=``, a bad or reserved name, an empty value, a bad TF pair.
+        ConfigError: no ``=``, a bad or reserved name, an unknown convention, an empty
+            value, a bad TF pair.
     """
-    name, sep, value = text.partition("=")
-    name, value = name.strip(), value.strip()
+    label, sep, value = text.partition("=")
+    value = value.strip()
     if not sep or not value:
         raise ConfigError(f"{where} {text!r}: expected NAME=PATH or NAME=/topic")
+    name, colon, convention = (part.strip() for part in label.partition(":"))
     check_estimate_name(name, f"{where} {text!r}")
+    if colon and convention not in CONVENTIONS:
+        raise ConfigError(
+            f"{where} {text!r}: unknown convention {convention!r} after the name (known: "
+            f"{', '.join(CONVENTIONS)})"
+        )
+    convention = convention or WORLD
     topic, colon, frames = value.partition(":")
     path = Path(value) if base is None else base / value
     if not _TOPIC.match(topic) or os.path.lexists(path):
-        return EstimateSpec(name, path=path)
+        return EstimateSpec(name, path=path, convention=convention)
     if not colon:
-        return EstimateSpec(name, topic=topic)
+        return EstimateSpec(name, topic=topic, convention=convention)
     parent, arrow, child = frames.partition("->")
     if not arrow or not parent.strip() or not child.strip():
         raise ConfigError(f"{where} {text!r}: a TF transform is given as /topic:parent->child")
-    return EstimateSpec(name, topic=topic, tf_parent=parent.strip(), tf_child=child.strip())
+    return EstimateSpec(name, topic=topic, tf_parent=parent.strip(), tf_child=child.strip(),
+                        convention=convention)  # fmt: skip
 
 
 def check_estimate_specs(specs: tuple[EstimateSpec, ...], where: str) -> None:
@@ -139,6 +156,43 @@ class NamedTrajectory:
 
     name: str
     trajectory: Trajectory3D
+    convention: str = WORLD
+
+
+def camera_to_base(
+    traj: Trajectory3D, camera_to_base: NDArray[np.float64], offset_m: ArrayLike
+) -> tuple[Trajectory3D, NDArray[np.float64], NDArray[np.float64]]:
+    """A trajectory of camera poses in the optical convention (x right, y down, z forward,
+    any world) as the poses of the level base frame the VO measures, with the vertical
+    (in the trajectory's world) and the base's forward body axis to project it with.
+
+    The camera's mounting is the VO's (``[camera.extrinsic]``, as levelled):
+    ``p_base = camera_to_base @ p_cam + offset_m`` (:func:`vo_eval.vo.features.
+    camera_to_base_rotation`). Each pose is composed with the inverse of that transform;
+    the vertical is the base frame's up (−y), turned into the world by each pose and
+    averaged; the forward axis is its z.
+
+    Raises:
+        EvaluationError: the up directions do not agree (not a camera trajectory).
+    """
+    from scipy.spatial.transform import Rotation  # here: app.executors.HEAVY_MODULES
+
+    r_cb = np.asarray(camera_to_base, dtype=np.float64)
+    to_base = Rotation.from_matrix(r_cb.T)  # base axes in camera coordinates
+    base_in_cam = -r_cb.T @ np.asarray(offset_m, dtype=np.float64)
+    cam = Rotation.from_quat(traj.quat_xyzw)
+    base = cam * to_base
+    position = traj.position_m + cam.apply(base_in_cam)
+    up = base.apply([0.0, -1.0, 0.0]).mean(axis=0)
+    norm = float(np.linalg.norm(up))
+    if not norm > 0.5:  # the base's up swings about: there is no floor to project on
+        raise EvaluationError(
+            f"{traj.source}: the level base frame's up, turned by the estimate's poses, "
+            "keeps no one direction (is it a trajectory of camera poses, x right, y down, "
+            "z forward?)"
+        )
+    moved = Trajectory3D(traj.stamp_ns, position, base.as_quat(), traj.source)
+    return moved, up / norm, np.array([0.0, 0.0, 1.0])
 
 
 def estimate_from_track(name: str, track: PlanarTrack) -> Estimate:

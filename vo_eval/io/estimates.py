@@ -58,5 +58,5 @@ def load_estimates(specs: Sequence[EstimateSpec], source: FrameSource) -> list[N
                     "TUM trajectory file instead)"
                 )
             traj = read(spec.topic, spec.tf_parent, spec.tf_child)
-        out.append(NamedTrajectory(spec.name, traj))
+        out.append(NamedTrajectory(spec.name, traj, spec.convention))
     return out
