@@ -160,24 +160,24 @@ class NamedTrajectory:
 
 
 def camera_to_base(
-    traj: Trajectory3D, camera_to_base: NDArray[np.float64], offset_m: ArrayLike
+    traj: Trajectory3D, rotation: NDArray[np.float64], offset_m: ArrayLike
 ) -> tuple[Trajectory3D, NDArray[np.float64], NDArray[np.float64]]:
     """A trajectory of camera poses in the optical convention (x right, y down, z forward,
     any world) as the poses of the level base frame the VO measures, with the vertical
     (in the trajectory's world) and the base's forward body axis to project it with.
 
     The camera's mounting is the VO's (``[camera.extrinsic]``, as levelled):
-    ``p_base = camera_to_base @ p_cam + offset_m`` (:func:`vo_eval.vo.features.
-    camera_to_base_rotation`). Each pose is composed with the inverse of that transform;
-    the vertical is the base frame's up (−y), turned into the world by each pose and
-    averaged; the forward axis is its z.
+    ``p_base = rotation @ p_cam + offset_m`` (``rotation``:
+    :func:`vo_eval.vo.features.camera_to_base_rotation`). Each pose is composed with the
+    inverse of that transform; the vertical is the base frame's up (−y), turned into the
+    world by each pose and averaged; the forward axis is its z.
 
     Raises:
         EvaluationError: the up directions do not agree (not a camera trajectory).
     """
     from scipy.spatial.transform import Rotation  # here: app.executors.HEAVY_MODULES
 
-    r_cb = np.asarray(camera_to_base, dtype=np.float64)
+    r_cb = np.asarray(rotation, dtype=np.float64)
     to_base = Rotation.from_matrix(r_cb.T)  # base axes in camera coordinates
     base_in_cam = -r_cb.T @ np.asarray(offset_m, dtype=np.float64)
     cam = Rotation.from_quat(traj.quat_xyzw)
