@@ -78,7 +78,6 @@ from vo_eval.timing import Laps
 from vo_eval.vo.features import (
     FeatureExtractor,
     Features,
-    camera_to_base_rotation,
     level_from_gravity,
 )
 from vo_eval.vo.kinematics import integrate_poses
@@ -325,9 +324,7 @@ def other_estimates(
         for named in estimates:
             traj, its_up, its_forward = named.trajectory, up, forward
             if named.convention == CAMERA:
-                traj, its_up, its_forward = camera_to_base(
-                    traj, camera_to_base_rotation(mount), mount.offset_m
-                )
+                traj, its_up, its_forward = camera_to_base(traj, mount)
             est, said = trajectory_estimate(named.name, traj, stamps_ns, valid, its_up,
                                             its_forward, ev.estimate_max_gap_s)  # fmt: skip
             if named.convention == CAMERA:

@@ -22,7 +22,7 @@ from vo_eval.config import CameraConfig, ExtrinsicConfig, SensorConfig
 from vo_eval.eval.evaluation import Estimate, pose_estimate
 from vo_eval.frames import RGBDFrame
 from vo_eval.schema import OPENCV_RGBD
-from vo_eval.vo.features import camera_matrix, camera_to_base_rotation
+from vo_eval.vo.features import base_extrinsic, camera_matrix
 
 
 class OdometryKind(enum.Enum):
@@ -32,22 +32,13 @@ class OdometryKind(enum.Enum):
     DEPTH = cv2.OdometryType_DEPTH  # ICP only (benchmarks/accuracy_vs_opencv.py)
 
 
-def base_extrinsic(extrinsic: ExtrinsicConfig) -> NDArray[np.float64]:
-    """E (4, 4) with p_base = E p_cam: the rotation and offset the VO's features take
-    (``vo_eval.vo.features.FeatureExtractor``)."""
-    e = np.eye(4)
-    e[:3, :3] = camera_to_base_rotation(extrinsic)
-    e[:3, 3] = extrinsic.offset_m
-    return e
-
-
 def planar_poses(
     camera_poses: NDArray[np.float64], extrinsic: ExtrinsicConfig
 ) -> NDArray[np.float64]:
     """E15-style poses ``[Θ, X, Z]`` (n, 3) of the level base frame from camera poses.
 
     With C_k (n, 4, 4) the camera pose in the first camera's frame (p_first = C_k p_cam)
-    and E from :func:`base_extrinsic`, the base pose in the first base frame is
+    and E from :func:`vo_eval.vo.features.base_extrinsic`, the base pose in the first base frame is
     B_k = E C_k E⁻¹. X, Z are its x (right) and z (forward) translation; Θ the heading
     of its forward axis f in the x–z plane, f = (−sin Θ, ·, cos Θ) as in E15 (left turn
     positive), unwrapped. Height and tilt are dropped (the projection onto the plane).

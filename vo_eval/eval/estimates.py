@@ -30,12 +30,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vo_eval.config import Vertical
+from vo_eval.config import ExtrinsicConfig, Vertical
 from vo_eval.errors import ConfigError, EvaluationError
 from vo_eval.eval.evaluation import Estimate
 from vo_eval.eval.groundtruth import PlanarTrack, choose_vertical, planar_track
 from vo_eval.schema import FAILED, METHOD_ORDER, OTHER_SOURCES
 from vo_eval.trajectory import Trajectory3D
+from vo_eval.vo.features import base_extrinsic
 
 # An --estimate NAME names a summary row, per-method columns and a traj_<NAME>.txt file:
 # lower case (files on a case-insensitive disk must not collide), a letter first.
@@ -160,30 +161,27 @@ class NamedTrajectory:
 
 
 def camera_to_base(
-    traj: Trajectory3D, rotation: NDArray[np.float64], offset_m: ArrayLike
+    traj: Trajectory3D, extrinsic: ExtrinsicConfig
 ) -> tuple[Trajectory3D, NDArray[np.float64], NDArray[np.float64]]:
     """A trajectory of camera poses in the optical convention (x right, y down, z forward,
     any world) as the poses of the level base frame the VO measures, with the vertical
     (in the trajectory's world) and the base's forward body axis to project it with.
 
-    The camera's mounting is the VO's (``[camera.extrinsic]``, as levelled):
-    ``p_base = rotation @ p_cam + offset_m`` (``rotation``:
-    :func:`vo_eval.vo.features.camera_to_base_rotation`). Each pose is composed with the
-    inverse of that transform; the vertical is the base frame's up (−y), turned into the
-    world by each pose and averaged; the forward axis is its z.
+    With C_k the camera pose (p_world = C_k p_cam) and E the camera's mounting as the VO
+    takes it (:func:`vo_eval.vo.features.base_extrinsic`, ``[camera.extrinsic]`` as
+    levelled), the base pose is B_k = C_k E⁻¹; the vertical is the base frame's up (−y)
+    turned into the world by each B_k and averaged; the forward axis is its z.
 
     Raises:
         EvaluationError: the up directions do not agree (not a camera trajectory).
     """
     from scipy.spatial.transform import Rotation  # here: app.executors.HEAVY_MODULES
 
-    r_cb = np.asarray(rotation, dtype=np.float64)
-    to_base = Rotation.from_matrix(r_cb.T)  # base axes in camera coordinates
-    base_in_cam = -r_cb.T @ np.asarray(offset_m, dtype=np.float64)
-    cam = Rotation.from_quat(traj.quat_xyzw)
-    base = cam * to_base
-    position = traj.position_m + cam.apply(base_in_cam)
-    up = base.apply([0.0, -1.0, 0.0]).mean(axis=0)
+    cam = np.tile(np.eye(4), (len(traj), 1, 1))
+    cam[:, :3, :3] = Rotation.from_quat(traj.quat_xyzw).as_matrix()
+    cam[:, :3, 3] = traj.position_m
+    base = cam @ np.linalg.inv(base_extrinsic(extrinsic))
+    up = (base[:, :3, :3] @ np.array([0.0, -1.0, 0.0])).mean(axis=0)
     norm = float(np.linalg.norm(up))
     if not norm > 0.5:  # the base's up swings about: there is no floor to project on
         raise EvaluationError(
@@ -191,7 +189,8 @@ def camera_to_base(
             "keeps no one direction (is it a trajectory of camera poses, x right, y down, "
             "z forward?)"
         )
-    moved = Trajectory3D(traj.stamp_ns, position, base.as_quat(), traj.source)
+    quat = Rotation.from_matrix(base[:, :3, :3]).as_quat()
+    moved = Trajectory3D(traj.stamp_ns, base[:, :3, 3], quat, traj.source)
     return moved, up / norm, np.array([0.0, 0.0, 1.0])
 
 

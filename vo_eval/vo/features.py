@@ -182,6 +182,15 @@ def camera_to_base_rotation(extrinsic: ExtrinsicConfig) -> NDArray[np.float64]:
     return rot
 
 
+def base_extrinsic(extrinsic: ExtrinsicConfig) -> NDArray[np.float64]:
+    """E (4, 4) with p_base = E p_cam: the rotation and offset the VO's features take
+    (:class:`FeatureExtractor`)."""
+    e = np.eye(4)
+    e[:3, :3] = camera_to_base_rotation(extrinsic)
+    e[:3, 3] = extrinsic.offset_m
+    return e
+
+
 def level_from_gravity(gravity_cam: NDArray[np.float64]) -> ExtrinsicConfig:
     """Pitch and roll that make ``gravity_cam`` (the down direction seen in the camera
     optical frame, any length) point along the base frame's +y (down)."""
