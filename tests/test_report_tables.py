@@ -273,12 +273,32 @@ def test_a_trials_own_notes_reach_the_summary_once() -> None:
     ]}  # fmt: skip
     assert notes(df, run) == [
         "Warning: trial a is not planar: out-of-plane range 0.3 m > 0.05 m.",
-        "a: steps back; short log",
+        "a: steps back",
+        "a: short log",
         "a: levelled from the accelerometer: pitch 3 deg",
         "b: --rgb-topic ignored: a TUM folder",
     ]
     # A run.json from before trials had notes: the generic warning, the rows' notes.
     assert notes(df, {"trials": [{"name": "a", "config": {}}]}) == [
         "Warning: trial a is not planar (out-of-plane motion or tilt above limit).",
-        "a: steps back; short log",
+        "a: steps back",
+        "a: short log",
+    ]
+
+
+def test_a_note_every_row_of_a_trial_has_is_said_once_for_the_trial() -> None:
+    """Rows' notes are parts joined with "; ": the parts every method of the trial has
+    are the trial's, each once; the others stay with their method, an estimate's own name
+    at their start dropped."""
+    df = _rows(("t", ""), ("t", ""), ("u", ""), ("u", ""))
+    df["method"] = ["unweighted", "orb"] * 2
+    df["notes"] = ["steps back; few matches",
+                   "steps back; orb: 40 poses interpolated; orb: tilted", "", "orb: 9 poses"]
+    # run.json repeats an estimate's notes among its trial's: said already by the row
+    run = {"trials": [{"name": "t", "config": {}, "notes": ["orb: tilted"]}]}
+    assert notes(df, run)[-4:] == [
+        "t: steps back",
+        "t / unweighted: few matches",
+        "t / orb: 40 poses interpolated; tilted",
+        "u / orb: 9 poses",  # not every row has a note: nothing is the trial's
     ]

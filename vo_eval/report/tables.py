@@ -247,12 +247,13 @@ def watch_notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
             )
         else:
             out.append(f"Warning: trial {trial} is {why}.")
-    rows = _row_notes(df) if "notes" in df.columns else []
-    out.extend(rows)
+    has_notes = "notes" in df.columns
+    out.extend(_row_notes(df) if has_notes else [])
     for trial, texts in said.items():
         # A row's notes are its trial's and its own, joined with "; ": a trial note found
         # in one of them is said already.
-        mine = [r for r in rows if r.startswith((f"{trial}: ", f"{trial} / "))]
+        mine = [str(n) for n in df.loc[df["trial"].astype(str) == trial, "notes"]
+                if not is_missing(n)] if has_notes else []  # fmt: skip
         out.extend(
             f"{trial}: {n}" for n in texts
             if not n.startswith(_NOT_PLANAR) and not any(n in r for r in mine)
@@ -281,20 +282,26 @@ def _trial_notes(run: Mapping[str, Any]) -> dict[str, list[str]]:
 
 
 def _row_notes(df: pd.DataFrame) -> list[str]:
-    """Each row's note once; a note every method of a trial shares is listed once per trial."""
+    """Each row's notes once: a row's ``notes`` are its parts joined with "; "; a part
+    every method of a trial has is listed once for the trial, the rest per method (a part
+    that starts with the method's name without it)."""
     out: list[str] = []
     for trial in dict.fromkeys(str(t) for t in df["trial"]):
         sub = df[df["trial"].astype(str) == trial]
         by_method = {
-            str(m): str(n).strip()
+            str(m): [p.strip() for p in str(n).split("; ") if p.strip()]
             for m, n in zip(sub["method"], sub["notes"], strict=True)
             if not is_missing(n) and str(n).strip()
         }
-        shared = set(by_method.values())
-        if len(shared) == 1 and len(by_method) == len(sub):
-            out.append(f"{trial}: {shared.pop()}")
-            continue
-        out.extend(f"{trial} / {m}: {n}" for m, n in by_method.items())
+        every = list(by_method.values()) if len(by_method) == len(sub) else []
+        shared = [p for p in dict.fromkeys(every[0]) if all(p in ps for ps in every)] if (
+            every) else []  # fmt: skip
+        out.extend(f"{trial}: {p}" for p in shared)
+        for m, parts in by_method.items():
+            # An estimate's notes name it ("orb: 40 poses ..."): said once, by the label.
+            own = [p.removeprefix(f"{m}: ") for p in parts if p not in shared]
+            if own:
+                out.append(f"{trial} / {m}: {'; '.join(own)}")
     return out
 
 
