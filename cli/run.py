@@ -93,12 +93,12 @@ Examples:
 @click.option("--mcap-out", type=click.Path(path_type=Path),
               help="Also write the ground truth and VO trajectories as an MCAP for Foxglove.")
 @click.option("--estimate", "estimates", multiple=True,
-              metavar="NAME[:camera]=PATH|NAME[:camera]=/TOPIC",
+              metavar="NAME[:camera][@S]=PATH|/TOPIC",
               help="Evaluate another trajectory as a method row NAME: a TUM trajectory file "
-                   "(camera clock) or a pose/odometry topic of the log (/tf:parent->child "
-                   "for a TF transform), in the ground truth's frame convention, or with "
-                   "NAME:camera camera poses (x right, y down, z forward: a visual SLAM's "
-                   "output); repeatable.")
+                   "or a pose/odometry topic of the log (/tf:parent->child for a TF "
+                   "transform), on the camera's clock (@S: S seconds added to its stamps), "
+                   "in the ground truth's frame convention or, with NAME:camera, camera "
+                   "poses (x right, y down, z forward: a visual SLAM's output); repeatable.")
 @click.option("--no-wheel-odometry-row", is_flag=True,
               help="No wheel_odometry row (sets evaluation.wheel_odometry_row = false).")
 @click.option("--opencv-baseline", is_flag=True,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import os
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -240,6 +241,36 @@ def test_a_camera_trajectory_reads_like_the_truth_with_its_convention(tmp_path: 
     assert [e["convention"] for e in listed] == ["world", "camera", "camera", "world"]
 
 
+def test_an_estimate_on_another_clock_is_moved_onto_the_cameras(
+    trial: Path, tmp_path: Path
+) -> None:
+    """The exact poses stamped 50 ms late read as the exact poses with ``@-0.05``; without
+    it they are evaluated 50 ms off and read otherwise."""
+    late = tmp_path / "late.txt"
+    lines = [ln.split(" ", 1) for ln in (trial / "truth.txt").read_text().splitlines()
+             if ln and ln[0] != "#"]  # fmt: skip
+    late.write_text("".join(
+        f"{(n := int(Decimal(t) * 10**9) + 50_000_000) // 10**9}.{n % 10**9:09d} {rest}\n"
+        for t, rest in lines
+    ))  # fmt: skip
+    out = tmp_path / "out"
+    code, text = _run(["run", str(trial), "--out", str(out), *ONE_METHOD,
+                       "--estimate", f"truth={trial / 'truth.txt'}",
+                       "--estimate", f"moved@-0.05={late}"])  # fmt: skip
+    assert code == 0, text
+    rows = _rows(out)
+    for metric in ("distance_error_pct", "heading_error_pct"):
+        assert float(rows["moved"][metric]) == float(rows["truth"][metric])
+    assert "moved: its stamps moved by -0.05 s onto the camera's clock" in rows["moved"]["notes"]
+    import json
+
+    listed = json.loads((out / "run.json").read_text())["trials"][0]["estimates"]
+    assert [e["offset_s"] for e in listed] == [0.0, -0.05]
+    # not moved, its first frames fall before it
+    _refused(["run", str(trial), "--out", str(tmp_path / "o2"), *ONE_METHOD, "--estimate",
+              f"late={late}"], "does not cover 2 of the frames")  # fmt: skip
+
+
 def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
     assert parse_estimate("a=/odometry/filtered").topic == "/odometry/filtered"
     tf = parse_estimate("a=/tf:odom->base_link")
@@ -251,7 +282,10 @@ def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
     assert parse_estimate("a:camera=/tmp/x.txt").convention == "camera"
     assert parse_estimate("a=/tmp/x.txt").convention == "world"
     assert parse_estimate("a:world=/odom").topic == "/odom"
-    for bad in ("a", "a=", "=x.txt", "a=/tf:odom", "a:optical=x.txt", "a:=x.txt", ":camera=x"):
+    assert parse_estimate("a:camera@+0.02=/tmp/x.txt").offset_s == 0.02
+    assert parse_estimate("a@-1.5e-3=/odom").offset_s == -0.0015
+    for bad in ("a", "a=", "=x.txt", "a=/tf:odom", "a:optical=x.txt", "a:=x.txt", ":camera=x",
+                "a@=x.txt", "a@inf=x.txt", "a@nan=x.txt", "a@1e6=x.txt", "a@0.1s=x.txt"):
         with pytest.raises(ConfigError):
             parse_estimate(bad)
 

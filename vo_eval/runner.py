@@ -331,6 +331,9 @@ def other_estimates(
                 said.append(f"{named.name}: camera poses (x right, y down, z forward) taken to "
                             "the level base frame with the camera's mounting, as the VO "
                             "levels it")  # fmt: skip
+            if named.offset_s:
+                said.append(f"{named.name}: its stamps moved by {named.offset_s:+.6g} s onto "
+                            "the camera's clock")  # fmt: skip
             out.append((est, said, named.trajectory.source))
     return out, notes
 

@@ -59,3 +59,10 @@ class Trajectory3D:
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
+
+    def shifted(self, offset_s: float) -> Trajectory3D:
+        """The same poses stamped ``offset_s`` later (rounded to the ns)."""
+        if offset_s == 0.0:
+            return self
+        return Trajectory3D(self.stamp_ns + np.int64(round(offset_s * 1e9)), self.position_m,
+                            self.quat_xyzw, self.source)  # fmt: skip

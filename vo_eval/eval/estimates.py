@@ -69,6 +69,7 @@ class EstimateSpec:
             Odometry, TransformStamped, TF), or None.
         tf_parent, tf_child: the transform of a TF topic (``/tf:parent->child``).
         convention: :data:`WORLD` (the ground truth's) or :data:`CAMERA`.
+        offset_s: added to its stamps to put them on the camera's clock (``NAME@S``).
     """
 
     name: str
@@ -77,6 +78,7 @@ class EstimateSpec:
     tf_parent: str | None = None
     tf_child: str | None = None
     convention: str = WORLD
+    offset_s: float = 0.0
 
     @property
     def source(self) -> str:
@@ -86,10 +88,11 @@ class EstimateSpec:
         frames = f":{self.tf_parent}->{self.tf_child}" if self.tf_child else ""
         return f"{self.topic}{frames}"
 
-    def as_dict(self) -> dict[str, str]:
+    def as_dict(self) -> dict[str, str | float]:
         """For run.json."""
         kind = "file" if self.path is not None else "topic"
-        return {"name": self.name, kind: self.source, "convention": self.convention}
+        return {"name": self.name, kind: self.source, "convention": self.convention,
+                "offset_s": self.offset_s}  # fmt: skip
 
 
 def check_estimate_name(name: str, where: str) -> None:
@@ -107,21 +110,24 @@ def check_estimate_name(name: str, where: str) -> None:
 
 
 def parse_estimate(text: str, where: str = "--estimate", base: Path | None = None) -> EstimateSpec:
-    """``NAME[:CONVENTION]=PATH`` (a TUM trajectory file, relative to ``base`` if given) or
-    ``NAME[:CONVENTION]=TOPIC``; CONVENTION is one of :data:`CONVENTIONS` (default world).
+    """``NAME[:CONVENTION][@OFFSET_S]=PATH`` (a TUM trajectory file, relative to ``base``
+    if given) or ``...=TOPIC``; CONVENTION is one of :data:`CONVENTIONS` (default world),
+    OFFSET_S the seconds added to its stamps (default 0, at most a day either way).
 
     A value is a topic when it starts with ``/``, holds only the characters of a ROS name
     (letters, digits, ``_``, ``/``, ``~``; ``/tf:parent->child`` picks a transform of a TF
     topic) and names nothing on disk; anything else is a path.
 
     Raises:
-        ConfigError: no ``=``, a bad or reserved name, an unknown convention, an empty
-            value, a bad TF pair.
+        ConfigError: no ``=``, a bad or reserved name, an unknown convention, a bad
+            offset, an empty value, a bad TF pair.
     """
     label, sep, value = text.partition("=")
     value = value.strip()
     if not sep or not value:
         raise ConfigError(f"{where} {text!r}: expected NAME=PATH or NAME=/topic")
+    label, at, offset = label.partition("@")
+    offset_s = _offset_s(offset.strip(), f"{where} {text!r}") if at else 0.0
     name, colon, convention = (part.strip() for part in label.partition(":"))
     check_estimate_name(name, f"{where} {text!r}")
     if colon and convention not in CONVENTIONS:
@@ -133,14 +139,32 @@ def parse_estimate(text: str, where: str = "--estimate", base: Path | None = Non
     topic, colon, frames = value.partition(":")
     path = Path(value) if base is None else base / value
     if not _TOPIC.match(topic) or os.path.lexists(path):
-        return EstimateSpec(name, path=path, convention=convention)
+        return EstimateSpec(name, path=path, convention=convention, offset_s=offset_s)
     if not colon:
-        return EstimateSpec(name, topic=topic, convention=convention)
+        return EstimateSpec(name, topic=topic, convention=convention, offset_s=offset_s)
     parent, arrow, child = frames.partition("->")
     if not arrow or not parent.strip() or not child.strip():
         raise ConfigError(f"{where} {text!r}: a TF transform is given as /topic:parent->child")
     return EstimateSpec(name, topic=topic, tf_parent=parent.strip(), tf_child=child.strip(),
-                        convention=convention)  # fmt: skip
+                        convention=convention, offset_s=offset_s)  # fmt: skip
+
+
+# An estimate's clock offset at most (a day: as evaluation.time_offset_s).
+MAX_ESTIMATE_OFFSET_S = 86_400.0
+
+
+def _offset_s(text: str, where: str) -> float:
+    """The ``@OFFSET_S`` of an estimate: a finite number of seconds within a day."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not abs(value) <= MAX_ESTIMATE_OFFSET_S:  # NaN and inf fail too
+        raise ConfigError(
+            f"{where}: the clock offset after '@' must be seconds within ±"
+            f"{MAX_ESTIMATE_OFFSET_S:g}, got {text!r}"
+        )
+    return value
 
 
 def check_estimate_specs(specs: tuple[EstimateSpec, ...], where: str) -> None:
@@ -156,8 +180,9 @@ class NamedTrajectory:
     """A trajectory to evaluate as the method ``name`` (a loaded :class:`EstimateSpec`)."""
 
     name: str
-    trajectory: Trajectory3D
+    trajectory: Trajectory3D  # on the camera's clock: its ``offset_s`` applied
     convention: str = WORLD
+    offset_s: float = 0.0
 
 
 def camera_to_base(

@@ -66,17 +66,6 @@ class GroundTruth:
         return smooth_track(self.planar, self.smoothing_window_s, self.smoothing)
 
 
-def _shift(traj: Trajectory3D, offset_s: float) -> Trajectory3D:
-    if offset_s == 0.0:
-        return traj
-    return Trajectory3D(
-        stamp_ns=traj.stamp_ns + np.int64(round(offset_s * 1e9)),
-        position_m=traj.position_m,
-        quat_xyzw=traj.quat_xyzw,
-        source=traj.source,
-    )
-
-
 def _on_the_floor(
     raw: Trajectory3D,
     vertical: VerticalChoice,
@@ -99,14 +88,14 @@ def prepare_ground_truth(name: str, source: FrameSource, ev: EvaluationConfig) -
         raise EvaluationError(
             f"{name}: no ground truth (groundtruth.txt or a pose topic) to evaluate against"
         )
-    raw = _shift(raw, ev.time_offset_s)
+    raw = raw.shifted(ev.time_offset_s)
     forward = ev.gt_forward_axis if any(ev.gt_forward_axis) else None
     return _on_the_floor(raw, choose_vertical(raw, ev.vertical), forward, ev)
 
 
 def shift_ground_truth(gt: GroundTruth, offset_s: float, ev: EvaluationConfig) -> GroundTruth:
     """``gt`` with its stamps moved by ``offset_s`` more (the vertical is kept)."""
-    return _on_the_floor(_shift(gt.raw, offset_s), gt.vertical, gt.forward, ev)
+    return _on_the_floor(gt.raw.shifted(offset_s), gt.vertical, gt.forward, ev)
 
 
 @dataclass(frozen=True)

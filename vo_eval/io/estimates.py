@@ -58,5 +58,6 @@ def load_estimates(specs: Sequence[EstimateSpec], source: FrameSource) -> list[N
                     "TUM trajectory file instead)"
                 )
             traj = read(spec.topic, spec.tf_parent, spec.tf_child)
-        out.append(NamedTrajectory(spec.name, traj, spec.convention))
+        out.append(NamedTrajectory(spec.name, traj.shifted(spec.offset_s), spec.convention,
+                                   spec.offset_s))  # fmt: skip
     return out
