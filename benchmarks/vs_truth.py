@@ -36,8 +36,16 @@ def main() -> None:
     parser.add_argument("sims", type=Path)
     args = parser.parse_args()
     print(f"{'trial':<12} {'method':<17} {'distance %':>10} {'heading %':>10}")
-    for trial in sorted((args.results / "trials").iterdir()):
-        sim = args.sims / trial.name if (args.sims / trial.name).is_dir() else args.sims
+    for trial, method, dist, head in errors_vs_truth(args.results, args.sims):
+        print(f"{trial:<12} {method:<17} {dist:+10.2f} {head:+10.2f}")
+
+
+def errors_vs_truth(results: Path, sims: Path) -> list[tuple[str, str, float, float]]:
+    """(trial, method, distance %, heading %) of every trial and paper method of a run's
+    ``results`` against the exact poses of ``sims`` (NaN: under 0.1 m / 0.2 rad)."""
+    out = []
+    for trial in sorted((results / "trials").iterdir()):
+        sim = sims / trial.name if (sims / trial.name).is_dir() else sims
         truth = read_tum_trajectory(sim / "truth.txt")
         yaw = np.unwrap(2 * np.arctan2(truth.quat_xyzw[:, 2], truth.quat_xyzw[:, 3]))
         length, theta = frame_steps(np.column_stack([truth.position_m[:, :2], yaw]))
@@ -45,10 +53,12 @@ def main() -> None:
         for method in METHOD_ORDER:
             vo_l = _column(frames, method_column("L_m", method))[1:]
             vo_t = _column(frames, method_column("theta12_rad", method))[1:]
-            dist = 100 * (vo_l.sum() - length.sum()) / length.sum()
+            path = length.sum()
+            dist = 100 * (vo_l.sum() - path) / path if path > 0.1 else float("nan")
             turn = np.abs(theta).sum()
             head = 100 * (vo_t.sum() - theta.sum()) / turn if turn > 0.2 else float("nan")
-            print(f"{trial.name:<12} {method:<17} {dist:+10.2f} {head:+10.2f}")
+            out.append((trial.name, method, float(dist), float(head)))
+    return out
 
 
 if __name__ == "__main__":

@@ -288,17 +288,18 @@ def test_a_trials_own_notes_reach_the_summary_once() -> None:
 
 def test_a_note_every_row_of_a_trial_has_is_said_once_for_the_trial() -> None:
     """Rows' notes are parts joined with "; ": the parts every method of the trial has
-    are the trial's, each once; the others stay with their method, an estimate's own name
-    at their start dropped."""
-    df = _rows(("t", ""), ("t", ""), ("u", ""), ("u", ""))
-    df["method"] = ["unweighted", "orb"] * 2
-    df["notes"] = ["steps back; few matches",
-                   "steps back; orb: 40 poses interpolated; orb: tilted", "", "orb: 9 poses"]
+    are the trial's, each once; each other part once with the methods that have it, an
+    estimate's own name at its start dropped."""
+    df = _rows(("t", ""), ("t", ""), ("t", ""), ("u", ""), ("u", ""), ("u", ""))
+    df["method"] = ["unweighted", "error_weighted", "orb"] * 2
+    df["notes"] = ["steps back; few matches", "steps back; few matches",
+                   "steps back; orb: 40 poses interpolated; orb: tilted", "", "", "orb: 9 poses"]
     # run.json repeats an estimate's notes among its trial's: said already by the row
     run = {"trials": [{"name": "t", "config": {}, "notes": ["orb: tilted"]}]}
-    assert notes(df, run)[-4:] == [
+    assert notes(df, run)[-5:] == [
         "t: steps back",
-        "t / unweighted: few matches",
-        "t / orb: 40 poses interpolated; tilted",
+        "t / unweighted, error_weighted: few matches",
+        "t / orb: 40 poses interpolated",
+        "t / orb: tilted",
         "u / orb: 9 poses",  # not every row has a note: nothing is the trial's
     ]

@@ -114,6 +114,36 @@ def test_a_trial_that_falls_back_is_flagged_and_claims_no_bound(small_trial: Pat
         assert m.row.within_distance_bound is not None
 
 
+def test_frames_left_with_a_few_matches_are_noted() -> None:
+    """Frames that kept 1–9 matches are counted apart from the fallback frames and noted
+    above 5 %; where the usual frame has hundreds, as the prior's miss (a lost lock)."""
+    from vo_eval.runner import odometry_stats
+
+    class Steps:
+        def __init__(self, n_matches: list[int]) -> None:
+            self.cols = {"n_matches": np.array([0, *n_matches]),
+                         "fallback": np.array([False, *(n == 0 for n in n_matches)])}  # fmt: skip
+
+        def column(self, name: str) -> np.ndarray:
+            return self.cols[name]
+
+    lost = [300] * 14 + [3, 1, 0, 2, 9, 300]  # 20 steps: 4 weak (20 %), 1 fallback (5 %)
+    stats = odometry_stats(Steps(lost), min_matches=10)  # type: ignore[arg-type]
+    assert stats.fallback_frames == 1 and stats.note == (
+        "4 of 20 frames (20.0 %) had only 1–9 matches: their steps rest on a few, possibly "
+        "wrong, matches (a frame has 300 usually: the prior has probably missed the motion "
+        "there)"
+    )
+    # a scene with few features everywhere: no blame on the prior
+    sparse = odometry_stats(Steps([12] * 10 + [5] * 10), 10)  # type: ignore[arg-type]
+    assert sparse.note == ("10 of 20 frames (50.0 %) had only 1–9 matches: their steps rest "
+                           "on a few, possibly wrong, matches")  # fmt: skip
+    assert odometry_stats(Steps([300] * 19 + [9]), 10).note == ""  # 1 of 20: 5 %, not over
+    assert odometry_stats(Steps(lost), min_matches=2).note == (  # 1 is weak (5 %): no note
+        ""
+    )
+
+
 def test_fallback_bound_share() -> None:
     from vo_eval.eval.evaluation import fallback_bound_share
 

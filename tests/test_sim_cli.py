@@ -181,8 +181,9 @@ def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, text: str, needle: st
 
 
 @pytest.mark.parametrize(
-    "name", ["paper_oval", "rotate_in_place", "slalom", "straight", "stationary"]
-)
+    "name", ["paper_oval", "rotate_in_place", "slalom", "straight", "stationary",
+             "fast_turns_15fps", "slalom_fast"]
+)  # fmt: skip
 def test_shipped_benchmarks_load_and_start(tmp_path: Path, name: str) -> None:
     path = ROOT / "configs" / "benchmarks" / f"{name}.toml"
     cfg = load_sim_config(path)
@@ -192,6 +193,20 @@ def test_shipped_benchmarks_load_and_start(tmp_path: Path, name: str) -> None:
     )
     assert code == 0, stderr
     assert (tmp_path / name / "trial_01" / "vo-eval.toml").is_file()
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "configs" / "benchmarks" / "regimes").glob("*.toml")),
+    ids=lambda p: p.stem,
+)
+def test_the_regimes_of_benchmarks_regimes_py_load(path: Path) -> None:
+    """Two trials each, no wheel odometry; room_rpy's photographs are ../shared's."""
+    if path.stem == "room_rpy":
+        from conftest import shared_dataset
+
+        shared_dataset("tum_fr1_rpy")
+    cfg = load_sim_config(path)
+    assert cfg.simulation.name == path.stem and cfg.simulation.trials == 2
 
 
 def test_trial_seeds_fit_a_config_integer() -> None:

@@ -185,7 +185,7 @@ class PriorConfig:
     # Constant velocity (also the stand-in where a step source has a gap): total motion
     # over total time of the last window_frames frames with at least min_matches
     # matches, each frame's motion the median of its per-match solutions.
-    window_frames: int = 5
+    window_frames: int = 1
     min_matches: int = 10
 
 

@@ -85,6 +85,9 @@ from vo_eval.vo.odometry import MotionPrior, OdometryResult, make_prior, run_odo
 
 # A trial is noted when more than this fraction of its frames fell back to the prior.
 FALLBACK_NOTE_FRACTION = 0.05
+# Frames with fewer than prior.min_matches matches, where the median frame has this many
+# times more, are noted as the prior's miss (a lost lock), not the scene's few features.
+WEAK_PRIOR_FACTOR = 5
 # Gravity is minus the mean specific force over the first this many accelerometer
 # samples: the trial's first second or so, before the robot accelerates.
 LEVELLING_SAMPLES = 200
@@ -355,18 +358,32 @@ class OdometryStats:
     note: str
 
 
-def odometry_stats(odo: OdometryResult) -> OdometryStats:
-    """The fallback count and share and the mean match count of ``odo``'s steps."""
+def odometry_stats(odo: OdometryResult, min_matches: int = 10) -> OdometryStats:
+    """The fallback count and share and the mean match count of ``odo``'s steps, with a
+    note when over :data:`FALLBACK_NOTE_FRACTION` of them had no match, or some but fewer
+    than ``min_matches`` (``prior.min_matches``: too few to update the constant-velocity
+    prior; where the median frame has :data:`WEAK_PRIOR_FACTOR` times more, the prior has
+    most likely missed the motion and the few matches left are wrong ones)."""
     fallback = odo.column("fallback")[1:]
+    matches = odo.column("n_matches")[1:]
     frames = int(np.count_nonzero(fallback))
     fraction = frames / len(fallback)
-    note = ""
+    notes = []
     if fraction > FALLBACK_NOTE_FRACTION:
-        note = (
+        notes.append(
             f"{frames} of {len(fallback)} frames ({100 * fraction:.1f} %) "
             "had no match and took the prior"
         )
-    return OdometryStats(frames, fraction, float(np.mean(odo.column("n_matches")[1:])), note)
+    weak = int(np.count_nonzero(~fallback.astype(bool) & (matches < min_matches)))
+    if weak > FALLBACK_NOTE_FRACTION * len(fallback):
+        usual = float(np.median(matches))
+        notes.append(
+            f"{weak} of {len(fallback)} frames ({100 * weak / len(fallback):.1f} %) had only "
+            f"1–{min_matches - 1} matches: their steps rest on a few, possibly wrong, matches"
+            + (f" (a frame has {usual:.0f} usually: the prior has probably missed the motion "
+               "there)" if usual >= WEAK_PRIOR_FACTOR * min_matches else "")
+        )
+    return OdometryStats(frames, fraction, float(np.mean(matches)), "; ".join(notes))
 
 
 # --------------------------------------------------------------------------- the trial
@@ -433,7 +450,7 @@ def evaluate_trial(
         order = ordered_methods(e.name for e, _, _ in others)
         others.sort(key=lambda o: order.index(o[0].name))
     note(*other_notes, *(n for _, said, _ in others for n in said))
-    stats = odometry_stats(odo)
+    stats = odometry_stats(odo, cfg.prior.min_matches)
     # Every method against the same ground truth.
     metrics = {
         est.name: evaluate_method(est, window.reference, ev)

@@ -283,8 +283,8 @@ def _trial_notes(run: Mapping[str, Any]) -> dict[str, list[str]]:
 
 def _row_notes(df: pd.DataFrame) -> list[str]:
     """Each row's notes once: a row's ``notes`` are its parts joined with "; "; a part
-    every method of a trial has is listed once for the trial, the rest per method (a part
-    that starts with the method's name without it)."""
+    every method of a trial has is listed once for the trial, each other part once with
+    the methods that have it (a part that starts with the method's name without it)."""
     out: list[str] = []
     for trial in dict.fromkeys(str(t) for t in df["trial"]):
         sub = df[df["trial"].astype(str) == trial]
@@ -297,11 +297,14 @@ def _row_notes(df: pd.DataFrame) -> list[str]:
         shared = [p for p in dict.fromkeys(every[0]) if all(p in ps for ps in every)] if (
             every) else []  # fmt: skip
         out.extend(f"{trial}: {p}" for p in shared)
+        # The other parts once each, with the methods that have them.
+        methods: dict[str, list[str]] = {}
         for m, parts in by_method.items():
-            # An estimate's notes name it ("orb: 40 poses ..."): said once, by the label.
-            own = [p.removeprefix(f"{m}: ") for p in parts if p not in shared]
-            if own:
-                out.append(f"{trial} / {m}: {'; '.join(own)}")
+            for p in parts:
+                if p not in shared:
+                    # An estimate's notes name it ("orb: 40 poses ..."): said by the label.
+                    methods.setdefault(p.removeprefix(f"{m}: "), []).append(m)
+        out.extend(f"{trial} / {', '.join(ms)}: {p}" for p, ms in methods.items())
     return out
 
 

@@ -63,7 +63,7 @@ class ConstantVelocityPrior(MotionPrior):
 
     label = "constant_velocity"
 
-    def __init__(self, window_frames: int = 5, min_matches: int = 10) -> None:
+    def __init__(self, window_frames: int = 1, min_matches: int = 10) -> None:
         self._recent: deque[tuple[float, float, float]] = deque(maxlen=window_frames)
         self._min_matches = min_matches
 

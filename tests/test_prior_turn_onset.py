@@ -1,0 +1,70 @@
+"""The default constant-velocity prior follows a fast turn's onset (vo_eval/vo/odometry.py).
+
+A robot at 0.9 m/s turning onto a half circle of 0.48 m at 15 frames/s (320 × 240, no
+wheel odometry): its turn rate grows by ~25 mrad a frame, each frame, as the curvature
+ramps in. The prior predicts a frame's heading change from the last well-matched frame;
+with the last 5 averaged it lagged 2.5 frames behind, beyond the matching box
+(``alpha_max_rad`` = 0.03), the matches collapsed to a few wrong ones and froze the prior
+for the rest of the turn: the heading read 91 % short (0.27 of 3.14 rad), against
++0.03 % now. Measured against the simulator's exact poses.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vo_eval.config import load_config
+from vo_eval.io.tum import TumSource, read_tum_trajectory
+from vo_eval.runner import evaluate_trial
+from vo_eval.sim.config import sim_config_from_table
+from vo_eval.sim.simulate import simulate
+from vo_eval.sim.trajectory import frame_steps
+
+FAST_TURN = {
+    "simulation": {"name": "fast_turn", "seed": 33, "fps": 15.0, "lead_in_s": 0.1,
+                   "max_frames": 58},
+    "trajectory": {"kind": "oval", "length_m": 6.0, "oval_straight_m": 1.5,
+                   "speed_m_s": 0.9, "accel_m_s2": 0.8, "max_turn_rate_rad_s": 2.0},
+    "camera": {"width_px": 320, "height_px": 240, "fx": 260.0, "fy": 260.0, "cx": 160.0,
+               "cy": 120.0},
+    "groundtruth": {"position_noise_m": 0.0, "heading_noise_rad": 0.0},
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("turn") / "trial"
+    simulate(sim_config_from_table(FAST_TURN, "test"), out)
+    return out
+
+
+def _heading(trial: Path, window_frames: int | None) -> tuple[float, float, str]:
+    """The error-weighted VO's total heading change, the exact one, and its notes."""
+    sets = ["prior.kind=constant_velocity"]
+    if window_frames is not None:
+        sets.append(f"prior.window_frames={window_frames}")
+    cfg = load_config(dataset_dir=trial, overrides=sets)
+    with TumSource(trial, cfg) as src:
+        result = evaluate_trial("turn", src, cfg)
+    truth = read_tum_trajectory(trial / "truth.txt")
+    yaw = np.unwrap(2 * np.arctan2(truth.quat_xyzw[:, 2], truth.quat_xyzw[:, 3]))
+    _, theta_true = frame_steps(np.column_stack([truth.position_m[:, :2], yaw]))
+    method = next(m for m in result.methods if m.method.value == "error_weighted")
+    _, theta = result.odometry.steps(method.method)
+    return float(theta.sum()), float(theta_true.sum()), method.row.notes
+
+
+def test_the_default_prior_keeps_lock_through_a_fast_turn_onset(trial: Path) -> None:
+    turned, truth, notes = _heading(trial, None)
+    assert truth > 1.5  # most of the half circle
+    assert abs(turned - truth) < 0.01 * truth
+    assert "had only 1–9 matches" not in notes
+
+
+def test_a_five_frame_average_lags_the_onset_and_says_it_lost_lock(trial: Path) -> None:
+    turned, truth, notes = _heading(trial, 5)
+    assert turned < 0.5 * truth  # the turn read far short
+    assert "the prior has probably missed the motion there" in notes
