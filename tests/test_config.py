@@ -81,6 +81,7 @@ def test_precedence_dataset_then_config_then_set(tmp_path: Path) -> None:
         ("[features]\ntrack_smoothing_px = -1.0\n", "features.track_smoothing_px must be >= 0"),
         ("[features]\ntrack_smoothing_px = nan\n", "features.track_smoothing_px must be finite"),
         ("[prior]\nwindow_frames = 0\n", "prior.window_frames must be >= 1"),
+        ("[camera]\nfx = 1e-300\n", "camera.fx must be >= 1"),  # fx² would underflow to 0
         ("[prior]\nmin_matches = -1\n", "prior.min_matches must be >= 0"),
         ("[sensor]\nslope_term = 1\n", "sensor.slope_term must be true or false"),
     ],

@@ -262,6 +262,9 @@ def test_rpe_pairs_use_the_first_stamp_after_delta() -> None:
     stamps = np.array([0.0, 0.5, 1.2, 1.5, 2.6]) * 1e9
     i, j = rpe_pairs(stamps.astype(np.int64), 1.0)
     assert i.tolist() == [0, 1, 2, 3] and j.tolist() == [2, 3, 4, 4]
+    # A spacing below 1 ns still pairs each frame with the next one, never with itself.
+    i, j = rpe_pairs(stamps.astype(np.int64), 1e-300)
+    assert i.tolist() == [0, 1, 2, 3] and j.tolist() == [1, 2, 3, 4]
 
 
 def test_rpe_by_hand() -> None:

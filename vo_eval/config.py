@@ -287,8 +287,8 @@ class Config:
 # tests/test_config.py checks that every int and float field has an entry.
 _DAY_S = 86400.0
 _RANGES: dict[str, tuple[float, float, bool]] = {
-    "camera.fx": (0, 1e5, True),
-    "camera.fy": (0, 1e5, True),
+    "camera.fx": (1, 1e5, False),  # px: below 1 px there is no image (and fx² underflows)
+    "camera.fy": (1, 1e5, False),
     "camera.cx": (0, 1e5, False),
     "camera.cy": (0, 1e5, False),
     "camera.distortion": (-1e4, 1e4, False),

@@ -407,7 +407,8 @@ def rpe_pairs(stamps_ns: ArrayLike, delta_s: float) -> tuple[NDArray[np.intp], N
         i, j (p,) index arrays.
     """
     t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
-    j = np.searchsorted(t, t + round(delta_s * 1e9), side="left")
+    # At least 1 ns: a delta_s that rounds to 0 would pair each frame with itself (0 / 0).
+    j = np.searchsorted(t, t + max(1, round(delta_s * 1e9)), side="left")
     i = np.flatnonzero(j < t.shape[0])
     return i, j[i]
 
