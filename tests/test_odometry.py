@@ -75,6 +75,32 @@ def test_exact_features_recover_the_motion_for_every_method(length: float, theta
         assert rec.dL_m[m] > 0 and rec.dtheta12_rad[m] > 0
 
 
+def test_a_collapsed_frame_is_matched_again_with_the_box_slid_along_the_heading() -> None:
+    """The prior's heading 0.11 rad short of the motion (the box is ±0.03): a few chance
+    matches. Searched (``search_below``), the try at +4 α_max = +0.12 holds the motion
+    and is kept: exact motion, its heading as the prior used. Beyond ±6 α_max + α_max the
+    search finds nothing better and the prior's own try stays."""
+    rng = np.random.default_rng(7)
+    pts = _scene(rng)
+    prev, cur = _features(pts), _features(_move(pts, 0.01, 0.15))
+    plain = FrameRecord(stamp_ns=1, n_features=len(pts))
+    odometry_step(prev, cur, (0.01, 0.04), CFG, plain)
+    assert plain.n_matches < 20 and plain.prior_theta_rad == 0.04
+    rec = FrameRecord(stamp_ns=1, n_features=len(pts))
+    odometry_step(prev, cur, (0.01, 0.04), CFG, rec, search_below=40)
+    assert rec.n_matches == len(pts) and not rec.fallback
+    assert rec.prior_theta_rad == pytest.approx(0.04 + 4 * 0.03)
+    assert rec.theta12_rad[Weighting.ERROR_WEIGHTED] == pytest.approx(0.15, abs=1e-9)
+    beyond = FrameRecord(stamp_ns=1, n_features=len(pts))
+    far = _features(_move(pts, 0.01, 0.04 + 0.25))  # past +6 α_max + α_max = 0.21
+    odometry_step(prev, far, (0.01, 0.04), CFG, beyond, search_below=40)
+    assert beyond.n_matches < 20 and beyond.prior_theta_rad == 0.04
+    # a try must reach twice the bar (half the usual count): 150 matches do not pass 2 × 80
+    odometry_step(prev, cur, (0.01, 0.04), CFG, short := FrameRecord(1, len(pts)),
+                  search_below=80)  # fmt: skip
+    assert short.n_matches == plain.n_matches and short.prior_theta_rad == 0.04
+
+
 def test_left_turn_is_positive_heading() -> None:
     """A robot turning left (CCW from above, camera y down): a feature straight ahead
     moves to the right in the image, i.e. +x in the camera frame."""

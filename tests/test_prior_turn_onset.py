@@ -6,7 +6,9 @@ ramps in. The prior predicts a frame's heading change from the last well-matched
 with the last 5 averaged it lagged 2.5 frames behind, beyond the matching box
 (``alpha_max_rad`` = 0.03), the matches collapsed to a few wrong ones and froze the prior
 for the rest of the turn: the heading read 91 % short (0.27 of 3.14 rad), against
-+0.03 % now. Measured against the simulator's exact poses.
++0.03 % now. At 10 frames/s even the last frame's prediction misses the box; a frame
+whose matches collapse is then matched again with the box slid along the heading.
+Measured against the simulator's exact poses.
 """
 
 from __future__ import annotations
@@ -41,12 +43,25 @@ def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _heading(trial: Path, window_frames: int | None) -> tuple[float, float, str]:
+@pytest.fixture(scope="module")
+def slow_camera(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same turn filmed at 10 frames/s: the rate grows ~56 mrad a frame, each frame,
+    beyond even the last frame's prediction (the box is ±30 mrad)."""
+    table = {**FAST_TURN, "simulation": {**FAST_TURN["simulation"], "fps": 10.0,
+                                         "max_frames": 40}}  # fmt: skip
+    out = tmp_path_factory.mktemp("turn10") / "trial"
+    simulate(sim_config_from_table(table, "test"), out)
+    return out
+
+
+def _heading(
+    trial: Path, window_frames: int | None, *sets: str
+) -> tuple[float, float, str]:
     """The error-weighted VO's total heading change, the exact one, and its notes."""
-    sets = ["prior.kind=constant_velocity"]
+    overrides = ["prior.kind=constant_velocity", *sets]
     if window_frames is not None:
-        sets.append(f"prior.window_frames={window_frames}")
-    cfg = load_config(dataset_dir=trial, overrides=sets)
+        overrides.append(f"prior.window_frames={window_frames}")
+    cfg = load_config(dataset_dir=trial, overrides=overrides)
     with TumSource(trial, cfg) as src:
         result = evaluate_trial("turn", src, cfg)
     truth = read_tum_trajectory(trial / "truth.txt")
@@ -65,6 +80,20 @@ def test_the_default_prior_keeps_lock_through_a_fast_turn_onset(trial: Path) -> 
 
 
 def test_a_five_frame_average_lags_the_onset_and_says_it_lost_lock(trial: Path) -> None:
-    turned, truth, notes = _heading(trial, 5)
+    turned, truth, notes = _heading(trial, 5, "matching.prior_search_steps=0")
     assert turned < 0.5 * truth  # the turn read far short
     assert "the prior has probably missed the motion there" in notes
+    # the search finds the turn even behind the lagging average
+    searched, _, notes = _heading(trial, 5)
+    assert abs(searched - truth) < 0.01 * truth and "had only 1–9 matches" not in notes
+
+
+def test_at_10_frames_a_second_the_box_slides_onto_the_turn(slow_camera: Path) -> None:
+    """The frames whose matches collapse are matched again with the prior's heading moved
+    by ±2 α_max, ±4 α_max, ±6 α_max; without that search the turn reads far short."""
+    turned, truth, notes = _heading(slow_camera, None)
+    assert truth > 1.0
+    assert abs(turned - truth) < 0.01 * truth
+    assert "had only 1–9 matches" not in notes
+    unsearched, _, _ = _heading(slow_camera, None, "matching.prior_search_steps=0")
+    assert abs(unsearched - truth) > 0.05 * truth

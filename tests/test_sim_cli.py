@@ -182,7 +182,7 @@ def test_bad_config_is_one_line_and_exit_2(tmp_path: Path, text: str, needle: st
 
 @pytest.mark.parametrize(
     "name", ["paper_oval", "rotate_in_place", "slalom", "straight", "stationary",
-             "fast_turns_15fps", "slalom_fast"]
+             "fast_turns_15fps", "fast_turns_10fps", "slalom_fast"]
 )  # fmt: skip
 def test_shipped_benchmarks_load_and_start(tmp_path: Path, name: str) -> None:
     path = ROOT / "configs" / "benchmarks" / f"{name}.toml"

@@ -174,6 +174,12 @@ class MatchingConfig:
     # Tracked (sub-pixel, the default, chosen by measurement: README) or the paper's
     # re-detection in every frame.
     correspondence: Correspondence = Correspondence.TRACKED
+    # A frame left with under a quarter of the recent frames' usual matches (at least
+    # prior.min_matches) is matched again with the prior's heading moved by ±2 α_max,
+    # ±4 α_max, … (this many steps each way; 0: off); the most-matched try is kept if it
+    # has half the usual count: the box slides onto a motion the prior missed (a turn's
+    # onset at a low frame rate).
+    prior_search_steps: int = 3
 
 
 @dataclass(frozen=True)
@@ -317,6 +323,7 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "matching.k_b": (0, 100, True),
     "matching.delta_max_m": (0, 10, False),
     "matching.alpha_max_rad": (0, math.pi, False),
+    "matching.prior_search_steps": (0, 50, False),
     "prior.seed": (0, 2**31 - 1, False),  # numpy's generators take no negative seed
     "prior.window_frames": (1, 10_000, False),
     "prior.min_matches": (0, 1e6, False),

@@ -19,10 +19,10 @@ from numpy.typing import NDArray
 from vo_eval.config import Config, Correspondence, PriorKind, Weighting
 from vo_eval.errors import ConfigError
 from vo_eval.schema import method_column
-from vo_eval.vo.bounds import correct_match_bounds, incorrect_match_bounds
+from vo_eval.vo.bounds import CorrectMatchBounds, correct_match_bounds, incorrect_match_bounds
 from vo_eval.vo.combine import combine_matches
 from vo_eval.vo.features import FeatureExtractor, Features
-from vo_eval.vo.kinematics import solve_one_point
+from vo_eval.vo.kinematics import OnePointSolution, solve_one_point
 from vo_eval.vo.matching import Matches, gate_tracks, match_features, predicted_regions
 
 StepFn = Callable[[int, int], "tuple[float, float] | None"]
@@ -285,6 +285,51 @@ def correspond(
     return gate_tracks(pred, eps, tracked.xyz_m), tracked
 
 
+# A frame's matches are searched for (odometry_step) below a quarter of the median of
+# this many frames before it.
+SEARCH_HISTORY_FRAMES = 10
+
+
+@dataclass(frozen=True)
+class _Matched:
+    """One try at a frame's matches under ``prior``: the 1-pt solutions and their bounds,
+    ``ok`` where both are usable."""
+
+    prior: tuple[float, float]
+    matches: Matches
+    cur: Features
+    sol: OnePointSolution
+    bounds: CorrectMatchBounds
+    ok: NDArray[np.bool_]
+
+    @property
+    def usable(self) -> int:
+        return int(np.count_nonzero(self.ok))
+
+
+def _matched(
+    prev: Features,
+    cur: Features,
+    prior: tuple[float, float],
+    cfg: Config,
+    tracker: FeatureExtractor | None,
+) -> _Matched:
+    matches, found = correspond(prev, cur, prior, cfg, tracker)
+    # The planar [x, z] columns of the matched rows (strided views).
+    p_prev = prev.xyz_m[matches.prev_idx][:, ::2]
+    p_cur = found.xyz_m[matches.cur_idx][:, ::2]
+    sol = solve_one_point(p_prev, p_cur)  # E12–E14
+    bounds = correct_match_bounds(  # E23–E25
+        p_prev,
+        p_cur,
+        prev.err_m[matches.prev_idx][:, ::2],
+        found.err_m[matches.cur_idx][:, ::2],
+        sol,
+    )
+    ok = sol.valid & np.isfinite(bounds.d_L_m) & np.isfinite(bounds.d_theta12)
+    return _Matched(prior, matches, found, sol, bounds, ok)
+
+
 def odometry_step(
     prev: Features,
     cur: Features,
@@ -292,25 +337,34 @@ def odometry_step(
     cfg: Config,
     record: FrameRecord,
     tracker: FeatureExtractor | None = None,
+    search_below: int = 0,
 ) -> None:
     """Match ``prev`` to ``cur`` under ``prior`` and fill ``record`` for every method
-    (``tracker``: the extractor that made the features, needed when tracking)."""
-    l_hat, th_hat = prior
+    (``tracker``: the extractor that made the features, needed when tracking).
+
+    A frame left with fewer than ``search_below`` usable matches (:func:`run_odometry`:
+    a quarter of the recent frames' usual count, at least ``prior.min_matches``) is
+    matched again with the prior's heading moved by ±2 α_max, ±4 α_max, …
+    (``matching.prior_search_steps`` each way): the try with the most usable matches is
+    kept when it has twice ``search_below`` (half the usual count), else the prior's own.
+    A lower bar let a wrong heading win on handheld frames that leave the planar model."""
+    tried = _matched(prev, cur, prior, cfg, tracker)
+    alpha, steps = cfg.matching.alpha_max_rad, cfg.matching.prior_search_steps
+    if tried.usable < search_below and steps and alpha > 0:
+        best = tried
+        for k in range(1, steps + 1):
+            for sign in (1, -1):
+                again = _matched(prev, cur, (prior[0], prior[1] + sign * 2 * k * alpha), cfg,
+                                 tracker)  # fmt: skip
+                best = again if again.usable > best.usable else best
+        # Kept only when clearly found: twice the trigger (half the usual count).
+        tried = best if best.usable >= 2 * search_below else tried
+    l_hat, th_hat = tried.prior
     record.prior_L_m, record.prior_theta_rad = l_hat, th_hat
-    matches, cur = correspond(prev, cur, prior, cfg, tracker)
-    # The planar [x, z] columns of the matched rows (strided views).
+    matches, cur, sol, bounds, ok = tried.matches, tried.cur, tried.sol, tried.bounds, tried.ok
     p_prev = prev.xyz_m[matches.prev_idx][:, ::2]
     p_cur = cur.xyz_m[matches.cur_idx][:, ::2]
-    sol = solve_one_point(p_prev, p_cur)  # E12–E14
-    bounds = correct_match_bounds(  # E23–E25
-        p_prev,
-        p_cur,
-        prev.err_m[matches.prev_idx][:, ::2],
-        cur.err_m[matches.cur_idx][:, ::2],
-        sol,
-    )
-    ok = sol.valid & np.isfinite(bounds.d_L_m) & np.isfinite(bounds.d_theta12)
-    record.n_matches = int(np.count_nonzero(ok))
+    record.n_matches = tried.usable
     if record.n_matches == 0:
         # No usable match: the prior stands in (Section IV-C), bounded by the prior box.
         record.fallback = True
@@ -347,12 +401,15 @@ def run_odometry(
     result = OdometryResult(prior.label, cfg.methods)
     prev: Features | None = None
     prev_t = 0
+    usual: deque[int] = deque(maxlen=SEARCH_HISTORY_FRAMES)  # recent usable match counts
     for i, (stamp, feats) in enumerate(frames):
         rec = FrameRecord(stamp_ns=stamp, n_features=len(feats))
         if prev is not None:
             guess = prior.predict(prev_t, stamp)
-            odometry_step(prev, feats, guess, cfg, rec, tracker)
+            below = max(cfg.prior.min_matches, int(np.median(usual)) // 4) if usual else 0
+            odometry_step(prev, feats, guess, cfg, rec, tracker, below)
             prior.observe(prev_t, stamp, rec)
+            usual.append(rec.n_matches)
         result.append(rec)
         prev, prev_t = feats, stamp
         if progress is not None:
