@@ -271,6 +271,24 @@ def test_an_estimate_on_another_clock_is_moved_onto_the_cameras(
               f"late={late}"], "does not cover 2 of the frames")  # fmt: skip
 
 
+def test_poses_whose_turned_up_keeps_no_direction_are_not_camera_poses() -> None:
+    """A z-up body turning a full circle about z, read as camera poses: the camera's up
+    (−y) turned by its poses sweeps the horizontal and averages to nothing."""
+    from vo_eval.config import ExtrinsicConfig
+    from vo_eval.eval.estimates import camera_to_base
+
+    yaw = np.linspace(0, 2 * np.pi, 73)[:-1]
+    quat = np.column_stack([np.zeros((72, 2)), np.sin(yaw / 2), np.cos(yaw / 2)])
+    stamps = np.arange(72, dtype=np.int64) * 10**8
+    circle = Trajectory3D(stamps, np.zeros((72, 3)), quat, "circle.txt")
+    with pytest.raises(EvaluationError, match=r"circle\.txt: the level base frame's up.*"
+                       r"keeps no one direction"):  # fmt: skip
+        camera_to_base(circle, ExtrinsicConfig())
+    _, up, _ = camera_to_base(Trajectory3D(stamps[:1], np.zeros((1, 3)), quat[:1], "one"),
+                              ExtrinsicConfig())  # fmt: skip
+    np.testing.assert_allclose(up, [0.0, -1.0, 0.0], atol=1e-12)  # one pose: its own −y
+
+
 def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
     assert parse_estimate("a=/odometry/filtered").topic == "/odometry/filtered"
     tf = parse_estimate("a=/tf:odom->base_link")
