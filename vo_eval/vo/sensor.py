@@ -80,11 +80,12 @@ def slope_depth_error_m(
     Returns:
         (N,) m.
     """
-    gu = np.abs(np.asarray(dz_du, dtype=np.float64))
-    gv = np.abs(np.asarray(dz_dv, dtype=np.float64))
+    gu: FloatArray = np.abs(np.asarray(dz_du, dtype=np.float64))
+    gv: FloatArray = np.abs(np.asarray(dz_dv, dtype=np.float64))
     if not sensor.slope_term:
         return np.zeros(np.broadcast(gu, gv).shape)
-    return sensor.pixel_error_px * (gu + gv)
+    slope: FloatArray = sensor.pixel_error_px * (gu + gv)
+    return slope
 
 
 def location_errors_m(
