@@ -51,6 +51,16 @@ def cut_sample(dst: Path, frames: int) -> Path:
     return dst
 
 
+def simulated_trial(dst: Path, table: dict[str, object], origin: str = "test") -> Path:
+    """A trial simulated at ``dst`` from a config ``table`` (``[simulation]``, ...); the
+    simulator is imported here, so test modules that need it only here stay light."""
+    from vo_eval.sim.config import sim_config_from_table
+    from vo_eval.sim.simulate import simulate
+
+    simulate(sim_config_from_table(table, origin), dst)
+    return dst
+
+
 @pytest.fixture
 def sample_copy(tmp_path: Path) -> Path:
     """A writable copy of the first 12 frames of the shipped sample."""

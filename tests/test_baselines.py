@@ -14,6 +14,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import simulated_trial
 from vo_eval.cli import main
 
 from vo_eval.config import CameraConfig, ExtrinsicConfig, SensorConfig, load_config
@@ -136,12 +137,7 @@ SMALL_TRIAL = {
 
 @pytest.fixture(scope="module")
 def small_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from vo_eval.sim.config import sim_config_from_table
-    from vo_eval.sim.simulate import simulate
-
-    out = tmp_path_factory.mktemp("baselines") / "small"
-    simulate(sim_config_from_table(SMALL_TRIAL, "test"), out)
-    return out
+    return simulated_trial(tmp_path_factory.mktemp("baselines") / "small", SMALL_TRIAL)
 
 
 def _benchmark() -> ModuleType:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import simulated_trial
 from vo_eval.cli import main
 
 from vo_eval.errors import ConfigError, EvaluationError
@@ -44,9 +45,7 @@ ONE_METHOD = ["--set", 'methods=["unweighted"]', "--set", "evaluation.smoothing=
 
 @pytest.fixture(scope="module")
 def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("est") / "trial"
-    simulate(sim_config_from_table(SIM, "test"), out)
-    return out
+    return simulated_trial(tmp_path_factory.mktemp("est") / "trial", SIM)
 
 
 def _run(args: list[str]) -> tuple[int, str]:

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import cut_sample
+from conftest import cut_sample, simulated_trial
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 SAMPLE_FRAMES = 15
@@ -54,11 +54,8 @@ FILES = ("summary.csv", "frames.csv", "series.csv")
 def produce(root: Path) -> Path:
     """Build the inputs under ``root`` and run them; the results folder."""
     from vo_eval.app.run import run
-    from vo_eval.sim.config import sim_config_from_table
-    from vo_eval.sim.simulate import simulate
-
     cut_sample(root / "sample", SAMPLE_FRAMES)
-    simulate(sim_config_from_table(SIM_TRIAL, "golden"), root / "sim")
+    simulated_trial(root / "sim", SIM_TRIAL, "golden")
     (root / "trials.toml").write_text(MANIFEST)
     out = root / "results"
     run([root / "trials.toml"], out, figures=False, argv=["golden"])

@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import simulated_trial
 
 from vo_eval.config import load_config
 from vo_eval.io.tum import TumSource, read_tum_trajectory
 from vo_eval.runner import evaluate_trial
-from vo_eval.sim.config import sim_config_from_table
-from vo_eval.sim.simulate import simulate
 from vo_eval.sim.trajectory import frame_steps
 
 FAST_TURN = {
@@ -38,9 +37,7 @@ FAST_TURN = {
 
 @pytest.fixture(scope="module")
 def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("turn") / "trial"
-    simulate(sim_config_from_table(FAST_TURN, "test"), out)
-    return out
+    return simulated_trial(tmp_path_factory.mktemp("turn") / "trial", FAST_TURN)
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +46,7 @@ def slow_camera(tmp_path_factory: pytest.TempPathFactory) -> Path:
     beyond even the last frame's prediction (the box is ±30 mrad)."""
     table = {**FAST_TURN, "simulation": {**FAST_TURN["simulation"], "fps": 10.0,
                                          "max_frames": 40}}  # fmt: skip
-    out = tmp_path_factory.mktemp("turn10") / "trial"
-    simulate(sim_config_from_table(table, "test"), out)
-    return out
+    return simulated_trial(tmp_path_factory.mktemp("turn10") / "trial", table)
 
 
 def _heading(

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import simulated_trial
 
 from vo_eval.app.executors import prefetch
 from vo_eval.config import Weighting, load_config
@@ -64,12 +65,7 @@ SMALL_TRIAL = {
 
 @pytest.fixture(scope="module")
 def small_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from vo_eval.sim.config import sim_config_from_table
-    from vo_eval.sim.simulate import simulate
-
-    out = tmp_path_factory.mktemp("runner") / "small"
-    simulate(sim_config_from_table(SMALL_TRIAL, "test"), out)
-    return out
+    return simulated_trial(tmp_path_factory.mktemp("runner") / "small", SMALL_TRIAL)
 
 
 def _evaluate(folder: Path, *overrides: str) -> TrialResult:

@@ -17,11 +17,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import simulated_trial
 
 from vo_eval.config import load_config
 from vo_eval.io.tum import TumSource, read_tum_trajectory
-from vo_eval.sim.config import sim_config_from_table
-from vo_eval.sim.simulate import simulate
 from vo_eval.sim.trajectory import frame_steps
 
 runner = pytest.importorskip("vo_eval.runner")
@@ -39,8 +38,7 @@ CLEAN = {
 
 
 def _steps(tmp_path: Path) -> Clean:
-    out = tmp_path / "clean"
-    simulate(sim_config_from_table(CLEAN, "test"), out)
+    out = simulated_trial(tmp_path / "clean", CLEAN)
     cfg = load_config(dataset_dir=out)
     with TumSource(out, cfg) as src:
         result = runner.evaluate_trial("clean", src, cfg)
