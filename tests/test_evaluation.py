@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 from collections.abc import Callable
@@ -20,17 +21,12 @@ from vo_eval.eval.evaluation import (
     Estimate,
     Reference,
     Series,
-    align_se2,
-    apply_se2,
-    ate_rmse_m,
     backward_share,
     cumulative_series,
-    drift_pct,
     evaluate_method,
     evaluated_bound,
+    fallback_bound_share,
     percent_errors,
-    rpe,
-    rpe_pairs,
     sum_steps_between_valid,
     zero_intercept_fit,
 )
@@ -41,6 +37,14 @@ from vo_eval.eval.groundtruth import (
     interpolate_track,
     planar_track,
     smooth_track,
+)
+from vo_eval.eval.standard_metrics import (
+    align_se2,
+    apply_se2,
+    ate_rmse_m,
+    drift_pct,
+    rpe,
+    rpe_pairs,
 )
 from vo_eval.trajectory import Trajectory3D
 from vo_eval.vo.kinematics import integrate_poses
@@ -539,6 +543,36 @@ def test_evaluate_method_claims_no_bound_that_rests_on_fallback_steps() -> None:
     assert "distance bound 60 % from fallback frames (prior box): within-bound not claimed" in (
         m.notes
     )
+    # In quadrature, not by sum: 3 fallback steps of 0.5 m against 7 of 0.25 m hold
+    # 3 · 0.25 / (3 · 0.25 + 7 · 0.0625) = 63 % of Σ d² (but 46 % of Σ d): not claimed.
+    bound[3:] = 0.25
+    fallback[:] = False
+    fallback[:3] = True
+    assert fallback_bound_share(bound, fallback) == pytest.approx(0.75 / 1.1875)
+    m = evaluate_method(est, ref, cfg)
+    assert m.errors.within_distance_bound is None
+    assert "distance bound 63 % from fallback frames" in "; ".join(m.notes)
+
+
+def test_evaluate_method_claims_no_bound_for_steps_on_doubtful_matches() -> None:
+    """A lost lock (Estimate.doubtful): more than 5 % of the evaluated steps on a few,
+    likely wrong, matches claim neither flag; 5 % or fewer leave them claimed."""
+    n = 41
+    ref, cfg = _straight_reference(n), EvaluationConfig()
+    doubtful = np.zeros(n - 1, dtype=bool)
+    doubtful[:2] = True  # 2 of 40 = 5 %: claimed
+    est = dataclasses.replace(
+        _straight_estimate(n, 1.01, np.full(n - 1, 0.5), np.zeros(n - 1, dtype=bool)),
+        doubtful=doubtful,
+    )
+    m = evaluate_method(est, ref, cfg)
+    assert m.errors.within_distance_bound is True
+    assert not any("within-bound not claimed" in note for note in m.notes)
+    doubtful[2] = True  # 3 of 40 = 7.5 %
+    m = evaluate_method(est, ref, cfg)
+    assert m.errors.within_distance_bound is None and m.errors.within_heading_bound is None
+    assert ("3 of 40 evaluated steps (7.5 %) on a few, likely wrong, matches: "
+            "within-bound not claimed") in m.notes  # fmt: skip
 
 
 def test_backward_share_by_hand() -> None:

@@ -22,6 +22,7 @@ from conftest import simulated_trial
 from vo_eval.config import load_config
 from vo_eval.io.tum import TumSource, read_tum_trajectory
 from vo_eval.runner import evaluate_trial
+from vo_eval.schema import SummaryRow
 from vo_eval.sim.trajectory import frame_steps
 
 FAST_TURN = {
@@ -53,6 +54,14 @@ def _heading(
     trial: Path, window_frames: int | None, *sets: str
 ) -> tuple[float, float, str]:
     """The error-weighted VO's total heading change, the exact one, and its notes."""
+    turned, truth, row = _trial(trial, window_frames, *sets)
+    return turned, truth, row.notes
+
+
+def _trial(
+    trial: Path, window_frames: int | None, *sets: str
+) -> tuple[float, float, SummaryRow]:
+    """The error-weighted VO's total heading change, the exact one, and its summary row."""
     overrides = ["prior.kind=constant_velocity", *sets]
     if window_frames is not None:
         overrides.append(f"prior.window_frames={window_frames}")
@@ -64,7 +73,7 @@ def _heading(
     _, theta_true = frame_steps(np.column_stack([truth.position_m[:, :2], yaw]))
     method = next(m for m in result.methods if m.method.value == "error_weighted")
     _, theta = result.odometry.steps(method.method)
-    return float(theta.sum()), float(theta_true.sum()), method.row.notes
+    return float(theta.sum()), float(theta_true.sum()), method.row
 
 
 def test_the_default_prior_keeps_lock_through_a_fast_turn_onset(trial: Path) -> None:
@@ -81,6 +90,17 @@ def test_a_five_frame_average_lags_the_onset_and_says_it_lost_lock(trial: Path) 
     # the search finds the turn even behind the lagging average
     searched, _, notes = _heading(trial, 5)
     assert abs(searched - truth) < 0.01 * truth and "had only 1–9 matches" not in notes
+
+
+def test_a_lost_lock_claims_no_bound(trial: Path) -> None:
+    """The bound predicts the error of right matches: a trial whose steps rest on a few,
+    likely wrong, matches over more than 5 % of it claims neither within flag."""
+    _, _, lost = _trial(trial, 5, "matching.prior_search_steps=0")
+    assert lost.within_distance_bound is None and lost.within_heading_bound is None
+    assert "on a few, likely wrong, matches: within-bound not claimed" in lost.notes
+    _, _, kept = _trial(trial, None)
+    assert kept.within_distance_bound is not None and kept.within_heading_bound is not None
+    assert "within-bound not claimed" not in kept.notes
 
 
 def test_at_10_frames_a_second_the_box_slides_onto_the_turn(slow_camera: Path) -> None:

@@ -266,9 +266,10 @@ def run_vo(
     return odo
 
 
-def vo_estimate(odo: OdometryResult, method: Weighting) -> Estimate:
+def vo_estimate(odo: OdometryResult, method: Weighting, min_matches: int = 10) -> Estimate:
     """One weighting of the VO as an :class:`Estimate`: its steps, their bounds, the
-    poses they integrate to (E15) and the steps that took the prior."""
+    poses they integrate to (E15), the steps that took the prior and the doubtful ones
+    (:func:`doubtful_steps`)."""
     length_m, theta_rad = odo.steps(method)
     d_length_m, d_theta_rad = odo.step_bounds(method)
     return Estimate(
@@ -279,7 +280,27 @@ def vo_estimate(odo: OdometryResult, method: Weighting) -> Estimate:
         d_L_m=d_length_m,
         d_theta12_rad=d_theta_rad,
         fallback=odo.column("fallback")[1:],
+        doubtful=doubtful_steps(odo, min_matches),
     )
+
+
+def weak_steps(odo: OdometryResult, min_matches: int) -> NDArray[np.bool_]:
+    """(N−1,) the steps measured on 1 to ``min_matches`` − 1 matches (``prior.min_matches``:
+    too few to update the constant-velocity prior)."""
+    fallback = odo.column("fallback")[1:].astype(bool)
+    weak: NDArray[np.bool_] = ~fallback & (odo.column("n_matches")[1:] < min_matches)
+    return weak
+
+
+def doubtful_steps(odo: OdometryResult, min_matches: int) -> NDArray[np.bool_]:
+    """(N−1,) the weak steps (:func:`weak_steps`) of a trial whose median step has
+    :data:`WEAK_PRIOR_FACTOR` times ``min_matches`` matches: there the prior has most
+    likely missed the motion and the few matches left are wrong ones, not a scene with
+    few features; all False otherwise."""
+    weak = weak_steps(odo, min_matches)
+    if float(np.median(odo.column("n_matches")[1:])) < WEAK_PRIOR_FACTOR * min_matches:
+        return np.zeros_like(weak)
+    return weak
 
 
 def other_estimates(
@@ -374,7 +395,7 @@ def odometry_stats(odo: OdometryResult, min_matches: int = 10) -> OdometryStats:
             f"{frames} of {len(fallback)} frames ({100 * fraction:.1f} %) "
             "had no match and took the prior"
         )
-    weak = int(np.count_nonzero(~fallback.astype(bool) & (matches < min_matches)))
+    weak = int(np.count_nonzero(weak_steps(odo, min_matches)))
     if weak > FALLBACK_NOTE_FRACTION * len(fallback):
         usual = float(np.median(matches))
         notes.append(
@@ -433,7 +454,7 @@ def evaluate_trial(
         frames = opencv.tee(frames)
     odo = run_vo(name, frames, cfg, prior, extrinsic, progress)
     laps.lap("frames")
-    vo = {m: vo_estimate(odo, m) for m in cfg.methods}
+    vo = {m: vo_estimate(odo, m, cfg.prior.min_matches) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
     # config's: reordering `methods` must not change anything. Never from other sources.
     heading = vo[min(cfg.methods, key=list(Weighting).index)].poses[:, 0]

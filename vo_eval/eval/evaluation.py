@@ -2,8 +2,9 @@
 
 SPEC, "Evaluation against motion capture" (paper Sections V-C, VI-A, Figs. 5–6):
 cumulative series, zero-intercept fits of the errors, the predicted bound in percent;
-then ATE after SE(2) alignment, RPE at Δ = 1 s and drift in % of distance. Pure
-functions on arrays (numpy only); the trial runner calls them.
+then ATE after SE(2) alignment, RPE at Δ = 1 s and drift in % of distance
+(:mod:`vo_eval.eval.standard_metrics`), and which within-bound flags an estimate may
+claim. Pure functions on arrays (numpy only); the trial runner calls them.
 
 Frames that are not evaluated (ground truth missing, ``valid = False`` from
 `vo_eval.eval.groundtruth.interpolate_track`) are handled by evaluating on the valid frames
@@ -27,6 +28,16 @@ from numpy.typing import ArrayLike, NDArray
 from vo_eval.config import EvaluationConfig
 from vo_eval.errors import EvaluationError
 from vo_eval.eval.groundtruth import GroundTruthNoise, PlanarTrack
+from vo_eval.eval.standard_metrics import (
+    align_se2,
+    apply_se2,
+    as_points,
+    as_vector,
+    ate_rmse_m,
+    drift_pct,
+    rpe,
+    wrap_angle,
+)
 from vo_eval.vo.bounds import accumulate_bounds
 from vo_eval.vo.kinematics import pose_steps
 
@@ -112,37 +123,6 @@ class TrialErrors:
     heading_note: str
 
 
-def _vector(values: ArrayLike, name: str) -> NDArray[np.float64]:
-    out = np.asarray(values, dtype=np.float64)
-    if out.ndim != 1:
-        raise EvaluationError(f"{name} must be 1-D, got shape {out.shape}")
-    return out
-
-
-def _points(values: ArrayLike, name: str) -> NDArray[np.float64]:
-    out = np.asarray(values, dtype=np.float64)
-    if out.ndim != 2 or out.shape[1] != 2:
-        raise EvaluationError(f"{name} must have shape (n, 2), got {out.shape}")
-    return out
-
-
-def _wrap(angle_rad: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Wrap to [−π, π)."""
-    return np.asarray((angle_rad + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
-
-
-def _se2_between(
-    a_xy: NDArray[np.float64],
-    a_yaw: NDArray[np.float64],
-    b_xy: NDArray[np.float64],
-    b_yaw: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """A⁻¹B for (p, 2) positions and (p,) yaws: (R(−ψ_a)(p_b − p_a), ψ_b − ψ_a)."""
-    c, s = np.cos(a_yaw), np.sin(a_yaw)
-    d = b_xy - a_xy
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], c * d[:, 1] - s * d[:, 0]]), b_yaw - a_yaw
-
-
 def sum_steps_between_valid(steps: ArrayLike, valid: ArrayLike) -> NDArray[np.float64]:
     """Per-frame VO steps summed between consecutive evaluated frames.
 
@@ -154,7 +134,7 @@ def sum_steps_between_valid(steps: ArrayLike, valid: ArrayLike) -> NDArray[np.fl
         (n−1,) for the n valid frames v_0 < v_1 < …: Σ of steps v_{i−1}+1 … v_i. Steps
         before the first or after the last valid frame are dropped. NaN steps propagate.
     """
-    s = _vector(steps, "steps")
+    s = as_vector(steps, "steps")
     ok = np.asarray(valid, dtype=bool).reshape(-1)
     if ok.shape[0] != s.shape[0] + 1:
         raise EvaluationError(
@@ -174,7 +154,7 @@ def evaluated_bound(d_step: ArrayLike, valid: ArrayLike) -> float:
             non-finite entries (frames without matches) are left out (`accumulate_bounds`).
         valid: (N,) bool, frames with ground truth.
     """
-    d = _vector(d_step, "d_step")
+    d = as_vector(d_step, "d_step")
     idx = np.flatnonzero(np.asarray(valid, dtype=bool).reshape(-1))
     if idx.shape[0] != 0 and idx[-1] > d.shape[0]:
         raise EvaluationError(f"valid marks frame {idx[-1]} but there are {d.shape[0]} steps")
@@ -198,8 +178,8 @@ def cumulative_series(gt: PlanarTrack, theta12_rad: ArrayLike, L_m: ArrayLike) -
     Raises:
         EvaluationError: no frame, NaN ground truth, or lengths that disagree.
     """
-    theta = _vector(theta12_rad, "theta12_rad")
-    length = _vector(L_m, "L_m")
+    theta = as_vector(theta12_rad, "theta12_rad")
+    length = as_vector(L_m, "L_m")
     n = len(gt)
     if n == 0:
         raise EvaluationError("no evaluated frames: the VO and the ground truth do not overlap")
@@ -243,7 +223,7 @@ def zero_intercept_fit(x: ArrayLike, y: ArrayLike) -> Fit:
         x: (n,) e.g. S_gt.
         y: (n,) e.g. e_dt.
     """
-    xv, yv = _vector(x, "x"), _vector(y, "y")
+    xv, yv = as_vector(x, "x"), as_vector(y, "y")
     if xv.shape != yv.shape:
         raise EvaluationError(f"x and y disagree in shape: {xv.shape} vs {yv.shape}")
     sxx = float(xv @ xv)
@@ -350,154 +330,14 @@ def percent_errors(
     )
 
 
-def align_se2(
-    est_xy: ArrayLike, gt_xy: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Rigid 2-D alignment of the estimate onto the ground truth (Umeyama 1991, no scale).
-
-    Minimises Σ |R est_i + t − gt_i|² over rotations R (det +1: the reflection guard,
-    Umeyama eq. 43) and translations t.
-
-    Args:
-        est_xy: (n, 2) estimated positions.
-        gt_xy: (n, 2) ground-truth positions at the same times.
-
-    Returns:
-        R (2, 2) and t (2,); R = I when the estimate does not determine a rotation
-        (fewer than 2 points or all points equal).
-    """
-    est, gt = _points(est_xy, "est_xy"), _points(gt_xy, "gt_xy")
-    if est.shape != gt.shape or est.shape[0] == 0:
-        raise EvaluationError(f"cannot align {est.shape} onto {gt.shape} positions")
-    mean_est, mean_gt = est.mean(axis=0), gt.mean(axis=0)
-    cov = (gt - mean_gt).T @ (est - mean_est) / est.shape[0]  # Umeyama eq. 38
-    u, _, vt = np.linalg.svd(cov)
-    if np.mean(np.sum((est - mean_est) ** 2, axis=1)) <= 1e-18:
-        rot = np.eye(2)  # the estimate is one point (spread < 1 nm): no rotation to find
-    else:
-        s = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
-        rot = u @ s @ vt  # eq. 40
-    return rot, mean_gt - rot @ mean_est  # eq. 41
-
-
-def apply_se2(
-    rot: NDArray[np.float64], t: NDArray[np.float64], xy: ArrayLike, yaw_rad: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Apply (R, t) from `align_se2` to poses: (n, 2) positions and (n,) yaw (not wrapped)."""
-    points = _points(xy, "xy")
-    yaw = _vector(yaw_rad, "yaw_rad") + math.atan2(rot[1, 0], rot[0, 0])
-    return points @ rot.T + t, yaw
-
-
-def ate_rmse_m(est_xy: ArrayLike, gt_xy: ArrayLike) -> float:
-    """Absolute trajectory error: RMS position error after `align_se2`, m."""
-    est, gt = _points(est_xy, "est_xy"), _points(gt_xy, "gt_xy")
-    rot, t = align_se2(est, gt)
-    err = est @ rot.T + t - gt
-    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
-
-
-def rpe_pairs(stamps_ns: ArrayLike, delta_s: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """RPE pairs: every i with j the first index where t_j ≥ t_i + delta_s.
-
-    All overlapping pairs (as evo's ``all_pairs``); an i whose t_i + delta_s is past the
-    last stamp has no pair. For uniform stamps at Δt with delta_s = k Δt, j = i + k.
-
-    Returns:
-        i, j (p,) index arrays.
-    """
-    t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
-    # At least 1 ns: a delta_s that rounds to 0 would pair each frame with itself (0 / 0).
-    j = np.searchsorted(t, t + max(1, round(delta_s * 1e9)), side="left")
-    i = np.flatnonzero(j < t.shape[0])
-    return i, j[i]
-
-
-def rpe(
-    stamps_ns: ArrayLike,
-    est_xy: ArrayLike,
-    est_yaw_rad: ArrayLike,
-    gt_xy: ArrayLike,
-    gt_yaw_rad: ArrayLike,
-    delta_s: float,
-) -> tuple[float, float]:
-    """Relative pose error per second at Δ = ``delta_s`` (TUM RGB-D / evo convention).
-
-    Per pair (i, j) of `rpe_pairs`: E_ij = (Q_i⁻¹Q_j)⁻¹ (P_i⁻¹P_j), Q ground truth, P
-    estimate (evo's ``RPE.rpe_base``). The rates are RMS over pairs of |t(E_ij)| / Δt_ij
-    and |angle(E_ij)| / Δt_ij with Δt_ij = t_j − t_i the pair's actual span (≥ delta_s;
-    longer across a gap), so a pair is normalised by its own time. For uniform stamps
-    this is evo's RPE (all pairs, delta in frames) divided by delta_s.
-
-    Args:
-        stamps_ns: (n,) int64 increasing.
-        est_xy, est_yaw_rad: (n, 2), (n,) estimate.
-        gt_xy, gt_yaw_rad: (n, 2), (n,) ground truth at the same stamps.
-        delta_s: pair spacing, s.
-
-    Returns:
-        (translation m/s, rotation deg/s); NaN when no pair spans delta_s.
-    """
-    t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
-    est, gt = _points(est_xy, "est_xy"), _points(gt_xy, "gt_xy")
-    est_yaw, gt_yaw = _vector(est_yaw_rad, "est_yaw_rad"), _vector(gt_yaw_rad, "gt_yaw_rad")
-    n = t.shape[0]
-    if not (est.shape[0] == gt.shape[0] == est_yaw.shape[0] == gt_yaw.shape[0] == n):
-        raise EvaluationError(
-            f"rpe: {n} stamps but est {est.shape}/{est_yaw.shape}, gt {gt.shape}/{gt_yaw.shape}"
-        )
-    i, j = rpe_pairs(t, delta_s)
-    if i.shape[0] == 0:
-        return math.nan, math.nan
-
-    q_t, q_yaw = _se2_between(gt[i], gt_yaw[i], gt[j], gt_yaw[j])  # Q_i⁻¹Q_j
-    p_t, p_yaw = _se2_between(est[i], est_yaw[i], est[j], est_yaw[j])  # P_i⁻¹P_j
-    e_t, e_yaw = _se2_between(q_t, q_yaw, p_t, p_yaw)  # E_ij = (Q_i⁻¹Q_j)⁻¹ (P_i⁻¹P_j)
-    err_t = np.linalg.norm(e_t, axis=1)
-    err_rot = np.abs(_wrap(e_yaw))
-    span_s = (t[j] - t[i]).astype(np.float64) * 1e-9
-    trans = float(np.sqrt(np.mean((err_t / span_s) ** 2)))
-    rot = float(np.degrees(np.sqrt(np.mean((err_rot / span_s) ** 2))))
-    return trans, rot
-
-
-def drift_pct(
-    est_xy: ArrayLike,
-    gt_xy: ArrayLike,
-    gt_distance_m: float,
-    est_yaw_rad: ArrayLike,
-    gt_yaw_rad: ArrayLike,
-    min_distance_m: float = 0.0,
-) -> float:
-    """Final position error in % of the distance travelled, start poses aligned.
-
-    The estimate is moved by the SE(2) transform that puts its first pose on the first
-    ground-truth pose (Q_0 P_0⁻¹, as evo's ``align_origin``), then
-    drift = 100 · |p_est(n) − p_gt(n)| / gt_distance_m.
-
-    Args:
-        est_xy, gt_xy: (n, 2) positions at the same times.
-        gt_distance_m: the ground-truth path length S_gt(n), m.
-        est_yaw_rad, gt_yaw_rad: (n,) headings (only the first is used).
-        min_distance_m: floor on gt_distance_m (cfg.min_distance_m); below it, NaN.
-    """
-    est, gt = _points(est_xy, "est_xy"), _points(gt_xy, "gt_xy")
-    est_yaw, gt_yaw = _vector(est_yaw_rad, "est_yaw_rad"), _vector(gt_yaw_rad, "gt_yaw_rad")
-    if est.shape != gt.shape or est.shape[0] == 0 or est_yaw.shape[0] == 0 or gt_yaw.shape[0] == 0:
-        raise EvaluationError(f"drift: cannot compare {est.shape} with {gt.shape} positions")
-    if not gt_distance_m > 0.0 or gt_distance_m < min_distance_m:
-        return math.nan
-    a = float(gt_yaw[0] - est_yaw[0])
-    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-    final = rot @ (est[-1] - est[0]) + gt[0]
-    return float(100.0 * np.linalg.norm(final - gt[-1]) / gt_distance_m)
-
-
 # --------------------------------------------------------------------------- one estimate
 
 # Within-bound is not claimed when fallback frames hold more than this share of the
 # accumulated bound (E26/E27, in quadrature): it would rest on the prior box, not the VO.
 FALLBACK_BOUND_SHARE = 0.5
+# Nor when more than this share of the evaluated steps are doubtful (Estimate.doubtful):
+# a bound predicts the error of right matches, and those steps may rest on wrong ones.
+DOUBTFUL_STEP_SHARE = 0.05
 # A trial is noted when its ground truth moves backward over more than this share of its
 # path: S_vo = ΣL is signed (SPEC, "Cumulative series") while S_gt is a path length, so
 # a reversing or handheld camera reads as distance short, whatever the VO's accuracy.
@@ -513,10 +353,10 @@ def backward_share(xy_m: ArrayLike, yaw_rad: ArrayLike) -> float:
         yaw_rad: (n,) heading of the forward axis, rad (the forward unit vector is
             (cos ψ, sin ψ), as for ``vo_pose_2d``).
     """
-    xy = _points(xy_m, "xy_m")
-    yaw = _vector(yaw_rad, "yaw_rad")
+    xy = as_points(xy_m, "xy_m")
+    yaw = as_vector(yaw_rad, "yaw_rad")
     steps = np.diff(xy, axis=0)
-    mid = yaw[:-1] + _wrap(np.diff(yaw)) / 2
+    mid = yaw[:-1] + wrap_angle(np.diff(yaw)) / 2
     along = steps[:, 0] * np.cos(mid) + steps[:, 1] * np.sin(mid)
     path = float(np.sum(np.hypot(steps[:, 0], steps[:, 1])))
     return float(-np.sum(along[along < 0])) / path if path > 0 else 0.0
@@ -543,6 +383,9 @@ class Estimate:
             source that predicts none (its bound columns are then NaN).
         fallback: (N−1,) steps the source did not measure: the VO's that took the motion
             prior (their bound is the prior box), a baseline's that held its pose; or None.
+        doubtful: (N−1,) measured steps resting on a few matches where the source usually
+            has many (the VO's motion prior has probably missed the motion: the few matches
+            left may be wrong ones, and the bound assumes right ones); or None.
         notes: what the summary row's notes say about the source.
     """
 
@@ -554,6 +397,7 @@ class Estimate:
     d_theta12_rad: NDArray[np.float64] | None = None
     fallback: NDArray[np.bool_] | None = None
     notes: tuple[str, ...] = ()
+    doubtful: NDArray[np.bool_] | None = None
 
 
 def pose_estimate(
@@ -637,13 +481,25 @@ def fallback_bound_share(d_k: NDArray[np.float64], fallback: NDArray[np.bool_]) 
 
 
 def _claimable(errs: TrialErrors, est: Estimate, ref: Reference) -> tuple[TrialErrors, list[str]]:
-    """``errs`` without the within flags whose bound rests on the prior box, and why."""
+    """``errs`` without the within flags whose bound rests on the prior box, or on steps
+    that may rest on wrong matches, and why."""
     if est.fallback is None or est.d_L_m is None or est.d_theta12_rad is None:
         return errs, []
     idx = ref.index
     span = slice(idx[0], idx[-1])  # the steps evaluated_bound accumulates
     notes = []
     within = {"distance": errs.within_distance_bound, "heading": errs.within_heading_bound}
+    if est.doubtful is not None:
+        doubtful = int(np.count_nonzero(est.doubtful[span]))
+        steps = len(est.doubtful[span])
+        if steps and doubtful > DOUBTFUL_STEP_SHARE * steps and any(
+            w is not None for w in within.values()
+        ):
+            notes.append(
+                f"{doubtful} of {steps} evaluated steps ({100 * doubtful / steps:.1f} %) on a "
+                "few, likely wrong, matches: within-bound not claimed"
+            )
+            within = dict.fromkeys(within)
     for what, d_k in (("distance", est.d_L_m), ("heading", est.d_theta12_rad)):
         share = fallback_bound_share(d_k[span], est.fallback[span])
         if share > FALLBACK_BOUND_SHARE:
