@@ -305,6 +305,10 @@ def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
                 "a@=x.txt", "a@inf=x.txt", "a@nan=x.txt", "a@1e6=x.txt", "a@0.1s=x.txt"):
         with pytest.raises(ConfigError):
             parse_estimate(bad)
+    # The convention comes before the offset; the message gives the order.
+    with pytest.raises(ConfigError, match=r"got '1:camera' \(the form is NAME\[:CONVENTION\]"
+                       r"\[@SECONDS\]=PATH"):
+        parse_estimate("a@1:camera=x.txt")
 
 
 def test_interpolation_is_linear_and_slerp_and_marks_coverage() -> None:

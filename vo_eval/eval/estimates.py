@@ -109,6 +109,10 @@ def check_estimate_name(name: str, where: str) -> None:
         )
 
 
+# How an --estimate is written, for messages.
+ESTIMATE_FORM = "NAME[:CONVENTION][@SECONDS]=PATH or ...=/topic"
+
+
 def parse_estimate(text: str, where: str = "--estimate", base: Path | None = None) -> EstimateSpec:
     """``NAME[:CONVENTION][@OFFSET_S]=PATH`` (a TUM trajectory file, relative to ``base``
     if given) or ``...=TOPIC``; CONVENTION is one of :data:`CONVENTIONS` (default world),
@@ -125,7 +129,7 @@ def parse_estimate(text: str, where: str = "--estimate", base: Path | None = Non
     label, sep, value = text.partition("=")
     value = value.strip()
     if not sep or not value:
-        raise ConfigError(f"{where} {text!r}: expected NAME=PATH or NAME=/topic")
+        raise ConfigError(f"{where} {text!r}: expected {ESTIMATE_FORM}")
     label, at, offset = label.partition("@")
     offset_s = _offset_s(offset.strip(), f"{where} {text!r}") if at else 0.0
     name, colon, convention = (part.strip() for part in label.partition(":"))
@@ -162,7 +166,7 @@ def _offset_s(text: str, where: str) -> float:
     if not abs(value) <= MAX_ESTIMATE_OFFSET_S:  # NaN and inf fail too
         raise ConfigError(
             f"{where}: the clock offset after '@' must be seconds within ±"
-            f"{MAX_ESTIMATE_OFFSET_S:g}, got {text!r}"
+            f"{MAX_ESTIMATE_OFFSET_S:g}, got {text!r} (the form is {ESTIMATE_FORM})"
         )
     return value
 
