@@ -456,3 +456,31 @@ def test_a_cut_bag_is_marked_and_noted_in_the_summary(world: Path, tmp_path: Pat
 def _rows(results: Path) -> list[dict[str, str]]:
     with open(results / "summary.csv", newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize(("cwd", "out", "said"), [
+    ("work", ".", "is the current folder"),
+    ("work/sub", "..", "holds the current folder"),
+    ("work", "", "is the current folder"),  # the folder by its absolute name
+])  # fmt: skip
+def test_an_output_folder_that_holds_the_current_folder_is_refused(
+    world: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cwd: str, out: str, said: str
+) -> None:
+    """Results are built beside their folder and moved onto it whole: into the current
+    folder, the run would replace the folder it (and the user's shell) stands in, then read
+    its summary back from the replaced one. Refused before anything is written, even with
+    --force; the folder's own files stay."""
+    (tmp_path / "work" / "sub").mkdir(parents=True)
+    (tmp_path / "work" / "notes.txt").write_text("mine\n")
+    monkeypatch.chdir(tmp_path / cwd)
+    target = out or str(tmp_path / "work")
+    (tmp_path / "sim.toml").write_text(SIM)
+    before = snapshot(tmp_path / "work")
+    for command in (["run", str(world / "ds"), "--no-figures"],
+                    ["simulate", str(tmp_path / "sim.toml")]):  # fmt: skip
+        code, stderr = _cli(*command, "--out", target, "--force")
+        assert code == 2 and said in stderr and stderr.count("\n") == 1, stderr
+    assert snapshot(tmp_path / "work") == before
+    # a folder below the current one is fine
+    code, stderr = _cli("run", world / "ds", "--no-figures", "--out", tmp_path / cwd / "res")
+    assert code == 0, stderr

@@ -139,6 +139,8 @@ def _check_output(out: Output) -> None:
             "create its target or remove the link"
         )
     real = real_path(path)
+    if out.folder:
+        _check_not_cwd(label, real)
     if real.parent == real or os.path.ismount(real):
         raise InputError(
             f"{label}: is {'the root folder' if real.parent == real else 'a mount point'}; "
@@ -164,6 +166,22 @@ def _check_output(out: Output) -> None:
         raise InputError(f"{label}: {str(parent)!r} is not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"{label}: cannot write in {str(parent)!r} (permission denied)")
+
+
+def _check_not_cwd(label: str, real: Path) -> None:
+    """Refuse a folder output that is, or holds, the current folder: it is built beside
+    its target and moved onto it whole, which would leave the command, and the shell it
+    was typed in, inside the folder it replaced."""
+    try:
+        cwd = real_path(Path.cwd())
+    except OSError:  # the current folder is gone already: nothing to protect
+        return
+    if cwd.is_relative_to(real):
+        how = "is the current folder" if cwd == real else f"holds the current folder {cwd}"
+        raise InputError(
+            f"{label}: {how}; results are built beside their folder and moved onto it "
+            "whole, so name a folder below it (e.g. --out results) or run from elsewhere"
+        )
 
 
 def _relation(a: Path, b: Path) -> str:
