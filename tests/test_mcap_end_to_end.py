@@ -47,5 +47,9 @@ def test_tum_folder_and_mcap_give_identical_results(sample_copy: Path, tmp_path:
         json.loads((tmp_path / r / "summary.json").read_text())["run"]["trials"][0]["notes"]
         for r in ("a", "b")
     ]
-    assert notes[0] == notes[1]
+    # the bag's trial also says which topic it took as the ground truth (found, not named)
+    assert notes[1][0] == "ground truth from '/groundtruth' (by type)"
+    assert notes[0] == notes[1][1:]
+    run = json.loads((tmp_path / "b" / "run.json").read_text())
+    assert run["trials"][0]["info"]["topics"]["gt"] == {"topic": "/groundtruth", "how": "by type"}
     assert any(n.startswith("levelled from the accelerometer: pitch") for n in notes[0]), notes

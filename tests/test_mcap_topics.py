@@ -138,3 +138,30 @@ def test_imu_presets_and_detection() -> None:
     with pytest.raises(InputError, match=r"imu topic '/camera/camera/color/camera_info' has type"):
         pick(rs4, imu_topic="/camera/camera/color/camera_info")
     assert pick(REALSENSE_4)["imu"] is None
+
+
+def test_tums_tf_layout_and_a_generic_pose_are_not_guessed_between() -> None:
+    """TUM's camera topics with /tf (the Kinect's mocap pose, world -> kinect) and a
+    SLAM's /orb_slam/pose: the generic /<body>/pose pattern used to win silently and the
+    VO was scored against the SLAM. Now neither is guessed; --gt-topic picks, and
+    --gt-topic /tf takes the layout's frames."""
+    tum = {"/camera/rgb/image_color": IMG, "/camera/depth/image": IMG, "/tf": TF}
+    sel = select_topics({**tum, "/orb_slam/pose": POSE}, TopicOptions(), "orb.bag")
+    assert sel.get("gt") is None and sel.candidates["gt"] == ("/tf", "/orb_slam/pose")
+    with pytest.raises(InputError, match=r"orb.bag: several candidate gt topics "
+                       r"\['/tf', '/orb_slam/pose'\] \(the TUM RGB-D layout \(/tf world -> "
+                       r"kinect\) and mocap_optitrack poses both match\); choose one with "
+                       r"--gt-topic"):  # fmt: skip
+        sel.require("gt", "orb.bag")
+    chosen = select_topics({**tum, "/orb_slam/pose": POSE}, TopicOptions(gt_topic="/tf"), "x")
+    assert (chosen.get("gt"), chosen.gt_frames) == ("/tf", ("world", "kinect"))
+    assert chosen.how["gt"] == "explicit, TUM RGB-D layout (world -> kinect)"
+    other = select_topics({**tum, "/orb_slam/pose": POSE},
+                          TopicOptions(gt_topic="/orb_slam/pose"), "x")  # fmt: skip
+    assert (other.get("gt"), other.gt_frames) == ("/orb_slam/pose", (None, None))
+    # Named as an --estimate, the SLAM's topic is out of the detection: TUM's layout wins.
+    est = TopicOptions(estimate_topics=(("/orb_slam/pose", None, None),))
+    assert select_topics({**tum, "/orb_slam/pose": POSE}, est, "x").get("gt") == "/tf"
+    # A driver's own layout is specific enough to win over TUM's.
+    vrpn = select_topics({**tum, "/vrpn_mocap/robot/pose": POSE}, TopicOptions(), "x")
+    assert vrpn.get("gt") == "/vrpn_mocap/robot/pose"

@@ -139,13 +139,13 @@ def _check_output(out: Output) -> None:
             "create its target or remove the link"
         )
     real = real_path(path)
-    if out.folder:
-        _check_not_cwd(label, real)
     if real.parent == real or os.path.ismount(real):
         raise InputError(
             f"{label}: is {'the root folder' if real.parent == real else 'a mount point'}; "
             "results are built beside their target and moved onto it, choose a folder below it"
         )
+    if out.folder:
+        _check_not_cwd(label, real)
     try:
         mode: int | None = os.stat(real).st_mode
     except (FileNotFoundError, NotADirectoryError):

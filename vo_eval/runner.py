@@ -489,6 +489,7 @@ def evaluate_trial(
     ]  # fmt: skip
     info = _info(odo, prior, prior_source, gt, window, stats, sync, ev)
     info["other_sources"] = {est.name: where for est, _, where in others}
+    info.update(_topics_info(source))
     if truncation:
         info["truncation"] = truncation
     laps.lap("evaluation")
@@ -621,6 +622,19 @@ def _noise_info(noise: GroundTruthNoise) -> dict[str, Any]:
         "heading_rad": _finite(noise.heading_rad),
         "samples": noise.n_samples,
     }
+
+
+def _topics_info(source: FrameSource) -> dict[str, Any]:
+    """A log's ``{"topics": {role: {"topic", "how"}}}`` for ``run.json``: which topic
+    played each role and why (``io.topics.TopicSelection``); nothing for a folder."""
+    selection = getattr(source, "selection", None)
+    if selection is None:
+        return {}
+    return {"topics": {
+        role: {"topic": topic, "how": selection.how.get(role, "")}
+        for role, topic in selection.topics.items()
+        if topic is not None
+    }}  # fmt: skip
 
 
 def _info(

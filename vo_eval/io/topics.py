@@ -209,8 +209,10 @@ class TopicSelection:
         flag = "--" + ROLE_OPTION[role].replace("_", "-")
         found = self.candidates.get(role, ())
         if found:
+            why = f" ({self.how[role]})" if role in self.how else ""
             raise InputError(
-                f"{source}: several candidate {role} topics {list(found)!r}; choose one with {flag}"
+                f"{source}: several candidate {role} topics {list(found)!r}{why}; "
+                f"choose one with {flag}"
             )
         raise InputError(f"{source}: no {role} topic found ({self.how.get(role, '')}); use {flag}")
 
@@ -335,6 +337,11 @@ def select_topics(types: Mapping[str, str], options: TopicOptions, source: str) 
     gt_frames: tuple[str | None, str | None] = (None, None)
     if topics["gt"] is None:
         gt_frames = _select_gt(detectable, options, topics, how, candidates)
+    elif options.gt_child_frame is None and (layout := _tf_preset(types)) is not None and (
+        topics["gt"] == layout.topic
+    ):
+        gt_frames = (options.gt_parent_frame or layout.parent, layout.child)
+        how["gt"] = f"explicit, {layout.name} layout ({gt_frames[0]} -> {layout.child})"
 
     if topics["odom"] is None:
         found = sorted(t for t, v in detectable.items() if v == ODOMETRY and t != topics["gt"])
@@ -393,24 +400,40 @@ def _select_gt(
         found = sorted(t for t, v in types.items() if v == ODOMETRY)
         label = "by type (odometry as ground truth)"
     else:
-        found = []
+        # A driver's own topic layout first (vrpn_mocap's), then TUM's /tf layout, then a
+        # generic /<body>/pose; TUM's layout and a generic pose together are not guessed
+        # between: a SLAM's /<name>/pose is a generic pose too.
+        tf_preset = _tf_preset(types)
+        found, label = [], "by type"
         for name, pattern in MOCAP_PRESETS:
             found = sorted(t for t, v in types.items() if v == POSE_STAMPED and pattern.match(t))
             if found:
                 label = f"preset {name}"
                 break
-        else:
-            for preset in TF_PRESETS:
-                present = all(t in types for t in preset.requires)
-                if present and types.get(preset.topic) == TF_MESSAGE:
-                    topics["gt"] = preset.topic
-                    parent = options.gt_parent_frame or preset.parent
-                    how["gt"] = f"preset {preset.name} ({parent} -> {preset.child})"
-                    return parent, preset.child
+        if found and tf_preset is not None and label != f"preset {MOCAP_PRESETS[0][0]}":
+            candidates["gt"] = (tf_preset.topic, *found)
+            how["gt"] = (
+                f"the {tf_preset.name} layout ({tf_preset.topic} {tf_preset.parent} -> "
+                f"{tf_preset.child}) and {label.removeprefix('preset ')} poses both match"
+            )
+            return None, None
+        if not found and tf_preset is not None:
+            topics["gt"] = tf_preset.topic
+            parent = options.gt_parent_frame or tf_preset.parent
+            how["gt"] = f"preset {tf_preset.name} ({parent} -> {tf_preset.child})"
+            return parent, tf_preset.child
+        if not found:
             found = sorted(t for t, v in types.items() if v in {POSE_STAMPED, TRANSFORM_STAMPED})
-            label = "by type"
     topics["gt"], rest = _one_of(found)
     how["gt"] = _reason(label, topics["gt"], found)
     if rest:
         candidates["gt"] = tuple(rest)
     return None, None
+
+
+def _tf_preset(types: Mapping[str, str]) -> TfPreset | None:
+    """The TF layout (:data:`TF_PRESETS`) whose topics the log has, if any."""
+    for preset in TF_PRESETS:
+        if types.get(preset.topic) == TF_MESSAGE and all(t in types for t in preset.requires):
+            return preset
+    return None

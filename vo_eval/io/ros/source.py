@@ -187,6 +187,11 @@ class RosLogSource:
             raise InputError(f"{src}: colour and depth are the same topic {self._rgb!r}")
         gt = sel.require("gt", src) if "gt" in sel.candidates else sel.get("gt")
         odom = sel.get("odom")
+        for role, topic, what in (("gt", gt, "ground truth"), ("odom", odom, "wheel odometry")):
+            if topic is not None and not sel.how[role].startswith("explicit"):
+                # Found, not named: say which, so a wrong guess is seen (--gt-topic and
+                # --odom-topic choose).
+                self.notes.append(f"{what} from {topic!r} ({sel.how[role]})")
         run = _Pass(info=sel.get("camera_info"), gt=gt, odom=None if odom == gt else odom)
         run.wanted = [t for t in (self._rgb, self._depth, run.info, run.gt, run.odom) if t]
         run.where = {t: f"{src}: topic {t!r}" for t in run.wanted}
