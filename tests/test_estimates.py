@@ -389,3 +389,20 @@ def test_a_wheel_prior_without_wheel_odometry_says_where_it_looks(tmp_path: Path
     assert any("no wheel odometry (odometry.txt, or an Odometry topic" in ln for ln in lines)
     assert "--odom-topic" in res.output and "Traceback" not in res.output
     assert not (tmp_path / "r").exists()
+
+
+def test_an_estimates_steps_are_signed_as_the_vos() -> None:
+    """An estimate's L is the VO's: signed along the mid-heading (E15 inverted), so the same
+    distance convention holds in every row. Facing +x and driving 1 m forward, 0.5 m back,
+    then a quarter circle of radius 1 m forward: ΣL = 1 − 0.5 + √2 (the arc's chord),
+    not the 1 + 0.5 + √2 a chord length would give; the heading steps are the yaw's."""
+    from vo_eval.eval.estimates import estimate_from_track
+    from vo_eval.eval.groundtruth import PlanarTrack
+
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.0], [1.5, 1.0]])
+    yaw = np.array([0.0, 0.0, 0.0, np.pi / 2])
+    track = PlanarTrack(np.arange(4, dtype=np.int64), xy, yaw, np.zeros(4))
+    est = estimate_from_track("e", track)
+    assert est.L_m == pytest.approx([1.0, -0.5, np.sqrt(2.0)], abs=1e-12)
+    assert est.theta12_rad == pytest.approx([0.0, 0.0, np.pi / 2], abs=1e-12)
+    assert est.poses[:, 1:] == pytest.approx(xy)

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vo_eval.config import ExtrinsicConfig, Vertical
 from vo_eval.errors import ConfigError, EvaluationError
-from vo_eval.eval.evaluation import Estimate
+from vo_eval.eval.evaluation import Estimate, pose_estimate
 from vo_eval.eval.groundtruth import PlanarTrack, choose_vertical, planar_track
 from vo_eval.schema import FAILED, METHOD_ORDER, OTHER_SOURCES
 from vo_eval.trajectory import Trajectory3D
@@ -226,14 +226,10 @@ def camera_to_base(
 def estimate_from_track(name: str, track: PlanarTrack) -> Estimate:
     """A planar track at a trial's N frame stamps as an :class:`Estimate` without bounds:
     poses ``[Θ, X, Z] = [ψ − π/2, x, y]`` (the inverse of
-    :func:`vo_eval.eval.evaluation.vo_pose_2d`), steps of chord length and heading change."""
-    xy, yaw = track.xy_m, track.yaw_rad
-    return Estimate(
-        name=name,
-        poses=np.column_stack([yaw - math.pi / 2, xy]),
-        L_m=np.linalg.norm(np.diff(xy, axis=0), axis=1),
-        theta12_rad=np.diff(yaw),
-    )
+    :func:`vo_eval.eval.evaluation.vo_pose_2d`), steps as the VO's (``pose_estimate``: L
+    signed along the mid-heading, so a step back counts against the distance in every row,
+    as the paper's S_vo = ΣL does)."""
+    return pose_estimate(name, np.column_stack([track.yaw_rad - math.pi / 2, track.xy_m]))
 
 
 def interpolate_poses(
