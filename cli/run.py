@@ -203,7 +203,7 @@ def _print_outcome(outcome: RunOutcome, mcap_out: Path | None, timing: bool) -> 
 
     summary = read_summary_csv(outcome.out / "summary.csv")
     click.echo(render_console(summary))
-    notes = watch_notes(summary, read_run_json(outcome.out))
+    notes = watch_notes(summary, read_run_json(outcome.out), failures=False)  # said below
     click.echo(f"results: {outcome.out}")
     if mcap_out is not None:
         click.echo(f"trajectories for Foxglove: {mcap_out}")

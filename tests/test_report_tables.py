@@ -303,3 +303,22 @@ def test_a_note_every_row_of_a_trial_has_is_said_once_for_the_trial() -> None:
         "t / orb: tilted",
         "u / orb: 9 poses",  # not every row has a note: nothing is the trial's
     ]
+
+
+def test_a_failed_trials_error_is_one_note_and_not_said_twice_on_stderr() -> None:
+    """An error's own "; " inside brackets does not split it into two notes; `run` says a
+    failed trial's error on its own line, so its stderr notes leave the placeholder row out
+    (summary.md keeps it)."""
+    from vo_eval.report.tables import note_parts, watch_notes
+    from vo_eval.schema import failed_row
+
+    assert note_parts("a; b (c; d) [e; f]; g") == ["a", "b (c; d) [e; f]", "g"]
+    assert note_parts("x (unclosed; y") == ["x (unclosed; y"]
+    assert note_parts("") == [] and note_parts("k;l") == ["k;l"]
+    message = "does not cover 55 of the frames (first at 1.2 s; it spans 0 to 1 s)"
+    df = pd.concat([_rows(("a", "")), pd.DataFrame([failed_row("b", message, "")])],
+                   ignore_index=True)  # fmt: skip
+    df["planar_warning"] = pd.array([False, pd.NA], dtype="boolean")
+    run = {"trials": [{"name": "a", "config": {}}]}
+    assert watch_notes(df, run) == [f"b: error: {message}"]
+    assert watch_notes(df, run, failures=False) == []

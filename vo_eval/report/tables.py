@@ -230,13 +230,18 @@ def notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
     return _merged(_trials_setup(df, run)) + watch_notes(df, run)
 
 
-def watch_notes(df: pd.DataFrame, run: Mapping[str, Any]) -> list[str]:
+def watch_notes(
+    df: pd.DataFrame, run: Mapping[str, Any], failures: bool = True
+) -> list[str]:
     """What to watch for in a run's numbers (``vo-eval run`` prints them on stderr too):
     planarity (with the trial's measured extent when ``run.json`` has it), each row's
     notes, then each trial's own notes from ``run.json`` (``trials[].notes``: its
     levelling, a sync or window adjustment, options its source ignored) that no row
-    repeats."""
+    repeats; without ``failures``, not the placeholder rows of failed trials (whose
+    error the caller says itself)."""
     out: list[str] = []
+    if not failures and "method" in df.columns:
+        df = df[df["method"].astype(str) != FAILED]
     said = _trial_notes(run)
     planar = df[df["planar_warning"].fillna(False).astype(bool)]
     for trial in dict.fromkeys(str(t) for t in planar["trial"]):
@@ -281,6 +286,22 @@ def _trial_notes(run: Mapping[str, Any]) -> dict[str, list[str]]:
     return out
 
 
+def note_parts(notes: str) -> list[str]:
+    """A row's ``notes`` split into the parts it joined with "; ", but not where the "; "
+    is inside brackets (an error message's own "(first at …; it spans …)")."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(notes):
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth = max(depth - 1, 0)
+        elif ch == ";" and depth == 0 and notes.startswith("; ", i):
+            parts.append(notes[start:i])
+            start = i + 2
+    parts.append(notes[start:])
+    return [p.strip() for p in parts if p.strip()]
+
+
 def _row_notes(df: pd.DataFrame) -> list[str]:
     """Each row's notes once: a row's ``notes`` are its parts joined with "; "; a part
     every method of a trial has is listed once for the trial, each other part once with
@@ -289,7 +310,7 @@ def _row_notes(df: pd.DataFrame) -> list[str]:
     for trial in dict.fromkeys(str(t) for t in df["trial"]):
         sub = df[df["trial"].astype(str) == trial]
         by_method = {
-            str(m): [p.strip() for p in str(n).split("; ") if p.strip()]
+            str(m): note_parts(str(n))
             for m, n in zip(sub["method"], sub["notes"], strict=True)
             if not is_missing(n) and str(n).strip()
         }
