@@ -22,7 +22,7 @@ from click.testing import CliRunner
 from conftest import simulated_trial
 from vo_eval.cli import main
 
-from vo_eval.errors import ConfigError, EvaluationError
+from vo_eval.errors import ConfigError, EvaluationError, InputError
 from vo_eval.eval.estimates import interpolate_poses, parse_estimate
 from vo_eval.sim.config import sim_config_from_table
 from vo_eval.sim.simulate import frame_stamps_ns, simulate, trial_motion
@@ -302,7 +302,8 @@ def test_parse_estimate_tells_topics_from_paths(tmp_path: Path) -> None:
     assert parse_estimate("a:camera@+0.02=/tmp/x.txt").offset_s == 0.02
     assert parse_estimate("a@-1.5e-3=/odom").offset_s == -0.0015
     for bad in ("a", "a=", "=x.txt", "a=/tf:odom", "a:optical=x.txt", "a:=x.txt", ":camera=x",
-                "a@=x.txt", "a@inf=x.txt", "a@nan=x.txt", "a@1e6=x.txt", "a@0.1s=x.txt"):
+                "a@=x.txt", "a@inf=x.txt", "a@nan=x.txt", "a@1e6=x.txt", "a@0.1s=x.txt",
+                "a@1_0=x.txt"):
         with pytest.raises(ConfigError):
             parse_estimate(bad)
     # The convention comes before the offset; the message gives the order.
@@ -406,3 +407,14 @@ def test_an_estimates_steps_are_signed_as_the_vos() -> None:
     assert est.L_m == pytest.approx([1.0, -0.5, np.sqrt(2.0)], abs=1e-12)
     assert est.theta12_rad == pytest.approx([0.0, 0.0, np.pi / 2], abs=1e-12)
     assert est.poses[:, 1:] == pytest.approx(xy)
+
+
+def test_a_shift_past_int64_ns_is_refused_not_wrapped() -> None:
+    """Stamps near int64's end (year 2262) shifted by a day would wrap round to 1677."""
+    top = np.iinfo(np.int64).max - 10**12
+    traj = Trajectory3D(np.array([top - 10**9, top], dtype=np.int64), np.zeros((2, 3)),
+                        np.tile([0.0, 0.0, 0.0, 1.0], (2, 1)), "far.txt")  # fmt: skip
+    assert traj.shifted(-86_400).stamp_ns[1] == top - 86_400 * 10**9
+    with pytest.raises(InputError, match=r"far.txt: shifted by \+86400 s its stamps would "
+                       r"leave the int64 ns range"):  # fmt: skip
+        traj.shifted(86_400)

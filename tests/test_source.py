@@ -125,7 +125,7 @@ def test_a_run_prints_its_first_notes_and_says_where_the_rest_are(
     from vo_eval.report import tables
 
     many = [f"note {k}" for k in range(MAX_NOTES + 3)]
-    monkeypatch.setattr(tables, "watch_notes", lambda df, run: many)
+    monkeypatch.setattr(tables, "watch_notes", lambda df, run, failures=True: many)
     out = tmp_path / "r"
     res = CliRunner().invoke(main, ["run", str(sample_copy), "--out", str(out), "--no-figures"])
     assert res.exit_code == 0, res.output

@@ -233,3 +233,18 @@ def test_name_list_gives_back_every_name_and_packs_them() -> None:
         tracemalloc.stop()
     assert list(packed) == many
     assert per_name < 40, per_name
+
+
+def test_a_bom_is_no_data_and_underscored_numbers_are_refused(tmp_path: Path) -> None:
+    """A UTF-8 BOM (a Windows editor's) before the header or the first stamp is not part
+    of the data; Python's ``1_0`` (10 to ``float``) is no number any other tool reads."""
+    from vo_eval.io.tum import read_tum_trajectory
+
+    body = "1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n"
+    for text in ("\ufeff# timestamp tx ty tz qx qy qz qw\n" + body, "\ufeff" + body):
+        (tmp_path / "t.txt").write_text(text, encoding="utf-8")
+        traj = read_tum_trajectory(tmp_path / "t.txt")
+        assert traj.stamp_ns.tolist() == [1_000_000_000, 2_000_000_000]
+    (tmp_path / "t.txt").write_text(body.replace("2.0 1 0", "2.0 1_0 0"))
+    with pytest.raises(InputError, match=r"t.txt:2: non-numeric pose value in '2.0 1_0 0"):
+        read_tum_trajectory(tmp_path / "t.txt")

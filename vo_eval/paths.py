@@ -125,6 +125,18 @@ class Output:
     parent_must_exist: bool = False
 
 
+def parse_float(text: str) -> float:
+    """``float(text)`` of a number as a file or option writes it: Python's own literal
+    forms that no other tool reads as that number (``1_0`` is 10 to ``float``) are refused.
+
+    Raises:
+        ValueError: not a number.
+    """
+    if "_" in text:
+        raise ValueError(f"could not convert string to float: {text!r}")
+    return float(text)
+
+
 def real_path(path: Path) -> Path:
     """``path`` absolute with every symbolic link resolved (the part that exists)."""
     return Path(os.path.realpath(path))

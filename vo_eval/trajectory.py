@@ -61,8 +61,20 @@ class Trajectory3D:
         return int(self.stamp_ns.shape[0])
 
     def shifted(self, offset_s: float) -> Trajectory3D:
-        """The same poses stamped ``offset_s`` later (rounded to the ns)."""
+        """The same poses stamped ``offset_s`` later (rounded to the ns).
+
+        Raises:
+            InputError: a shifted stamp would leave int64 ns (numpy would wrap it round
+                silently).
+        """
         if offset_s == 0.0:
             return self
-        return Trajectory3D(self.stamp_ns + np.int64(round(offset_s * 1e9)), self.position_m,
+        shift = round(offset_s * 1e9)
+        lo, hi = int(self.stamp_ns.min()) + shift, int(self.stamp_ns.max()) + shift
+        if lo < np.iinfo(np.int64).min or hi > np.iinfo(np.int64).max:
+            raise InputError(
+                f"{self.source}: shifted by {offset_s:+g} s its stamps would leave the "
+                "int64 ns range (±292 years about 1970)"
+            )
+        return Trajectory3D(self.stamp_ns + np.int64(shift), self.position_m,
                             self.quat_xyzw, self.source)  # fmt: skip

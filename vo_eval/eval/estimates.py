@@ -34,6 +34,7 @@ from vo_eval.config import ExtrinsicConfig, Vertical
 from vo_eval.errors import ConfigError, EvaluationError
 from vo_eval.eval.evaluation import Estimate, pose_estimate
 from vo_eval.eval.groundtruth import PlanarTrack, choose_vertical, planar_track
+from vo_eval.paths import parse_float
 from vo_eval.schema import FAILED, METHOD_ORDER, OTHER_SOURCES
 from vo_eval.trajectory import Trajectory3D
 from vo_eval.vo.features import base_extrinsic
@@ -160,7 +161,7 @@ MAX_ESTIMATE_OFFSET_S = 86_400.0
 def _offset_s(text: str, where: str) -> float:
     """The ``@OFFSET_S`` of an estimate: a finite number of seconds within a day."""
     try:
-        value = float(text)
+        value = parse_float(text)
     except ValueError:
         value = math.nan
     if not abs(value) <= MAX_ESTIMATE_OFFSET_S:  # NaN and inf fail too

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vo_eval.errors import InputError
-from vo_eval.paths import open_input
+from vo_eval.paths import open_input, parse_float
 from vo_eval.trajectory import Trajectory3D
 
 FIELDS = ("time", "x", "y", "z", "qx", "qy", "qz", "qw")
@@ -109,7 +109,7 @@ def _trajectory(
 
 def _floats(cells: Sequence[str], where: str) -> list[float]:
     try:
-        out = [float(c) for c in cells]
+        out = [parse_float(c) for c in cells]
     except ValueError as exc:
         raise InputError(f"{where}: non-numeric value in {list(cells)!r}") from exc
     if not all(np.isfinite(out)):

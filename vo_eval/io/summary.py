@@ -36,7 +36,7 @@ import pandas as pd
 
 from vo_eval.errors import ReportError
 from vo_eval.io.files import atomic_write_text, format_cell, is_missing
-from vo_eval.paths import open_input
+from vo_eval.paths import open_input, parse_float
 from vo_eval.schema import (
     COLUMNS,
     FAILED,
@@ -137,7 +137,7 @@ def _parse_column(path: Path, name: str, raw: list[str]) -> pd.Series[Any]:
         floats: list[float] = []
         for i, s in enumerate(raw):
             try:
-                x = float(s) if s != "" else math.nan
+                x = parse_float(s) if s != "" else math.nan
             except ValueError as exc:
                 raise bad(i, "expected a number") from exc
             if s != "" and not math.isfinite(x):

@@ -26,7 +26,7 @@ from vo_eval.errors import InputError, ReportError
 from vo_eval.frames import FrameLoader, RGBDFrame, load_each
 from vo_eval.io.files import atomic_file
 from vo_eval.io.images import ImageLimit, decode_image
-from vo_eval.paths import file_problem, open_input
+from vo_eval.paths import file_problem, open_input, parse_float
 from vo_eval.trajectory import Trajectory3D
 
 _STAMP = re.compile(r"^[+]?(\d+)(?:\.(\d*))?$")
@@ -57,7 +57,7 @@ def format_stamp(stamp_ns: int) -> str:
 
 def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
     try:
-        with open_input(path, "r", encoding="utf-8") as fh:
+        with open_input(path, "r", encoding="utf-8-sig") as fh:  # a BOM is no data
             for lineno, line in enumerate(fh, start=1):
                 text = line.strip()
                 if text and not text.startswith("#"):
@@ -120,7 +120,7 @@ def read_tum_trajectory(path: Path) -> Trajectory3D:
             )
         stamps.append(parse_stamp_ns(parts[0], where))
         try:
-            pose = [float(v) for v in parts[1:]]
+            pose = [parse_float(v) for v in parts[1:]]
         except ValueError as exc:
             raise InputError(f"{where}: non-numeric pose value in {' '.join(parts)!r}") from exc
         if not all(map(math.isfinite, pose)):
@@ -202,7 +202,7 @@ def read_accelerometer(path: Path) -> NDArray[np.float64]:
     rows = []
     for lineno, parts in _data_lines(path):
         try:
-            vals = [float(v) for v in parts[:4]]
+            vals = [parse_float(v) for v in parts[:4]]
         except ValueError as exc:
             raise InputError(f"{path}:{lineno}: non-numeric accelerometer value") from exc
         if len(vals) != 4 or not all(np.isfinite(vals)):
