@@ -418,3 +418,20 @@ def test_a_shift_past_int64_ns_is_refused_not_wrapped() -> None:
     with pytest.raises(InputError, match=r"far.txt: shifted by \+86400 s its stamps would "
                        r"leave the int64 ns range"):  # fmt: skip
         traj.shifted(86_400)
+
+
+def test_an_estimate_in_another_plane_is_noted_only_on_a_planar_trial() -> None:
+    """A circle in the x-z plane against the vertical z: on a planar trial that says the
+    estimate may be in another frame convention; on a handheld (non-planar) trial, whose
+    ground truth is tilted from the vertical too, it says nothing and is not made."""
+    from vo_eval.eval.estimates import trajectory_estimate
+
+    t = np.linspace(0.0, 2.0 * np.pi, 40)
+    stamps = (np.arange(40) * 100_000_000).astype(np.int64)
+    circle = Trajectory3D(stamps, np.column_stack([np.cos(t), np.zeros(40), np.sin(t)]),
+                          np.tile([0.0, 0.0, 0.0, 1.0], (40, 1)), "xz.txt")  # fmt: skip
+    args = ("e", circle, stamps, np.ones(40, dtype=bool), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0), 0.5)
+    _, said = trajectory_estimate(*args, True)
+    assert any("e: its own plane of motion is 90° from the vertical used" in n for n in said)
+    _, said = trajectory_estimate(*args, False)
+    assert not any("own plane of motion" in n for n in said)

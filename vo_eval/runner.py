@@ -337,7 +337,8 @@ def other_estimates(
             if odom is not None:
                 up = odometry_vertical(odom, ev.vertical)
                 est, said = trajectory_estimate(WHEEL_ODOMETRY, odom, stamps_ns, valid, up,
-                                                WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s)
+                                                WHEEL_FORWARD_AXIS, ev.estimate_max_gap_s,
+                                                window.planar)  # fmt: skip
                 out.append((est, said, odom.source))
         except (InputError, EvaluationError) as exc:
             notes.append(f"no {WHEEL_ODOMETRY} row: {exc}")
@@ -350,7 +351,8 @@ def other_estimates(
             if named.convention == CAMERA:
                 traj, its_up, its_forward = camera_to_base(traj, mount)
             est, said = trajectory_estimate(named.name, traj, stamps_ns, valid, its_up,
-                                            its_forward, ev.estimate_max_gap_s)  # fmt: skip
+                                            its_forward, ev.estimate_max_gap_s,
+                                            window.planar)  # fmt: skip
             if named.convention == CAMERA:
                 said.append(f"{named.name}: camera poses (x right, y down, z forward) taken to "
                             "the level base frame with the camera's mounting, as the VO "

@@ -312,6 +312,7 @@ def trajectory_estimate(
     up: ArrayLike,
     forward_axis: ArrayLike,
     max_gap_s: float,
+    planar: bool = True,
 ) -> tuple[Estimate, list[str]]:
     """``traj`` associated with a trial's frames and projected on the floor (module
     docstring), and notes saying what was done.
@@ -324,6 +325,9 @@ def trajectory_estimate(
         up: (3,) the vertical in ``traj``'s world.
         forward_axis: (3,) the body axis whose heading is the estimate's.
         max_gap_s: ``evaluation.estimate_max_gap_s``.
+        planar: whether the trial's ground truth keeps to the plane ⟂ ``up``; only then
+            is an estimate's own plane of motion tilted from it worth a note (a handheld
+            trial's ground truth is tilted from it too).
 
     Raises:
         EvaluationError: a frame from the first to the last evaluated one is not covered.
@@ -353,7 +357,7 @@ def trajectory_estimate(
             f"{name}: {outside} frames outside its coverage, all outside the evaluated "
             "span, hold its nearest pose"
         )
-    if len(traj) >= 3:
+    if planar and len(traj) >= 3:
         own = choose_vertical(traj, Vertical.AUTO)
         u = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
         tilt = math.degrees(math.acos(min(1.0, abs(float(own.up @ u)))))
