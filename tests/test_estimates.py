@@ -11,6 +11,7 @@ interpolation. Wheel odometry with a 5 % wheel-radius error reads +5 % distance.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import os
 from decimal import Decimal
@@ -358,6 +359,11 @@ def test_an_estimate_beside_the_ground_truths_span_is_refused_before_the_vo() ->
             check_estimates_reach(est(t0, 30), gt, 0.0)
     with pytest.raises(EvaluationError, match=r"±0\.5 s of clock offset still to be estimated"):
         check_estimates_reach(est(0, 9.4), gt, 0.5)
+    # An estimate moved by @S says so: its span is the moved one, not the file's.
+    moved = [dataclasses.replace(est(120, 130)[0], offset_s=100.0)]
+    with pytest.raises(EvaluationError, match=r"spans 120\.000 s to 130\.000 s with its stamps "
+                       r"moved by \+100 s, outside"):  # fmt: skip
+        check_estimates_reach(moved, gt, 0.0)
 
 
 def test_a_run_refuses_an_estimate_of_another_clock_before_its_vo(

@@ -295,12 +295,12 @@ def check_estimates_reach(
         t = named.trajectory.stamp_ns
         if len(t) and (int(t[-1]) < lo or int(t[0]) > hi):
             also = f", ±{slack_s:g} s of clock offset still to be estimated" if slack_s else ""
+            moved = f" with its stamps moved by {named.offset_s:+g} s" if named.offset_s else ""
             raise EvaluationError(
                 f"{named.trajectory.source}: estimate {named.name!r} spans "
-                f"{_seconds(int(t[0]))} to {_seconds(int(t[-1]))}, outside the ground truth's "
-                f"{_seconds(int(gt_stamps_ns[0]))} to {_seconds(int(gt_stamps_ns[-1]))} (on "
-                f"the camera's clock{also}): it covers no frame to evaluate (an estimate is "
-                "stamped on the camera's clock)"
+                f"{_seconds(int(t[0]))} to {_seconds(int(t[-1]))}{moved}, outside the ground "
+                f"truth's {_seconds(int(gt_stamps_ns[0]))} to {_seconds(int(gt_stamps_ns[-1]))}"
+                f" (both on the camera's clock{also}): it covers no frame to evaluate"
             )
 
 
