@@ -158,7 +158,8 @@ def _estimate_lines(result: LogInspection) -> list[str]:
             if kind == "moving" and (parent, child) not in on_chain:
                 found.append((f"{moving[0]}:{parent}->{child}", f"moving TF transform ({count})"))
     if not found:
-        return []
+        return ["", "--estimate NAME=TOPIC could name: none (no pose topic besides the "
+                "ground truth's, no moving TF transform off its chain)"]
     width = max(len(name) for name, _ in found)
     return ["", "--estimate NAME=TOPIC could name:",
             *(f"  {name:<{width}}  {what}" for name, what in found)]

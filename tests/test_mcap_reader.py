@@ -761,3 +761,25 @@ def test_inspect_bad_input_exit_2_one_line(tmp_path: Path) -> None:
     truncated.write_bytes(log.read_bytes()[: len(log.read_bytes()) - 50])
     out = CliRunner().invoke(main, ["inspect", str(truncated)])
     assert out.exit_code == 0 and "no index: scanned" in out.output and "note:" in out.output
+
+
+def test_inspect_says_when_no_estimate_topic_is_there_and_frames_need_a_tf_topic(
+    tmp_path: Path,
+) -> None:
+    """With the ground truth the only pose topic, inspect says an --estimate could name
+    none; ':parent->child' on a pose topic (frames pick a TF transform only) is refused,
+    not ignored."""
+    gt = [("/vrpn_mocap/a/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0)),
+          ("/vrpn_mocap/a/pose", "geometry_msgs/msg/PoseStamped", T0 + DT, pose(T0 + DT, 0.1))]
+    log = rgbd_log(tmp_path / "log.mcap", n=3, extra=gt)
+    out = CliRunner().invoke(main, ["inspect", str(log)])
+    assert out.exit_code == 0, out.output
+    assert "--estimate NAME=TOPIC could name: none (no pose topic besides the ground" in out.output
+    extra = [*gt, ("/slam/pose", "geometry_msgs/msg/PoseStamped", T0, pose(T0, 0.0))]
+    log = rgbd_log(tmp_path / "two.mcap", n=3, extra=extra)
+    opts = TopicOptions(gt_topic="/vrpn_mocap/a/pose",
+                        estimate_topics=(("/slam/pose", "map", "base"),))  # fmt: skip
+    with pytest.raises(InputError, match=r"estimate topic '/slam/pose' has type "
+                       r"'geometry_msgs/msg/PoseStamped': ':map->base' picks a transform of a "
+                       r"TF topic only"):  # fmt: skip
+        McapSource(log, Config(), opts).open()

@@ -224,6 +224,11 @@ class RosLogSource:
                 raise InputError(
                     f"{self.path}: estimate topic {topic!r} {what} (pose topics: {near!r})"
                 )
+            if parent is not None and types[topic] != tp.TF_MESSAGE:
+                raise InputError(
+                    f"{self.path}: estimate topic {topic!r} has type {types[topic]!r}: "
+                    f"':{parent}->{child}' picks a transform of a TF topic only"
+                )
             if topic not in run.decoders:
                 run.wanted.append(topic)
                 run.where[topic] = f"{self.path}: topic {topic!r}"
