@@ -364,6 +364,15 @@ def test_an_estimate_beside_the_ground_truths_span_is_refused_before_the_vo() ->
     with pytest.raises(EvaluationError, match=r"spans 120\.000 s to 130\.000 s with its stamps "
                        r"moved by \+100 s, outside"):  # fmt: skip
         check_estimates_reach(moved, gt, 0.0)
+    # With the frames' stamps (12 s to 18 s): an estimate that meets the ground truth only
+    # before the first frame covers no frame either.
+    frames = np.arange(12, 19, dtype=np.int64) * 10**9
+    with pytest.raises(EvaluationError, match=r"spans 10\.000 s to 11\.500 s, outside the "
+                       r"frames' with ground truth 12\.000 s to 18\.000 s"):  # fmt: skip
+        check_estimates_reach(est(10, 11.5), gt, 0.0, frames)
+    check_estimates_reach(est(10, 12.0), gt, 0.0, frames)  # reaches the first frame
+    check_estimates_reach(est(10, 11.6), gt, 0.5, frames)  # an offset may still bring it in
+    check_estimates_reach(est(10, 11.5), gt, 0.0, frames[:0])  # no stamps: the GT's span
 
 
 def test_a_run_refuses_an_estimate_of_another_clock_before_its_vo(

@@ -444,7 +444,8 @@ def evaluate_trial(
     note(camera_note)
     gt = prepare_ground_truth(name, source, ev)
     # An estimate that cannot cover any frame is refused before the VO's minutes.
-    check_estimates_reach(external, gt.raw.stamp_ns, MAX_OFFSET_S if ev.apply_time_offset else 0)
+    check_estimates_reach(external, gt.raw.stamp_ns, MAX_OFFSET_S if ev.apply_time_offset else 0,
+                          getattr(source, "stamps_ns", None))  # fmt: skip
     prior, prior_source = make_trial_prior(name, source, cfg, gt)
     extrinsic, level_note = levelled_extrinsic(name, source, cfg)
     note(level_note)

@@ -276,13 +276,18 @@ def _seconds(stamp_ns: int) -> str:
 
 
 def check_estimates_reach(
-    estimates: Sequence[NamedTrajectory], gt_stamps_ns: NDArray[np.int64], slack_s: float
+    estimates: Sequence[NamedTrajectory],
+    gt_stamps_ns: NDArray[np.int64],
+    slack_s: float,
+    frame_stamps_ns: NDArray[np.int64] | None = None,
 ) -> None:
     """Refuse, before the VO runs, an estimate that can cover no evaluated frame: the frames
     evaluated lie within the ground truth's span (``gt_stamps_ns``, on the camera's clock),
     give or take ``slack_s`` of a clock offset still to be applied, and the estimate's
-    span does not meet it. One that meets it is checked frame by frame after the VO
-    (:func:`trajectory_estimate`).
+    span does not meet it. With the frames' own stamps (a source knows them once open),
+    the span is that of the frames inside the ground truth's: an estimate that meets the
+    ground truth only before the first frame is refused too. One that meets it is checked
+    frame by frame after the VO (:func:`trajectory_estimate`).
 
     Raises:
         EvaluationError: naming the estimate, its file or topic and both spans.
@@ -291,6 +296,14 @@ def check_estimates_reach(
         return
     reach = round(slack_s * 1e9) + END_TOLERANCE_NS
     lo, hi = int(gt_stamps_ns[0]) - reach, int(gt_stamps_ns[-1]) + reach
+    what = "the ground truth's"
+    if frame_stamps_ns is not None and len(frame_stamps_ns):
+        inside = frame_stamps_ns[(frame_stamps_ns >= lo) & (frame_stamps_ns <= hi)]
+        if len(inside):
+            # The frames' span, still widened by the clock offset the sync may apply.
+            lo, hi = int(inside[0]) - reach, int(inside[-1]) + reach
+            what = "the frames' with ground truth"
+    span = f"{_seconds(lo + reach)} to {_seconds(hi - reach)}"
     for named in estimates:
         t = named.trajectory.stamp_ns
         if len(t) and (int(t[-1]) < lo or int(t[0]) > hi):
@@ -298,9 +311,8 @@ def check_estimates_reach(
             moved = f" with its stamps moved by {named.offset_s:+g} s" if named.offset_s else ""
             raise EvaluationError(
                 f"{named.trajectory.source}: estimate {named.name!r} spans "
-                f"{_seconds(int(t[0]))} to {_seconds(int(t[-1]))}{moved}, outside the ground "
-                f"truth's {_seconds(int(gt_stamps_ns[0]))} to {_seconds(int(gt_stamps_ns[-1]))}"
-                f" (both on the camera's clock{also}): it covers no frame to evaluate"
+                f"{_seconds(int(t[0]))} to {_seconds(int(t[-1]))}{moved}, outside {what} "
+                f"{span} (both on the camera's clock{also}): it covers no frame to evaluate"
             )
 
 

@@ -356,6 +356,12 @@ class RosLogSource:
         self._opened()
         return int(self._pairs.shape[0])
 
+    @property
+    def stamps_ns(self) -> NDArray[np.int64]:
+        """(n,) colour stamps of the associated frames, ns (indexed when opened)."""
+        self._opened()
+        return self._stamps
+
     def frames(self) -> Iterator[RGBDFrame]:
         """Associated frames in colour-stamp order, decoded one at a time."""
         return load_each(self.frame_loaders())
