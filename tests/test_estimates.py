@@ -450,3 +450,20 @@ def test_an_estimate_in_another_plane_is_noted_only_on_a_planar_trial() -> None:
     assert any("e: its own plane of motion is 90° from the vertical used" in n for n in said)
     _, said = trajectory_estimate(*args, False)
     assert not any("own plane of motion" in n for n in said)
+
+
+def test_an_estimate_that_stands_still_is_noted() -> None:
+    """A fixed transform named as an estimate (a camera driver's /tf frame) reads −100 %:
+    the note says why."""
+    from vo_eval.eval.estimates import trajectory_estimate
+
+    stamps = (np.arange(10) * 100_000_000).astype(np.int64)
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (10, 1))
+    args = (stamps, np.ones(10, dtype=bool), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0), 0.5)
+    fixed = Trajectory3D(stamps, np.tile([0.1, 0.2, 0.3], (10, 1)), quat, "tf")
+    _, said = trajectory_estimate("k", fixed, *args)
+    assert "k: does not move over the evaluated frames (under 1 mm and 0.1°): a fixed " \
+        "transform or a stalled estimate?" in said
+    moving = Trajectory3D(stamps, np.column_stack([np.arange(10) * 0.01, np.zeros((10, 2))]),
+                          quat, "e")  # fmt: skip
+    assert not any("does not move" in n for n in trajectory_estimate("e", moving, *args)[1])

@@ -52,6 +52,8 @@ END_TOLERANCE_NS = 1_000_000
 # An estimate whose own plane of motion tilts from the vertical used by more than this is
 # noted: it is probably in another convention (e.g. a camera-frame SLAM, y down).
 _PLANE_NOTE_DEG = 15.0
+# An estimate that moves less than this over the evaluated frames is noted as standing still.
+_STILL_M, _STILL_RAD = 1e-3, math.radians(0.1)
 # The conventions an estimate may be in (``--estimate NAME:CONVENTION=...``): the ground
 # truth's (its vertical and forward axis), or the camera's optical one (x right, y down,
 # z forward, any world: a visual SLAM's, whose world is often its first camera frame).
@@ -368,6 +370,14 @@ def trajectory_estimate(
         notes.append(
             f"{name}: {outside} frames outside its coverage, all outside the evaluated "
             "span, hold its nearest pose"
+        )
+    span = slice(first, last + 1)
+    if np.ptp(at.position_m[span], axis=0).max() < _STILL_M and np.ptp(track.yaw_rad[span]) < (
+        _STILL_RAD
+    ):
+        notes.append(
+            f"{name}: does not move over the evaluated frames (under {_STILL_M * 1e3:g} mm "
+            f"and {math.degrees(_STILL_RAD):g}°): a fixed transform or a stalled estimate?"
         )
     if planar and len(traj) >= 3:
         own = choose_vertical(traj, Vertical.AUTO)
