@@ -19,6 +19,7 @@ from vo_eval.errors import VoEvalError
 F = TypeVar("F", bound=Callable[..., Any])
 
 EXIT_ERROR = 2  # bad input, config or environment (1 is reserved for "worse", see `check`)
+EXIT_BUG = 3  # an exception vo-eval did not mean to raise: not to be read as "worse" in CI
 
 # Errors of the machine, not of vo-eval: reported like bad input, as one line.
 _ENVIRONMENT = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO})
@@ -68,12 +69,22 @@ def _fail(message: str, exc: BaseException) -> SystemExit:
     return SystemExit(EXIT_ERROR)
 
 
+def _bug(exc: BaseException) -> SystemExit:
+    import traceback  # not at the top: a command that succeeds never needs it
+
+    click.echo("".join(traceback.format_exception(exc)).rstrip("\n"), err=True)
+    click.echo(f"vo-eval: internal error (a bug, please report it with the traceback above): "
+               f"{type(exc).__name__}: {' '.join(str(exc).split())}", err=True)  # fmt: skip
+    return SystemExit(EXIT_BUG)
+
+
 def handle_errors(func: F) -> F:
     """Turn a :class:`VoEvalError` into ``vo-eval: error: <message>`` and exit code 2, as
     well as an ``OSError`` of the machine (disk full, quota, read-only or failing disk).
     SIGTERM unwinds the command like Ctrl-C.
 
-    Any other exception is a bug and keeps its traceback. Under ``vo-eval --debug`` (or
+    Any other exception is a bug: it keeps its traceback and exits :data:`EXIT_BUG` (3),
+    not Python's 1, which ``check`` means as "worse". Under ``vo-eval --debug`` (or
     ``VO_EVAL_DEBUG=1``) the one line is followed by the error's full traceback, with the
     library exception it was raised from (``raise ... from exc``); the exit code is the same.
     """
@@ -85,10 +96,14 @@ def handle_errors(func: F) -> F:
                 return func(*args, **kwargs)
         except VoEvalError as exc:
             raise _fail(str(exc), exc) from None
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise
         except OSError as exc:
-            if exc.errno not in _ENVIRONMENT:
-                raise
-            where = f"{exc.filename}: " if exc.filename else ""
-            raise _fail(f"{where}{exc.strerror or exc}", exc) from None
+            if exc.errno in _ENVIRONMENT:
+                where = f"{exc.filename}: " if exc.filename else ""
+                raise _fail(f"{where}{exc.strerror or exc}", exc) from None
+            raise _bug(exc) from None
+        except Exception as exc:
+            raise _bug(exc) from None
 
     return wrapper  # type: ignore[return-value]

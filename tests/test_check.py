@@ -266,3 +266,89 @@ def test_vo_only_columns_are_required_in_paper_rows_only(
     with pytest.raises(ReportError, match="'mean_matches': a value is required in a row of a "
                                           "paper method"):
         read_summary_csv(root / "summary.csv")
+
+
+def _fail_trial(root: Path, trial: str, why: str) -> None:
+    """``trial``'s rows replaced by the placeholder row ``run`` writes when it fails."""
+    from vo_eval.schema import failed_row
+
+    rows = [r for r in summary_rows(read_summary_csv(root / "summary.csv")) if r["trial"] != trial]
+    rows.append({**dict.fromkeys(rows[0]), **failed_row(trial, why)})
+    write_summary_csv(root / "summary.csv", rows)
+
+
+def test_a_failed_trial_fails_the_gate_and_no_baseline_is_written_from_it(
+    setup: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """A failed trial used to be invisible: the gate passed, and --update-baseline wrote a
+    baseline without it, after which anything passed."""
+    root, baseline = setup
+    _fail_trial(root, "trial_01", "x.png: PNG 'IDAT' chunk fails its CRC")
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 1, result.output
+    assert "the trial failed (x.png: PNG 'IDAT' chunk fails its CRC)" in result.output
+    # ... also when the baseline never had the trial
+    other = make_results(tmp_path / "other")
+    _fail_trial(other, "trial_02", "cut")
+    fresh = tmp_path / "fresh.json"
+    assert _run(str(make_results(tmp_path / "b")), "-b", str(fresh), "--update-baseline") \
+        .exit_code == 0
+    result = _run(str(other), "--baseline", str(fresh))
+    assert result.exit_code == 1 and "trial_02" in result.output and "failed (cut)" in \
+        result.output, result.output
+    written = tmp_path / "from_failed.json"
+    result = _run(str(root), "--baseline", str(written), "--update-baseline")
+    assert result.exit_code == 2 and not written.exists()
+    assert "trial 'trial_01' failed (x.png: PNG 'IDAT' chunk fails its CRC): a baseline is " \
+        "written from results where every trial ran" in result.output
+
+
+def test_a_baseline_without_rows_or_with_huge_numbers_is_refused(
+    setup: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    root, baseline = setup
+    doc = json.loads(baseline.read_text())
+    empty = tmp_path / "empty.json"
+    empty.write_text(json.dumps({**doc, "rows": []}))
+    result = _run(str(root), "--baseline", str(empty))
+    assert result.exit_code == 2 and "'rows' is empty: a baseline with no trial × method " \
+        "passes everything" in result.output
+    huge = tmp_path / "huge.json"
+    doc["rows"][0]["ate_rmse_m"] = 10**400  # json writes the int whole; float() overflows
+    huge.write_text(json.dumps(doc))
+    result = _run(str(root), "--baseline", str(huge))
+    assert result.exit_code == 2 and "must be a finite number" in result.output, result.output
+    tol = tmp_path / "t.toml"
+    tol.write_text("[default]\nabs = 1" + "0" * 400 + "\n")
+    result = _run(str(root), "--baseline", str(baseline), "--tolerances", str(tol))
+    assert result.exit_code == 2 and "default.abs must be a finite number" in result.output
+    # the job summary is appended to: never to an input
+    monkeypatch.setenv("GITHUB_STEP_SUMMARY", str(baseline))
+    before = baseline.read_bytes()
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 2 and "$GITHUB_STEP_SUMMARY" in result.output
+    assert baseline.read_bytes() == before
+    # a header-only summary writes no baseline
+    (tmp_path / "h").mkdir()
+    (tmp_path / "h" / "summary.csv").write_text((root / "summary.csv").read_text().splitlines()[0]
+                                                + "\n")  # fmt: skip
+    monkeypatch.delenv("GITHUB_STEP_SUMMARY")
+    result = _run(str(tmp_path / "h"), "-b", str(tmp_path / "e.json"), "--update-baseline")
+    assert result.exit_code == 2 and "no trial × method ran: nothing to write" in result.output
+
+
+def test_a_bug_exits_3_not_1(setup: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    """An exception vo-eval did not mean to raise keeps its traceback but exits 3: exit 1
+    is check's "worse", which CI would read as a regression."""
+    from vo_eval.report import check
+
+    root, baseline = setup
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(check, "check_results", broken)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 3
+    assert "Traceback" in result.output and "vo-eval: internal error (a bug" in result.output
+    assert "ZeroDivisionError: boom" in result.output

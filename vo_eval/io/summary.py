@@ -240,6 +240,24 @@ def read_numbers(path: Path, columns: Sequence[str]) -> dict[tuple[str, str], di
     return out
 
 
+def read_failures(path: Path) -> dict[str, str]:
+    """Each trial that failed in a summary (its ``failed`` placeholder row) → its error.
+
+    Raises:
+        ReportError: as :func:`read_summary_csv`.
+    """
+    df = read_summary_csv(path)
+    if "method" not in df.columns:
+        return {}
+    out: dict[str, str] = {}
+    for trial, method, note in zip(df["trial"], df["method"], df.get("notes", [""] * len(df)),
+                                   strict=True):  # fmt: skip
+        if str(method) == FAILED:
+            why = "" if is_missing(note) else str(note).removeprefix("error: ")
+            out.setdefault(str(trial), why)
+    return out
+
+
 def _native(value: object) -> object:
     """A JSON-ready Python scalar: None for missing, plain bool/int/float/str."""
     if is_missing(value):

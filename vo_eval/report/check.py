@@ -60,7 +60,7 @@ from typing import Any
 
 from vo_eval.errors import ReportError
 from vo_eval.io.files import atomic_write_text
-from vo_eval.io.summary import RUN_JSON, SUMMARY_CSV, read_run_json
+from vo_eval.io.summary import RUN_JSON, SUMMARY_CSV, read_failures, read_run_json
 from vo_eval.paths import Output, check_io, open_input
 from vo_eval.report.metrics import (
     METRIC_BY_NAME,
@@ -71,7 +71,7 @@ from vo_eval.report.metrics import (
     judge,
     read_metrics,
 )
-from vo_eval.schema import COLUMNS
+from vo_eval.schema import COLUMNS, FAILED
 
 BASELINE_FORMAT = "vo-eval-baseline"
 BASELINE_VERSION = 1
@@ -127,6 +127,15 @@ class CheckResult:
 # --------------------------------------------------------------------------- files
 
 
+def _finite(value: int | float) -> bool:
+    """Finite as a float: a JSON or TOML integer beyond 1e308 is not (``math.isfinite``
+    would raise OverflowError on it)."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
 def _number(value: Any, metric: Metric, where: str) -> float:
     """A baseline value under the finite-value policy: a finite number, or null (NaN)
     where the summary schema lets the metric be n/a."""
@@ -135,7 +144,7 @@ def _number(value: Any, metric: Metric, where: str) -> float:
         if not nullable:
             raise ReportError(f"{where}: null, but {metric.name} is never n/a in a summary")
         return math.nan
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         kind = "a finite number or null" if nullable else "a finite number"
         raise ReportError(f"{where} must be {kind}, got {value!r}")
     if value < 0 and COLUMNS[metric.name].non_negative:
@@ -176,7 +185,7 @@ def read_tolerances(path: Path | None) -> Tolerances:
         values = {}
         for key in ("abs", "rel"):
             v = entry.get(key, 0.0)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
                 raise ReportError(f"{path}: {where}.{key} must be a finite number, got {v!r}")
             if v < 0:
                 raise ReportError(f"{path}: {where}.{key} must be >= 0, got {v!r}")
@@ -256,6 +265,11 @@ def read_baseline(path: Path) -> Baseline:
         rows[(trial, method)] = {
             m.name: _number(row.get(m.name), m, f"{where}.{m.name}") for m in metrics
         }
+    if not rows:
+        raise ReportError(
+            f"{path}: 'rows' is empty: a baseline with no trial × method passes everything "
+            "(write one with --update-baseline from results that ran)"
+        )
     return Baseline(path=path, metrics=tuple(metrics), rows=rows)
 
 
@@ -263,6 +277,15 @@ def baseline_document(results: Path, metrics: Sequence[Metric] = METRICS) -> dic
     """The baseline JSON object for a results folder (no timestamps: reproducible)."""
     results = Path(results)
     rows = read_metrics(results)
+    failed = read_failures(results / SUMMARY_CSV)
+    if failed:
+        trial, why = next(iter(failed.items()))
+        raise ReportError(
+            f"{results / SUMMARY_CSV}: trial {trial!r} failed ({why}): a baseline is written "
+            "from results where every trial ran"
+        )
+    if not rows:
+        raise ReportError(f"{results / SUMMARY_CSV}: no trial × method ran: nothing to write")
     run = read_run_json(results)
     # No results path or time stamp: regenerating an unchanged baseline changes nothing.
     source: dict[str, Any] = {}
@@ -319,6 +342,9 @@ def check_command_io(
         inputs.append(("--baseline", Path(baseline)))
     if tolerances is not None:
         inputs.append(("--tolerances", Path(tolerances)))
+    step = os.environ.get("GITHUB_STEP_SUMMARY")
+    if step:  # appended to (write_reports): never one of the inputs
+        outputs.append(Output("$GITHUB_STEP_SUMMARY", Path(step)))
     check_io(inputs, outputs)
 
 
@@ -368,17 +394,23 @@ def check_results(results: Path, baseline: Path, tolerances: Path | None = None)
     base = read_baseline(baseline)
     tols = read_tolerances(tolerances)
     rows = read_metrics(results)
+    failed = read_failures(results / SUMMARY_CSV)
     cases: list[Case] = []
     nan = math.nan
+    for trial, why in failed.items():
+        if not any(t == trial for t, _ in base.rows):  # said below for the baseline's
+            cases.append(Case(trial, FAILED, base.metrics[0], nan, nan, nan, Status.MISSING,
+                              f"the trial failed ({why})"))  # fmt: skip
     for key in dict.fromkeys([*base.rows, *rows]):
         trial, method = key
         for metric in base.metrics:
             if key not in rows:
                 b = base.rows[key][metric.name]
+                gone = (f"the trial failed ({failed[trial]})" if trial in failed else
+                        "trial × method not in the results")  # fmt: skip
                 cases.append(
                     Case(trial, method, metric, b, nan, nan, Status.MISSING,
-                         f"{metric.describe()}: trial × method not in the results "
-                         f"(baseline {_fmt(b)})")
+                         f"{metric.describe()}: {gone} (baseline {_fmt(b)})")
                 )
                 continue
             value = rows[key][metric.name]
