@@ -242,3 +242,40 @@ def test_csv_files_hold_the_exact_numbers(still: Path, tmp_path: Path) -> None:
     assert same(column("depth_pixels.csv", "z_m"), r.pixels.z_m)
     assert same(column("depth_pixels.csv", "gap_raw"), r.pixels.gap_raw)
     assert any(len(c) > 10 for c in column("calibration.csv", "z_m"))  # more than 6 digits
+
+
+def test_a_capture_of_copied_frames_is_refused_and_options_are_bounded(tmp_path: Path) -> None:
+    """The sample's first frame 25 times over: no depth varies, so the calibration would
+    write depth_error_factor = 1e-6 (a sensor without noise). A negative seed and a
+    bootstrap that would hold billions of indices are refused as options."""
+    from conftest import SAMPLE
+
+    still = tmp_path / "copies"
+    (still / "rgb").mkdir(parents=True)
+    (still / "depth").mkdir()
+    shutil.copy(SAMPLE / "vo-eval.toml", still)
+    rgb = next(ln.split()[1] for ln in (SAMPLE / "rgb.txt").read_text().splitlines()
+               if not ln.startswith("#"))  # fmt: skip
+    depth = next(ln.split()[1] for ln in (SAMPLE / "depth.txt").read_text().splitlines()
+                 if not ln.startswith("#"))  # fmt: skip
+    lists: dict[str, list[str]] = {"rgb": [], "depth": []}
+    for i in range(25):
+        t = f"{1000 + i / 30:.6f}"
+        for kind, src in (("rgb", rgb), ("depth", depth)):
+            shutil.copy(SAMPLE / src, still / kind / f"{t}.png")
+            lists[kind].append(f"{t} {kind}/{t}.png")
+    for kind, lines in lists.items():
+        (still / f"{kind}.txt").write_text("\n".join(lines) + "\n")
+    (still / "groundtruth.txt").write_text(
+        "".join(f"{999.5 + i / 100:.4f} 1 0.5 1.5 0 0 0 1\n" for i in range(200))
+    )
+    runner = CliRunner()
+    res = runner.invoke(main, ["calibrate-noise", str(still), "--out", str(tmp_path / "c"),
+                               "--bootstrap", "20", "--no-figures"])  # fmt: skip
+    assert res.exit_code == 2, res.output
+    assert "kept one raw depth through its stationary window: the frames are copies" in res.stderr
+    assert not (tmp_path / "c").exists()
+    for option in (["--seed", "-1"], ["--bootstrap", "100000000000000000000"]):
+        res = runner.invoke(main, ["calibrate-noise", str(still), "--out", str(tmp_path / "d"),
+                                   *option])  # fmt: skip
+        assert res.exit_code == 2 and "Invalid value for" in res.stderr, res.output

@@ -261,6 +261,13 @@ def calibrate_noise(
                                    cfg.camera.depth_scale, cfg.sensor)
             for i in sorted(frames_of)
         ])
+        if len(pixels.n_distinct) and np.all(pixels.n_distinct <= 1):
+            raise EvaluationError(
+                f"{path}: each of the {len(pixels.n_distinct)} pixels sampled kept one raw "
+                "depth through its stationary window: the frames are copies of each other (a "
+                "frozen or duplicated stream?), and a calibration from them would claim a "
+                "sensor without noise"
+            )
         result = summarise(tracks, pixels, used, cfg.camera, cfg.sensor, opts,
                            source=f"calibrate-noise: {path}", min_tracks=MIN_TRACKS)
         outcome = CalibrationOutcome(path=path, out=Path(out), result=result, frames=scan.frames,

@@ -7,6 +7,9 @@ from dataclasses import dataclass
 
 from vo_eval.errors import ConfigError
 
+# Bootstrap resamples at most: each holds an index per feature (10k × 1k features: 80 MB).
+MAX_BOOTSTRAP = 10_000
+
 
 @dataclass(frozen=True)
 class CalibrationOptions:
@@ -53,6 +56,13 @@ class CalibrationOptions:
             raise ConfigError(
                 f"calibration option gate_floor_m must be >= 0, got {self.gate_floor_m!r}"
             )
+        if not 2 <= self.bootstrap <= MAX_BOOTSTRAP:  # each resample holds every feature
+            raise ConfigError(
+                f"calibration option bootstrap must be in [2, {MAX_BOOTSTRAP}], "
+                f"got {self.bootstrap!r}"
+            )
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ConfigError(f"calibration option seed must be an integer >= 0, got {self.seed!r}")
         for name in ("min_track_fraction", "coverage"):
             value = getattr(self, name)
             if not 0 < value <= 1:
