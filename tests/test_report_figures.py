@@ -225,7 +225,16 @@ def test_bounds_map_cli(tmp_path: Path) -> None:
     bad = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "fig9.jpg")])
     assert bad.exit_code == 2 and "figure format 'jpg' unknown" in bad.output
     bad = CliRunner().invoke(main, ["bounds-map", "--out", str(out), "--z-min", "0"])
-    assert bad.exit_code == 2 and "z_min = 0.0 is out of range" in bad.output
+    assert bad.exit_code == 2 and "z_min = 0.0 is out of range (0, 100] m" in bad.output
+    # Values no camera or frame has: refused with their range, before any computation
+    # (1e308 m overflowed with numpy warnings; a 1e9 px image collapsed the axes).
+    for option, said in ((["--L", "1e308"], "L = 1e+308 is out of range [0, 1] m"),
+                         (["--image-width", "1e9"], "out of range [16, 16384] px"),
+                         (["--image-width", "100"], "the camera's cx = 318.6 px is outside an "
+                                                    "image 100 px wide")):  # fmt: skip
+        bad = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "x.png"), *option])
+        assert bad.exit_code == 2 and said in bad.stderr and "Warning" not in bad.stderr, bad.output
+        assert not (tmp_path / "x.png").exists()
 
 
 def test_a_method_keeps_its_colour_and_marker_whichever_other_rows_a_figure_has() -> None:

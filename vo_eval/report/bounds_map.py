@@ -72,7 +72,7 @@ def compute_bounds_map(
         ReportError: a parameter is out of range.
     """
     p = params or BoundsMapParams()
-    p.validate()
+    p.validate(camera.cx)
     # A grid over (pixel column, depth) so the view's edges are grid lines, not staircases.
     us = np.linspace(0.0, p.image_width_px, p.n_x)
     zs = np.linspace(p.z_min_m, p.z_max_m, p.n_z)
