@@ -44,9 +44,8 @@ _DEFAULTS = CalibrationOptions()
 @click.option("--coverage", type=click.FloatRange(0, 1, min_open=True),
               default=_DEFAULTS.coverage, show_default=True,
               help="Fraction of the tracked features the calibrated bounds hold.")
-@click.option("--bootstrap", type=click.IntRange(min=2, max=MAX_BOOTSTRAP),
-              default=_DEFAULTS.bootstrap, show_default=True,
-              help="Bootstrap resamples for the uncertainties.")
+@click.option("--bootstrap", type=click.IntRange(2, MAX_BOOTSTRAP), default=_DEFAULTS.bootstrap,
+              show_default=True, help="Bootstrap resamples for the uncertainties.")
 @click.option("--seed", type=click.IntRange(min=0), default=_DEFAULTS.seed, show_default=True,
               help="Seed of the bootstrap.")
 @click.option("--force", is_flag=True, help="Replace an existing non-empty --out.")

@@ -281,3 +281,27 @@ def test_every_result_file_gets_the_umask_mode(tmp_path: Path, umask: int) -> No
              for p in (tmp_path / "R").rglob("*") if p.is_file()}
     assert "summary.csv" in modes and "trials/t/traj_unweighted.txt" in modes
     assert set(modes.values()) == {0o666 & ~umask}, modes
+
+
+def test_report_takes_the_results_folders_claim(tmp_path: Path) -> None:
+    """``report`` writes inside a results folder: while another command holds its claim
+    (a ``run --force`` replacing it) report is refused naming it, and while report holds
+    it no run replaces the folder under it (report used to fail half-way with "cannot
+    write: No such file or directory")."""
+    from click.testing import CliRunner
+    from vo_eval.cli import main
+
+    out = tmp_path / "R"
+    runner = CliRunner()
+    assert runner.invoke(main, ["run", str(SAMPLE), "--out", str(out), "--no-figures"]) \
+        .exit_code == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    with ResultsFolder(out, force=True).claimed():
+        res = runner.invoke(main, ["report", str(out), "--no-figures"])
+        assert res.exit_code == 2 and "another vo-eval command is writing it" in res.stderr
+        res = runner.invoke(main, ["run", str(SAMPLE), "--out", str(out), "--force",
+                                   "--no-figures"])  # fmt: skip
+        assert res.exit_code == 2 and "another vo-eval command is writing it" in res.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert not _partials(tmp_path, "R")  # the claim is released
+    assert runner.invoke(main, ["report", str(out), "--no-figures"]).exit_code == 0

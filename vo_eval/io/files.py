@@ -232,6 +232,17 @@ class ResultsFolder:
             os.close(fd)  # its holder removed the file as we opened it: claim the new one
         raise InputError(f"{self.role} {self.out}: cannot claim {self.lock}")
 
+    @contextlib.contextmanager
+    def claimed(self) -> Iterator[ResultsFolder]:
+        """Hold the folder's claim without replacing the folder: for a command that writes
+        inside an existing results folder (``report``), so that no ``run`` replaces it
+        meanwhile and it does not write into one a ``run`` is replacing."""
+        self._claim()
+        try:
+            yield self
+        finally:
+            self._release()
+
     def _owns(self, fd: int) -> bool:
         """The lock file at :attr:`lock` is the one open as ``fd``."""
         try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from vo_eval.errors import ReportError
+from vo_eval.io.files import ResultsFolder
 from vo_eval.io.summary import (
     RUN_JSON,
     SUMMARY_CSV,
@@ -41,7 +42,9 @@ def render_results(results_dir: Path, fmt: str = "png", figures: bool = True) ->
         [Output("RESULTS_DIR", results_dir / n) for n in (SUMMARY_MD, SUMMARY_JSON, SUMMARY_TEX)]
         + ([Output("RESULTS_DIR", results_dir / "figures", folder=True)] if figures else []),
     )
-    written = write_derived_tables(results_dir)
-    if figures:
-        written += write_figures(results_dir, fmt)
+    # A run replacing the folder holds its claim: refused naming it, and none starts now.
+    with ResultsFolder(results_dir, force=True, role="RESULTS_DIR").claimed():
+        written = write_derived_tables(results_dir)
+        if figures:
+            written += write_figures(results_dir, fmt)
     return written
