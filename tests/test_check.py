@@ -352,3 +352,37 @@ def test_a_bug_exits_3_not_1(setup: tuple[Path, Path], monkeypatch: pytest.Monke
     assert result.exit_code == 3
     assert "Traceback" in result.output and "vo-eval: internal error (a bug" in result.output
     assert "ZeroDivisionError: boom" in result.output
+
+
+def test_a_baseline_rows_keys_and_odd_summary_cells(
+    setup: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """A misspelt metric in a baseline row left the real one unchecked; "version": true
+    read as 1; full-width or Arabic-Indic digits and padded cells are numbers to float();
+    a BOM hid the header; a trailing blank line was a ragged row; the JUnit XML of a trial
+    named with a control character was not XML."""
+    root, baseline = setup
+    doc = json.loads(baseline.read_text())
+    typo = tmp_path / "typo.json"
+    typo.write_text(json.dumps({**doc, "rows": [{**doc["rows"][0], "ATE_rmse_m": 9.0},
+                                                *doc["rows"][1:]]}))  # fmt: skip
+    result = _run(str(root), "--baseline", str(typo))
+    assert result.exit_code == 2 and "unknown key 'ATE_rmse_m'" in result.output
+    (tmp_path / "v.json").write_text(json.dumps({**doc, "version": True}))
+    assert _run(str(root), "--baseline", str(tmp_path / "v.json")).exit_code == 2
+    csv_text = (root / "summary.csv").read_text()
+    assert _run(str(root), "--baseline", str(baseline)).exit_code == 0
+    (root / "summary.csv").write_text("\ufeff" + csv_text + "\n\n")  # a BOM, blank lines
+    assert _run(str(root), "--baseline", str(baseline)).exit_code == 0
+    ate = _value(root, "trial_01", "error_weighted", "ate_rmse_m")
+    for cell in ("\u0660", "\uff10.\uff10\uff11", f" {ate}"):
+        (root / "summary.csv").write_text(csv_text)
+        _edit(root, "trial_01", "error_weighted", ate_rmse_m="PLACEHOLDER")
+        text = (root / "summary.csv").read_text().replace("PLACEHOLDER", cell)
+        (root / "summary.csv").write_text(text)
+        result = _run(str(root), "--baseline", str(baseline))
+        assert result.exit_code == 2 and "expected a number" in result.output, (cell, result.output)
+    (root / "summary.csv").write_text(csv_text.replace("trial_01", "trial\x01one"))
+    junit = tmp_path / "j.xml"
+    _run(str(root), "--baseline", str(baseline), "--junit", str(junit))
+    assert ET.parse(junit).getroot() is not None and "trial\\x01one" in junit.read_text()

@@ -126,13 +126,14 @@ class Output:
 
 
 def parse_float(text: str) -> float:
-    """``float(text)`` of a number as a file or option writes it: Python's own literal
-    forms that no other tool reads as that number (``1_0`` is 10 to ``float``) are refused.
+    """``float(text)`` of a number as a file or option writes it: the forms ``float``
+    takes that no other tool reads as that number are refused (``1_0`` is 10 to it, and
+    ``٠`` or ``０.０１`` are numbers; so is `` 1 `` with its spaces).
 
     Raises:
         ValueError: not a number.
     """
-    if "_" in text:
+    if "_" in text or not text.isascii() or text != text.strip():
         raise ValueError(f"could not convert string to float: {text!r}")
     return float(text)
 

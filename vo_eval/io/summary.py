@@ -188,10 +188,12 @@ def read_summary_csv(path: Path) -> pd.DataFrame:
     """
     path = Path(path)
     try:
-        with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
+        with open_input(path, "r", encoding="utf-8-sig", error=ReportError) as fh:  # a BOM
             text = fh.read()
     except FileNotFoundError as exc:
         raise ReportError(f"{path}: summary file not found") from exc
+    except NotADirectoryError as exc:
+        raise ReportError(f"{path.parent}: a file, not a results folder") from exc
     except (OSError, UnicodeDecodeError) as exc:
         raise ReportError(f"{path}: cannot read summary: {exc}") from exc
     try:
@@ -208,6 +210,8 @@ def read_summary_csv(path: Path) -> pd.DataFrame:
     if missing:
         raise ReportError(f"{path}: missing column(s) {', '.join(map(repr, missing))}")
     body = records[1:]
+    while body and not body[-1]:  # blank lines at the end (an editor's): no rows
+        body.pop()
     for i, rec in enumerate(body):
         if len(rec) != len(header):
             raise ReportError(

@@ -51,6 +51,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -235,7 +236,7 @@ def read_baseline(path: Path) -> Baseline:
     if not isinstance(doc, dict) or doc.get("format") != BASELINE_FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise ReportError(f"{path}: not a vo-eval baseline (format {got!r})")
-    if doc.get("version") != BASELINE_VERSION:
+    if isinstance(doc.get("version"), bool) or doc.get("version") != BASELINE_VERSION:
         raise ReportError(
             f"{path}: baseline version {doc.get('version')!r}, expected {BASELINE_VERSION}"
         )
@@ -262,6 +263,12 @@ def read_baseline(path: Path) -> Baseline:
             raise ReportError(f"{where} needs string 'trial' and 'method', got {row!r}")
         if (trial, method) in rows:
             raise ReportError(f"{where}: trial {trial!r} method {method!r} listed twice")
+        unknown = sorted(set(row) - {"trial", "method", *(m.name for m in metrics)})
+        if unknown:  # a misspelt metric would leave the real one unchecked
+            raise ReportError(
+                f"{where}: unknown key {unknown[0]!r} (the baseline's metrics: "
+                f"{', '.join(m.name for m in metrics)})"
+            )
         rows[(trial, method)] = {
             m.name: _number(row.get(m.name), m, f"{where}.{m.name}") for m in metrics
         }
@@ -461,6 +468,9 @@ def verdict(result: CheckResult) -> str:
     return f"{head}: {counts(result)} ({where})"
 
 
+_XML_FORBIDDEN = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f]")
+
+
 def junit_xml(result: CheckResult) -> str:
     """JUnit XML: one ``testcase`` per trial × method × metric, class ``<trial>.<method>``."""
     n_fail = len(result.failures)
@@ -503,7 +513,11 @@ def junit_xml(result: CheckResult) -> str:
             out = ET.SubElement(case, "system-out")
             out.text = f"{c.status.value}: {detail}"
     ET.indent(suites)
-    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(suites, "unicode") + "\n"
+    text = ET.tostring(suites, "unicode")
+    # XML 1.0 has no control characters but tab and newlines, not even escaped: a folder
+    # name may hold them (ElementTree writes them as they are, and no parser reads that).
+    text = _XML_FORBIDDEN.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + text + "\n"
 
 
 def summary_markdown(result: CheckResult) -> str:
