@@ -98,6 +98,11 @@ def handle_errors(func: F) -> F:
             raise _fail(str(exc), exc) from None
         except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
+        except SystemExit as exc:
+            if exc.code == 128 + signal.SIGTERM:  # unwound by sigterm_unwinds: say so
+                click.echo("vo-eval: stopped by SIGTERM; what the command was writing was "
+                           "removed, earlier results kept", err=True)  # fmt: skip
+            raise
         except OSError as exc:
             if exc.errno in _ENVIRONMENT:
                 where = f"{exc.filename}: " if exc.filename else ""

@@ -28,3 +28,6 @@ def compare(a: Path, b: Path, out: Path | None) -> None:
     click.echo(render_comparison(cmp))
     if written is not None:
         click.echo(f"wrote {written}")
+    if cmp.rows and all(r.better in ("only A", "only B") for r in cmp.rows):
+        click.echo(f"vo-eval: warning: {a} and {b} share no trial × method: nothing was "
+                   "compared (other trials, or other names?)", err=True)  # fmt: skip

@@ -73,3 +73,15 @@ def test_compare_errors(runs: tuple[Path, Path], tmp_path: Path) -> None:
         write_comparison(compare_runs(a, a), tmp_path / "cmp.txt")
     result = CliRunner().invoke(main, ["compare", str(a), str(tmp_path)])
     assert result.exit_code == 2 and result.output.count("\n") == 1
+
+
+def test_compare_warns_when_the_runs_share_nothing(tmp_path: Path) -> None:
+    a = make_results(tmp_path / "a", seed=0)
+    b = make_results(tmp_path / "b", seed=0)
+    rows = summary_rows(read_summary_csv(b / "summary.csv"))
+    write_summary_csv(b / "summary.csv", [{**r, "trial": f"other_{r['trial']}"} for r in rows])
+    res = CliRunner().invoke(main, ["compare", str(a), str(b)])
+    assert res.exit_code == 0
+    assert "share no trial × method: nothing was compared" in res.stderr
+    res = CliRunner().invoke(main, ["compare", str(a), str(a)])
+    assert "share no" not in res.stderr

@@ -42,9 +42,9 @@ def _partials(parent: Path, name: str) -> list[Path]:
     return [p for p in parent.iterdir() if p.name.startswith(f".{name}.")]
 
 
-def _kill_mid_run(args: list[str], out: Path) -> tuple[int, list[int]]:
-    """Start ``vo-eval run``, SIGTERM it once it is building its results; the exit code
-    and the pids of its worker processes."""
+def _kill_mid_run(args: list[str], out: Path) -> tuple[int, list[int], str]:
+    """Start ``vo-eval run``, SIGTERM it once it is building its results; the exit code,
+    the pids of its worker processes and its stderr."""
     proc = subprocess.Popen([_vo_eval(), "run", *args, "--out", str(out), "--no-figures"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     partial = out.parent / f".{out.name}.partial-{proc.pid}"
@@ -60,8 +60,8 @@ def _kill_mid_run(args: list[str], out: Path) -> tuple[int, list[int]]:
         workers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
     assert proc.poll() is None, "the run ended before it could be interrupted"
     proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=30)
-    return proc.returncode, workers
+    _, stderr = proc.communicate(timeout=30)
+    return proc.returncode, workers, stderr.decode()
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
@@ -71,8 +71,9 @@ def test_sigterm_mid_run_keeps_the_earlier_results(tmp_path: Path, jobs: int) ->
     out = tmp_path / "res"
     files = _earlier_result(out)
     inputs = [str(SAMPLE)] * COPIES
-    code, workers = _kill_mid_run([*inputs, "--force", "--jobs", str(jobs)], out)
+    code, workers, stderr = _kill_mid_run([*inputs, "--force", "--jobs", str(jobs)], out)
     assert code == 128 + signal.SIGTERM
+    assert "vo-eval: stopped by SIGTERM; what the command was writing was removed" in stderr
     got = {str(p.relative_to(out)): p.read_text() for p in out.rglob("*") if p.is_file()}
     assert got == files
     assert not _partials(tmp_path, "res")
@@ -95,7 +96,7 @@ def _alive(pid: int) -> bool:
 
 def test_sigterm_on_a_first_run_leaves_no_results_folder(tmp_path: Path) -> None:
     out = tmp_path / "res"
-    code, _ = _kill_mid_run([str(SAMPLE)] * COPIES, out)
+    code, _, _ = _kill_mid_run([str(SAMPLE)] * COPIES, out)
     assert code == 128 + signal.SIGTERM
     assert not out.exists() and not _partials(tmp_path, "res")
 
