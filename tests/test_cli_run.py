@@ -259,6 +259,13 @@ def test_ground_truth_from_a_mocap_csv_gives_the_same_result(
         "run", sample_copy, "--out", tmp_path / "c", "--gt-file", tmp_path / "none.csv"
     )
     assert code == 2 and "none.csv: no such file or folder" in stderr
+    # The frames' stamps reach the estimates' check through the --gt-file wrapper too: an
+    # estimate that meets the ground truth only before the first frame is refused at once.
+    early = tmp_path / "early.txt"
+    early.write_text("".join(" ".join(r) + "\n" for r in rows[:5]))
+    code, _, stderr = _invoke("run", sample_copy, "--out", tmp_path / "d", "--no-figures",
+                              "--gt-file", csv_path, "--estimate", f"e={early}")  # fmt: skip
+    assert code == 2 and "outside the frames' with ground truth" in stderr, stderr
 
 
 @pytest.mark.parametrize("spelling", ["x/..", "."])

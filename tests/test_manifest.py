@@ -59,7 +59,11 @@ def test_precedence_manifest_over_its_config_and_command_line_over_all(root: Pat
 
 def test_names_do_not_clash_with_folders_of_the_same_name(root: Path) -> None:
     path = _write(root, '[[trial]]\npath = "data/a"\n[[trial]]\npath = "data/b"\nname = "a"\n')
-    assert [s.name for s in plan_trials([path])] == ["a_2", "a"]
+    renamed, named = plan_trials([path])
+    assert [renamed.name, named.name] == ["a_2", "a"]
+    # ... and the renamed trial says so in its notes (it used to be silent)
+    assert renamed.notes == ("named 'a_2': 'a' is another trial's (name it in a manifest)",)
+    assert named.notes == ()
 
 
 @pytest.mark.parametrize(

@@ -48,6 +48,7 @@ class TrialSpec:
     run_label: str = ""
     reads: tuple[Path, ...] = ()  # every file and folder the trial reads, path first
     estimates: tuple[EstimateSpec, ...] = ()  # --estimate rows, in order (the manifest's first)
+    notes: tuple[str, ...] = ()  # how it was planned, for its notes (a name made unique)
 
 
 def split_sweep(text: str) -> tuple[str, list[str]]:
@@ -119,6 +120,7 @@ class _BaseTrial:
     overrides: tuple[str, ...]
     topics: TopicOptions | None
     estimates: tuple[EstimateSpec, ...] = ()
+    notes: tuple[str, ...] = ()
 
 
 def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_BaseTrial]:
@@ -155,6 +157,10 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
                 k += 1
                 name = f"{base}_{k}"
             taken.add(name)
+            said = (f"named {name!r}: {base!r} is another trial's (name it in a manifest)",)
+            out.append(_BaseTrial(name, path, configs, overrides, tops, estimates,
+                                  said if k > 1 else ()))  # fmt: skip
+            continue
         out.append(_BaseTrial(name, path, configs, overrides, tops, estimates))
     return out
 
@@ -216,7 +222,7 @@ def plan_trials(
             reads = (b.path, *b.configs, *([Path(gt_file)] if gt_file else []), *est_files)
             specs.append(
                 TrialSpec(name=name, path=b.path, cfg=cfg, topics=b.topics, run_label=label,
-                          reads=reads, estimates=b.estimates)
+                          reads=reads, estimates=b.estimates, notes=b.notes)
             )
     names = [s.name for s in specs]
     if len(set(names)) != len(names):

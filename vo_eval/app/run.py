@@ -117,6 +117,11 @@ class _ExternalGroundTruth:
     def __len__(self) -> int:
         return len(self._source)
 
+    def __getattr__(self, name: str) -> Any:  # what else the source offers: stamps, topics
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._source, name)
+
     def frames(self) -> Iterator[RGBDFrame]:
         return self._source.frames()
 
@@ -180,7 +185,7 @@ def run_trial(
         "vo": t["frames"] - (timing.wait_s - first_wait_s),
         "evaluation": t["evaluation"],
     }
-    return dataclasses.replace(res, timing_s=stages)
+    return dataclasses.replace(res, timing_s=stages, notes=[*spec.notes, *res.notes])
 
 
 # matplotlib's style (rcParams) is global: trials that share a process (a dask worker's
