@@ -54,7 +54,7 @@ def _convert(
     force: bool,
     topics: TopicOptions | None = None,
 ) -> None:
-    from vo_eval.config import load_config
+    from vo_eval.config import DATASET_CONFIG, load_config
     from vo_eval.io.convert import convert_to_mcap
     from vo_eval.paths import Output, check_io
 
@@ -63,6 +63,10 @@ def _convert(
         [("SRC", src), *(("--config", p) for p in configs)],
         [Output("DST", dst, parent_must_exist=True)],
     )
+    if dst.suffix.lower() != ".mcap":  # `run` tells a log by its suffix
+        from vo_eval.errors import InputError
+
+        raise InputError(f"DST {dst}: an MCAP is named *.mcap (`run` reads it by that)")
     cfg = load_config(configs, overrides, dataset_dir=src if src.is_dir() else None)
     result = convert_to_mcap(
         src, dst, cfg, depth_format, colour_format=colour_format, overwrite=force, topics=topics
@@ -71,6 +75,14 @@ def _convert(
         f"wrote {result.path}: {result.frames} frames, {result.ground_truth_poses} "
         f"ground-truth poses; topics {', '.join(result.topics)}"
     )
+    own = src / DATASET_CONFIG if src.is_dir() else None
+    if own is not None and own.is_file():  # its settings are in no topic of the bag
+        click.echo(f"vo-eval: note: {own} (vertical, forward axis, levelling, ...) is not in "
+                   f"the bag: run it with --config {own}", err=True)  # fmt: skip
+    if depth_format == "16UC1" and cfg.camera.depth_scale > 1000:
+        click.echo(f"vo-eval: note: depth written in mm (16UC1): the source's "
+                   f"1/{cfg.camera.depth_scale:g} m steps are rounded to 1 mm; "
+                   "--depth-format 32FC1 keeps them", err=True)  # fmt: skip
 
 
 @convert.command("tum")

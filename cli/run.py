@@ -140,6 +140,7 @@ def run(
     row in the summary; the others complete and the exit code is 2.
     """
     started = time.perf_counter()
+    _check_mcap_name(mcap_out)
     from vo_eval.app.run import run as run_trials
     from vo_eval.eval.estimates import parse_estimate
 
@@ -148,8 +149,7 @@ def run(
                             gt_body=gt_body, no_wheel_odometry_row=no_wheel_odometry_row,
                             opencv_baseline=opencv_baseline)  # fmt: skip
     specs = tuple(parse_estimate(text) for text in estimates)
-    parallel = jobs > 1 or dask_scheduler is not None
-    tty = sys.stderr.isatty()
+    tty, parallel = sys.stderr.isatty(), jobs > 1 or dask_scheduler is not None
     outcome = run_trials(
         inputs, out, configs, sets, sensor=sensor, force=force, jobs=jobs,
         progress=_progress if tty else None,
@@ -188,6 +188,14 @@ def _with_shorthands(
     if opencv_baseline:
         sets.append("baselines.opencv_rgbd=true")
     return sets
+
+
+def _check_mcap_name(mcap_out: Path | None) -> None:
+    if mcap_out is not None and mcap_out.suffix.lower() != ".mcap":
+        from vo_eval.errors import InputError
+
+        raise InputError(f"--mcap-out {mcap_out}: an MCAP is named *.mcap (Foxglove and "
+                         "`vo-eval` tell it by that)")  # fmt: skip
 
 
 # The notes a run prints on stderr at most; summary.md has them all.

@@ -98,6 +98,10 @@ def test_invalid_values_name_the_key_and_file(tmp_path: Path, text: str, fragmen
 def test_override_parsing() -> None:
     assert parse_override("matching.k_b=1.4") == ("matching.k_b", 1.4)
     assert parse_override("prior.kind=zero") == ("prior.kind", "zero")
+    # A second line was parsed as more TOML and dropped: k_b set, prior.kind silently not.
+    for text in ('matching.k_b=1\nprior.kind="zero"', "matching.k_b=1\r\n[x]\ny=1"):
+        with pytest.raises(ConfigError, match="holds a line break: one value per --set"):
+            parse_override(text)
     assert parse_override("camera.distortion=[0,0,0,0,0]") == ("camera.distortion", [0, 0, 0, 0, 0])
     with pytest.raises(ConfigError, match=r"expected section\.key=value"):
         parse_override("k_b")

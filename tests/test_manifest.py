@@ -132,3 +132,13 @@ def test_estimates_per_trial_and_from_the_command_line(root: Path) -> None:
         plan_trials([path], estimates=[parse_estimate("orb=/odom")])
     with pytest.raises(ConfigError, match="a trajectory file is one trial's"):
         plan_trials([path], estimates=[parse_estimate("x=x.txt")])
+
+
+def test_a_trial_name_too_long_for_a_file_name_is_refused_before_the_run(root: Path) -> None:
+    """260 bytes of name failed with an OSError traceback after the whole run."""
+    path = _write(root, f'[[trial]]\npath = "data/a"\nname = "{"n" * 260}"\n')
+    with pytest.raises(ConfigError, match=r"is 260 bytes: at most 200"):
+        plan_trials([path])
+    sweep = _write(root, '[[trial]]\npath = "data/a"\n')
+    with pytest.raises(ConfigError, match=r"at most 200"):
+        plan_trials([sweep], overrides=[f"sensor.source={'x' * 300},y"])

@@ -287,6 +287,9 @@ class Config:
     )
 
 
+# A dataset folder's own config, read first (below every --config).
+DATASET_CONFIG = "vo-eval.toml"
+
 # The physical range of every numeric key, by dotted key (each element of an array):
 # (low, high, low end excluded). A value outside is a ConfigError naming the key; nothing
 # downstream has to survive 1e300 s offsets or a million-pixel feature spacing.
@@ -503,13 +506,15 @@ def parse_override(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not sep or not key:
         raise ConfigError(f"--set {text!r}: expected section.key=value")
+    if any(c in raw for c in "\n\r"):  # TOML would read what follows as more keys
+        raise ConfigError(f"--set {key}: the value holds a line break: one value per --set")
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        table = tomllib.loads(f"v = {raw.strip()}")
     except tomllib.TOMLDecodeError:
-        value = raw.strip()
+        return key, raw.strip()
     except RecursionError:  # as in read_toml: the parser's frames are noise
         raise ConfigError(f"--set {key}: value nested too deeply") from None
-    return key, value
+    return key, table["v"]
 
 
 def _nest(key: str, value: Any) -> dict[str, Any]:
@@ -604,8 +609,8 @@ def config_layers(
 ) -> list[Layer]:
     """The layers of :func:`load_config`, lowest first, read and parsed (not validated)."""
     files: list[Path] = []
-    if dataset_dir is not None and (dataset_dir / "vo-eval.toml").exists():
-        files.append(dataset_dir / "vo-eval.toml")  # a FIFO or folder there is refused
+    if dataset_dir is not None and (dataset_dir / DATASET_CONFIG).exists():
+        files.append(dataset_dir / DATASET_CONFIG)  # a FIFO or folder there is refused
     files.extend(paths)
     tables = [_file_layer(p) for p in files]
     if sensor is not None:

@@ -34,6 +34,11 @@ from vo_eval.io.topics import TopicOptions
 _UNSAFE_LABEL = re.compile(r"[^A-Za-z0-9_.+=,-]")
 
 
+# A trial's name names its folder under trials/ and its figures (``<trial>_cumulative.png``):
+# file systems allow 255 bytes.
+MAX_TRIAL_NAME_BYTES = 200
+
+
 @dataclass(frozen=True)
 class TrialSpec:
     """One trial to run: where it is, what it is called, and its resolved config.
@@ -225,6 +230,13 @@ def plan_trials(
                           reads=reads, estimates=b.estimates, notes=b.notes)
             )
     names = [s.name for s in specs]
+    long = next((n for n in names if len(n.encode()) > MAX_TRIAL_NAME_BYTES), None)
+    if long is not None:  # a folder under trials/, and figures named after it
+        raise ConfigError(
+            f"trial name {long[:40]!r}… is {len(long.encode())} bytes: at most "
+            f"{MAX_TRIAL_NAME_BYTES} (it names a folder and files; shorten the name or the "
+            "sweep's values)"
+        )
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise ConfigError(f"two sweep combinations give the same trial folder {dup!r}")

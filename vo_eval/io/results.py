@@ -128,8 +128,14 @@ def write_results_mcap(results_dir: Path, path: Path, overwrite: bool) -> Path:
     from vo_eval.io.mcap_writer import write_trajectories_mcap  # here: only --mcap-out needs mcap
 
     tracks: dict[str, tuple[Any, Any, Any]] = {}
+    used: set[str] = set()  # the trials' cleaned names, each once
     for series_path in sorted(Path(results_dir).glob("trials/*/series.csv")):
-        key = re.sub(r"[^A-Za-z0-9_]", "_", series_path.parent.name)
+        key = base = re.sub(r"[^A-Za-z0-9_]", "_", series_path.parent.name)
+        k = 1
+        while key in used:  # "fr1-xyz" and "fr1_xyz" clean to one name: keep both
+            k += 1
+            key = f"{base}_{k}"
+        used.add(key)
         with open(series_path, newline="", encoding="utf-8") as fh:
             rows = list(csv.DictReader(fh))
         if not rows:
