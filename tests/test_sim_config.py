@@ -30,3 +30,24 @@ def test_nested_tables_arrays_and_numbers_read_back() -> None:
 def test_non_finite_number_is_refused_naming_the_key() -> None:
     with pytest.raises(ConfigError, match="coeff"):
         to_toml({"sensor": {"coeff": float("inf")}})
+
+
+@pytest.mark.parametrize(("table", "said"), [
+    ({"simulation": {"start_time_s": 1e10}}, "simulation.start_time_s"),  # int64 ns wrapped
+    ({"simulation": {"fps": 1e-12}}, "simulation.fps"),  # a 728 TiB MemoryError
+    ({"groundtruth": {"rate_hz": 1e9}}, "groundtruth.rate_hz"),  # a 10 GiB MemoryError
+    ({"groundtruth": {"time_offset_s": 1e300}}, "groundtruth.time_offset_s"),
+    ({"depth_noise": {"depth_max_m": 1e300}}, "depth_noise.depth_max_m"),
+    ({"vo": {"d_fx_px": -600.0}}, "leaves the VO a focal length of"),
+])  # fmt: skip
+def test_values_no_device_has_are_refused_before_anything_is_made(
+    table: dict[str, dict[str, float]], said: str
+) -> None:
+    """Each of these crashed the simulator (int64 overflow, MemoryError) or wrote a
+    dataset `run` then refused."""
+    from vo_eval.sim.config import sim_config_from_table
+
+    with pytest.raises(ConfigError, match=said):
+        sim_config_from_table(table, "cfg.toml")
+    sim_config_from_table({"simulation": {"fps": 15.0}, "groundtruth": {"rate_hz": 120.0}},
+                          "cfg.toml")  # fmt: skip

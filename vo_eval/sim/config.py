@@ -277,6 +277,14 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     **{key: (0.0, math.inf, False) for key in _NON_NEGATIVE},
     "camera.width_px": (0, _MAX_IMAGE_PX, True),
     "camera.height_px": (0, _MAX_IMAGE_PX, True),
+    # Physical limits, so that no stamp leaves int64 ns and no buffer is sized by a
+    # rate no device has (fps 1e-12 asked for 728 TiB, a 1 GHz mocap for 10 GiB), and
+    # what is written is what `run` accepts (its own ranges, vo_eval.config).
+    "simulation.start_time_s": (0.0, 4e9, False),  # to 2096: int64 ns reach 2262
+    "simulation.fps": (0.1, 1000.0, False),
+    "groundtruth.rate_hz": (1.0, 10_000.0, False),
+    "groundtruth.time_offset_s": (-86_400.0, 86_400.0, False),
+    "depth_noise.depth_max_m": (0.0, 1000.0, True),
 }
 
 
@@ -325,6 +333,13 @@ def sim_config_from_table(
         )
     if not abs(cam.pitch_rad) < math.pi / 2:
         raise ConfigError(f"{origin}: camera.pitch_rad must be within ±π/2, got {cam.pitch_rad!r}")
+    for axis in ("x", "y"):  # the VO's intrinsics, which `run` needs at least 1 px
+        focal, error = getattr(cam, f"f{axis}"), getattr(cfg.vo, f"d_f{axis}_px")
+        if not focal + error >= 1.0:
+            raise ConfigError(
+                f"{origin}: vo.d_f{axis}_px = {error!r} leaves the VO a focal length of "
+                f"{focal + error:g} px (camera.f{axis} = {focal:g}): it must stay >= 1 px"
+            )
     if cam.height_m >= room.height_m:
         raise ConfigError(f"{origin}: camera.height_m = {cam.height_m!r} is not below the ceiling")
     if tr.kind is TrajectoryKind.OVAL and 2 * tr.oval_straight_m >= tr.length_m:
