@@ -61,12 +61,8 @@ def _convert(
     # DST may not be, hold or lie inside what the conversion reads.
     check_io(
         [("SRC", src), *(("--config", p) for p in configs)],
-        [Output("DST", dst, parent_must_exist=True)],
+        [Output("DST", dst, parent_must_exist=True, suffix=".mcap")],
     )
-    if dst.suffix.lower() != ".mcap":  # `run` tells a log by its suffix
-        from vo_eval.errors import InputError
-
-        raise InputError(f"DST {dst}: an MCAP is named *.mcap (`run` reads it by that)")
     cfg = load_config(configs, overrides, dataset_dir=src if src.is_dir() else None)
     result = convert_to_mcap(
         src, dst, cfg, depth_format, colour_format=colour_format, overwrite=force, topics=topics

@@ -140,7 +140,6 @@ def run(
     row in the summary; the others complete and the exit code is 2.
     """
     started = time.perf_counter()
-    _check_mcap_name(mcap_out)
     from vo_eval.app.run import run as run_trials
     from vo_eval.eval.estimates import parse_estimate
 
@@ -188,14 +187,6 @@ def _with_shorthands(
     if opencv_baseline:
         sets.append("baselines.opencv_rgbd=true")
     return sets
-
-
-def _check_mcap_name(mcap_out: Path | None) -> None:
-    if mcap_out is not None and mcap_out.suffix.lower() != ".mcap":
-        from vo_eval.errors import InputError
-
-        raise InputError(f"--mcap-out {mcap_out}: an MCAP is named *.mcap (Foxglove and "
-                         "`vo-eval` tell it by that)")  # fmt: skip
 
 
 # The notes a run prints on stderr at most; summary.md has them all.

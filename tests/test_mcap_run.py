@@ -71,7 +71,8 @@ def test_mcaps_are_named_mcap_and_convert_says_what_the_bag_lacks(
                  ["run", str(sample_copy), "--out", str(tmp_path / "r"),
                   "--mcap-out", str(tmp_path / "t.txt")]):  # fmt: skip
         res = runner.invoke(main, args)
-        assert res.exit_code == 2 and "an MCAP is named *.mcap" in res.stderr, res.output
+        assert res.exit_code == 2, res.output
+        assert "must be named *.mcap (readers tell the file by it)" in res.stderr
         assert res.stderr.count("\n") == 1
     assert not (tmp_path / "x.bag").exists() and not (tmp_path / "r").exists()
     res = runner.invoke(main, ["convert", "tum", str(sample_copy), str(tmp_path / "s.mcap")])

@@ -117,12 +117,14 @@ class Output:
         path: as given.
         folder: a folder the command replaces as a whole (else a file).
         parent_must_exist: the writer does not create missing parent folders.
+        suffix: the name's required suffix (``.mcap``: a reader tells the file by it), or "".
     """
 
     role: str
     path: Path
     folder: bool = False
     parent_must_exist: bool = False
+    suffix: str = ""
 
 
 def parse_float(text: str) -> float:
@@ -242,6 +244,12 @@ def check_io(inputs: Iterable[tuple[str, Path]], outputs: Iterable[Output]) -> N
             if how:
                 raise InputError(f"{out.role} {out.path}: {how} {other.role} {other.path}")
         outs.append((out, real))
+    for out, _ in outs:  # after the overlaps: writing onto an input is the worse mistake
+        if out.suffix and Path(out.path).suffix.lower() != out.suffix:
+            raise InputError(
+                f"{out.role} {out.path}: must be named *{out.suffix} (readers tell the file "
+                "by it)"
+            )
 
 
 __all__ = ["Output", "check_input", "check_io", "file_problem", "open_input", "real_path"]

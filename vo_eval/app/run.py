@@ -417,7 +417,8 @@ def _checked_plan(
     check_io(
         run_inputs(inputs, config_paths, sensor, specs),
         [Output("--out", Path(out), folder=True)]
-        + ([Output("--mcap-out", Path(mcap_out), parent_must_exist=True)] if mcap_out else []),
+        + ([Output("--mcap-out", Path(mcap_out), parent_must_exist=True, suffix=".mcap")]
+           if mcap_out else []),
     )
     # A bad estimate file is refused before any trial runs.
     for est in dict.fromkeys(e for s in specs for e in s.estimates if e.path is not None):
