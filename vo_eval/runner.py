@@ -266,10 +266,13 @@ def run_vo(
     return odo
 
 
-def vo_estimate(odo: OdometryResult, method: Weighting, min_matches: int = 10) -> Estimate:
+def vo_estimate(
+    odo: OdometryResult, method: Weighting, doubtful: NDArray[np.bool_] | None = None
+) -> Estimate:
     """One weighting of the VO as an :class:`Estimate`: its steps, their bounds, the
-    poses they integrate to (E15), the steps that took the prior and the doubtful ones
-    (:func:`doubtful_steps`)."""
+    poses they integrate to (E15), the steps that took the prior and ``doubtful``, the
+    steps on few, likely wrong, matches (:func:`doubtful_steps`; the same for every
+    weighting)."""
     length_m, theta_rad = odo.steps(method)
     d_length_m, d_theta_rad = odo.step_bounds(method)
     return Estimate(
@@ -280,7 +283,7 @@ def vo_estimate(odo: OdometryResult, method: Weighting, min_matches: int = 10) -
         d_L_m=d_length_m,
         d_theta12_rad=d_theta_rad,
         fallback=odo.column("fallback")[1:],
-        doubtful=doubtful_steps(odo, min_matches),
+        doubtful=doubtful,
     )
 
 
@@ -298,9 +301,19 @@ def doubtful_steps(odo: OdometryResult, min_matches: int) -> NDArray[np.bool_]:
     likely missed the motion and the few matches left are wrong ones, not a scene with
     few features; all False otherwise."""
     weak = weak_steps(odo, min_matches)
-    if float(np.median(odo.column("n_matches")[1:])) < WEAK_PRIOR_FACTOR * min_matches:
-        return np.zeros_like(weak)
-    return weak
+    return weak if _prior_missed(_usual_matches(odo), min_matches) else np.zeros_like(weak)
+
+
+def _usual_matches(odo: OdometryResult) -> float:
+    """The median step's match count."""
+    return float(np.median(odo.column("n_matches")[1:]))
+
+
+def _prior_missed(usual: float, min_matches: int) -> bool:
+    """Whether a trial whose median step has ``usual`` matches has its weak steps from a
+    prior that missed the motion (:data:`WEAK_PRIOR_FACTOR`), not from a scene with few
+    features."""
+    return usual >= WEAK_PRIOR_FACTOR * min_matches
 
 
 def other_estimates(
@@ -399,12 +412,12 @@ def odometry_stats(odo: OdometryResult, min_matches: int = 10) -> OdometryStats:
         )
     weak = int(np.count_nonzero(weak_steps(odo, min_matches)))
     if weak > FALLBACK_NOTE_FRACTION * len(fallback):
-        usual = float(np.median(matches))
+        usual = _usual_matches(odo)
         notes.append(
             f"{weak} of {len(fallback)} frames ({100 * weak / len(fallback):.1f} %) had only "
             f"1–{min_matches - 1} matches: their steps rest on a few, possibly wrong, matches"
             + (f" (a frame has {usual:.0f} usually: the prior has probably missed the motion "
-               "there)" if usual >= WEAK_PRIOR_FACTOR * min_matches else "")
+               "there)" if _prior_missed(usual, min_matches) else "")
         )
     return OdometryStats(frames, fraction, float(np.mean(matches)), "; ".join(notes))
 
@@ -457,7 +470,8 @@ def evaluate_trial(
         frames = opencv.tee(frames)
     odo = run_vo(name, frames, cfg, prior, extrinsic, progress)
     laps.lap("frames")
-    vo = {m: vo_estimate(odo, m, cfg.prior.min_matches) for m in cfg.methods}
+    doubtful = doubtful_steps(odo, cfg.prior.min_matches)
+    vo = {m: vo_estimate(odo, m, doubtful) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
     # config's: reordering `methods` must not change anything. Never from other sources.
     heading = vo[min(cfg.methods, key=list(Weighting).index)].poses[:, 0]
