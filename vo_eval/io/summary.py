@@ -28,6 +28,7 @@ import io
 import json
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -225,41 +226,39 @@ def read_summary_csv(path: Path) -> pd.DataFrame:
     return df
 
 
-def read_numbers(path: Path, columns: Sequence[str]) -> dict[tuple[str, str], dict[str, float]]:
-    """Each (trial, method) that ran → its values of ``columns``, NaN where a cell is empty
-    or the column absent: what ``compare`` and ``check`` judge.
+@dataclass(frozen=True)
+class SummaryNumbers:
+    """What ``compare`` and ``check`` judge in a summary.
+
+    Attributes:
+        rows: each (trial, method) that ran → its values of the columns asked for, NaN
+            where a cell is empty or the column absent.
+        failed: each trial that failed (its ``failed`` placeholder row) → its error.
+    """
+
+    rows: dict[tuple[str, str], dict[str, float]]
+    failed: dict[str, str]
+
+
+def read_numbers(path: Path, columns: Sequence[str]) -> SummaryNumbers:
+    """The values of ``columns`` of every row that ran, and the trials that failed.
 
     Raises:
         ReportError: as :func:`read_summary_csv`.
     """
     df = read_summary_csv(path)
-    out: dict[tuple[str, str], dict[str, float]] = {}
+    rows: dict[tuple[str, str], dict[str, float]] = {}
+    failed: dict[str, str] = {}
     for rec in df.to_dict("records"):
         key = (str(rec["trial"]), str(rec["method"]))
         if key[1] == FAILED:
+            note = rec.get("notes")
+            failed.setdefault(key[0], "" if is_missing(note) else str(note).removeprefix("error: "))
             continue
-        out[key] = {
+        rows[key] = {
             c: (math.nan if c not in rec or pd.isna(rec[c]) else float(rec[c])) for c in columns
         }
-    return out
-
-
-def read_failures(path: Path) -> dict[str, str]:
-    """Each trial that failed in a summary (its ``failed`` placeholder row) → its error.
-
-    Raises:
-        ReportError: as :func:`read_summary_csv`.
-    """
-    df = read_summary_csv(path)
-    if "method" not in df.columns:
-        return {}
-    out: dict[str, str] = {}
-    for trial, method, note in zip(df["trial"], df["method"], df.get("notes", [""] * len(df)),
-                                   strict=True):  # fmt: skip
-        if str(method) == FAILED:
-            why = "" if is_missing(note) else str(note).removeprefix("error: ")
-            out.setdefault(str(trial), why)
-    return out
+    return SummaryNumbers(rows, failed)
 
 
 def _native(value: object) -> object:

@@ -61,7 +61,7 @@ from typing import Any
 
 from vo_eval.errors import ReportError
 from vo_eval.io.files import atomic_write_text
-from vo_eval.io.summary import RUN_JSON, SUMMARY_CSV, read_failures, read_run_json
+from vo_eval.io.summary import RUN_JSON, SUMMARY_CSV, read_run_json
 from vo_eval.paths import Output, check_io, open_input
 from vo_eval.report.metrics import (
     METRIC_BY_NAME,
@@ -283,8 +283,8 @@ def read_baseline(path: Path) -> Baseline:
 def baseline_document(results: Path, metrics: Sequence[Metric] = METRICS) -> dict[str, Any]:
     """The baseline JSON object for a results folder (no timestamps: reproducible)."""
     results = Path(results)
-    rows = read_metrics(results)
-    failed = read_failures(results / SUMMARY_CSV)
+    got = read_metrics(results)
+    rows, failed = got.rows, got.failed
     if failed:
         trial, why = next(iter(failed.items()))
         raise ReportError(
@@ -400,8 +400,8 @@ def check_results(results: Path, baseline: Path, tolerances: Path | None = None)
     results, baseline = Path(results), Path(baseline)
     base = read_baseline(baseline)
     tols = read_tolerances(tolerances)
-    rows = read_metrics(results)
-    failed = read_failures(results / SUMMARY_CSV)
+    got = read_metrics(results)
+    rows, failed = got.rows, got.failed
     cases: list[Case] = []
     nan = math.nan
     for trial, why in failed.items():

@@ -72,7 +72,7 @@ def compare_runs(a: Path, b: Path, metrics: Sequence[Metric] = METRICS) -> Compa
         ReportError: a summary is missing or malformed.
     """
     a, b = Path(a), Path(b)
-    ta, tb = read_metrics(a, tuple(metrics)), read_metrics(b, tuple(metrics))
+    ta, tb = read_metrics(a, tuple(metrics)).rows, read_metrics(b, tuple(metrics)).rows
     rows: list[ComparisonRow] = []
     nan = {m.name: math.nan for m in metrics}
     for key in dict.fromkeys([*ta, *tb]):

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from vo_eval.io.summary import SUMMARY_CSV, read_numbers
+from vo_eval.io.summary import SUMMARY_CSV, SummaryNumbers, read_numbers
 from vo_eval.schema import COLUMNS, Goal
 
 
@@ -57,11 +57,10 @@ def same_value(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
 
 
-def read_metrics(
-    results: Path, metrics: tuple[Metric, ...] = METRICS
-) -> dict[tuple[str, str], dict[str, float]]:
+def read_metrics(results: Path, metrics: tuple[Metric, ...] = METRICS) -> SummaryNumbers:
     """Each trial × method that ran in the results folder → its metric values (NaN for
-    n/a), read under the finite-value policy (:mod:`vo_eval.io.summary`).
+    n/a), and the trials that failed, read under the finite-value policy
+    (:mod:`vo_eval.io.summary`).
 
     Raises:
         ReportError: the summary is missing or malformed.
