@@ -153,6 +153,7 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
     taken = set(explicit)
     out: list[_BaseTrial] = []
     for name, path, configs, overrides, tops, estimates in found:
+        said: tuple[str, ...] = ()
         if name is None:
             # `x/..` and `.` have no name of their own: name them from where they lead
             named = path if path.name not in ("", "..") else Path(os.path.realpath(path))
@@ -162,11 +163,9 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
                 k += 1
                 name = f"{base}_{k}"
             taken.add(name)
-            said = (f"named {name!r}: {base!r} is another trial's (name it in a manifest)",)
-            out.append(_BaseTrial(name, path, configs, overrides, tops, estimates,
-                                  said if k > 1 else ()))  # fmt: skip
-            continue
-        out.append(_BaseTrial(name, path, configs, overrides, tops, estimates))
+            if k > 1:
+                said = (f"named {name!r}: {base!r} is another trial's (name it in a manifest)",)
+        out.append(_BaseTrial(name, path, configs, overrides, tops, estimates, said))
     return out
 
 
