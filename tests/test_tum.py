@@ -14,9 +14,11 @@ from vo_eval.errors import InputError
 from vo_eval.io.tum import (
     NameList,
     TumSource,
+    _read_accelerometer_lines,
     associate,
     format_stamp,
     parse_stamp_ns,
+    read_accelerometer,
     read_image_list,
     read_tum_trajectory,
     write_tum_trajectory,
@@ -248,3 +250,35 @@ def test_a_bom_is_no_data_and_underscored_numbers_are_refused(tmp_path: Path) ->
     (tmp_path / "t.txt").write_text(body.replace("2.0 1 0", "2.0 1_0 0"))
     with pytest.raises(InputError, match=r"t.txt:2: non-numeric pose value in '2.0 1_0 0"):
         read_tum_trajectory(tmp_path / "t.txt")
+
+
+def test_the_accelerometer_reads_as_line_by_line_and_refuses_the_same_lines(
+    tmp_path: Path,
+) -> None:
+    """The whole-file reading of ``accelerometer.txt`` gives the line-by-line reading's
+    values, bit for bit, and every file that reading refuses is refused with its line."""
+    path = tmp_path / "accelerometer.txt"
+    rng = np.random.default_rng(5)
+    rows = [f"{1305031102.0 + k / 100:.6f} {a:.6f} {b:.6f} {c:.6f}"
+            for k, (a, b, c) in enumerate(rng.normal(size=(50, 3)))]
+    text = "# accelerometer data\n# timestamp ax ay az\n" + "\n".join(rows) + " 7\n"
+    path.write_text(text)  # a fifth column on the last line is not read
+    got = read_accelerometer(path)
+    assert got.shape == (50, 4)
+    np.testing.assert_array_equal(got, _read_accelerometer_lines(path))
+    assert got[1, 0] == float(rows[1].split()[0])
+    for bad, why in (
+        ("1.5 1_0 0 9.8", "4: non-numeric accelerometer value"),
+        ("1.5 ١ 0 9.8", "4: non-numeric accelerometer value"),
+        ("1.5 x 0 9.8", "4: non-numeric accelerometer value"),
+        ("1.5 0 9.8", "4: expected 't ax ay az'"),
+        ("1.5 nan 0 9.8", "4: expected 't ax ay az'"),
+        ("1.5 0 0 inf", "4: expected 't ax ay az'"),
+    ):
+        path.write_text(f"# a\n1.0 0 0 9.8\n1.1 0 0 9.8\n{bad}\n1.6 0 0 9.8\n",
+                        encoding="utf-8")
+        with pytest.raises(InputError, match=f"accelerometer.txt:{why}"):
+            read_accelerometer(path)
+    path.write_text("# nothing\n")
+    with pytest.raises(InputError, match=r"accelerometer\.txt: no samples"):
+        read_accelerometer(path)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import io
+import itertools
 import math
 import os
 import re
@@ -199,6 +200,22 @@ def associate(
 
 def read_accelerometer(path: Path) -> NDArray[np.float64]:
     """``accelerometer.txt`` as an (n, 4) array ``t_s, ax, ay, az`` (m/s²)."""
+    cells = [parts[:4] for _, parts in _data_lines(path)]
+    # numpy reads a number as float() does; what parse_float refuses has a "_" or a
+    # character beyond ASCII, looked for in one pass. Anything else wrong (a short row,
+    # a word, inf or nan) is found again line by line below, for its message.
+    text = " ".join(itertools.chain.from_iterable(cells))
+    if cells and text.isascii() and "_" not in text:
+        try:
+            values = np.array(cells, dtype=np.float64)
+        except ValueError:
+            values = np.empty((0, 0))
+        if values.shape == (len(cells), 4) and np.all(np.isfinite(values)):
+            return values
+    return _read_accelerometer_lines(path)
+
+
+def _read_accelerometer_lines(path: Path) -> NDArray[np.float64]:
     rows = []
     for lineno, parts in _data_lines(path):
         try:
