@@ -84,6 +84,9 @@ def test_precedence_dataset_then_config_then_set(tmp_path: Path) -> None:
         ("[camera]\nfx = 1e-300\n", "camera.fx must be >= 1"),  # fx² would underflow to 0
         ("[prior]\nmin_matches = -1\n", "prior.min_matches must be >= 0"),
         ("[sensor]\nslope_term = 1\n", "sensor.slope_term must be true or false"),
+        # No depth lies in an empty range: every frame would fall back to the prior.
+        ("[sensor]\ndepth_min_m = 6.0\n", "sensor.depth_min_m (6) must be below"),
+        ("[sensor]\ndepth_max_m = 0.5\n", "sensor.depth_max_m (0.5)"),
     ],
 )
 def test_invalid_values_name_the_key_and_file(tmp_path: Path, text: str, fragment: str) -> None:
@@ -302,7 +305,8 @@ def test_range_ends_are_enforced(key: str) -> None:
             load_config(overrides=[f"{key}={text}"])
         except ConfigError as exc:
             assert key in str(exc)
-            return True
+            # In its range but not below the default maximum depth: not this test's.
+            return "must be below sensor.depth_max_m" not in str(exc)
         return False
 
     step = 1 if is_int else max(abs(high), 1.0) * 1e-9

@@ -151,6 +151,23 @@ def test_report_cli_writes_every_figure(tmp_path: Path) -> None:
         assert path.stat().st_size > 10_000 and path.read_bytes().startswith(PNG_MAGIC)
 
 
+def test_report_writes_no_figures_through_a_symbolic_link(tmp_path: Path) -> None:
+    """A ``figures`` link out of the results folder: the files where it points (here of
+    the same names as the figures) are left as they are."""
+    root = make_results(tmp_path / "res")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "percent_errors.png").write_bytes(b"mine")
+    (root / "figures").symlink_to(elsewhere)
+    result = CliRunner().invoke(main, ["report", str(root), "-q"])
+    assert result.exit_code == 2
+    assert "figures: a symbolic link (to " in result.stderr and "--no-figures" in result.stderr
+    assert [p.name for p in elsewhere.iterdir()] == ["percent_errors.png"]
+    assert (elsewhere / "percent_errors.png").read_bytes() == b"mine"
+    tables = CliRunner().invoke(main, ["report", str(root), "-q", "--no-figures"])
+    assert tables.exit_code == 0, tables.output
+
+
 @pytest.mark.parametrize(("fmt", "magic"), [("svg", b"<?xml"), ("pdf", b"%PDF")])
 def test_vector_formats_are_reproducible(tmp_path: Path, results: Path, fmt: str,
                                          magic: bytes) -> None:
@@ -235,6 +252,14 @@ def test_bounds_map_cli(tmp_path: Path) -> None:
         bad = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "x.png"), *option])
         assert bad.exit_code == 2 and said in bad.stderr and "Warning" not in bad.stderr, bad.output
         assert not (tmp_path / "x.png").exists()
+    # --format against a figure suffix: SVG bytes in a .png file no viewer opens.
+    bad = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "x.png"),
+                                    "--format", "svg"])
+    assert bad.exit_code == 2 and "--format svg would write SVG into a .png file; name " \
+        "it x.svg" in bad.stderr and not (tmp_path / "x.png").exists()
+    ok = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "fig9"),
+                                   "--format", "svg"])
+    assert ok.exit_code == 0 and (tmp_path / "fig9").read_bytes().lstrip().startswith(b"<?xml")
 
 
 def test_a_method_keeps_its_colour_and_marker_whichever_other_rows_a_figure_has() -> None:

@@ -598,6 +598,12 @@ def config_from_tables(tables: Sequence[Layer], checked: bool = False) -> Config
         origin = layer[0]
     cfg: Config = _build(Config, merged, "", origin)
     check_ranges(cfg, _RANGES, origin)
+    if cfg.sensor.depth_min_m >= cfg.sensor.depth_max_m:
+        # Every feature would be dropped: a run of fallback frames, not an error anywhere.
+        raise ConfigError(
+            f"{origin}: sensor.depth_min_m ({cfg.sensor.depth_min_m:g}) must be below "
+            f"sensor.depth_max_m ({cfg.sensor.depth_max_m:g})"
+        )
     return cfg
 
 

@@ -177,7 +177,13 @@ def write_bounds_map(
         ReportError: unknown format, a parameter out of range, or the file cannot be written.
     """
     out = Path(out)
-    fmt = fmt or out.suffix.lstrip(".").lower()
+    named = out.suffix.lstrip(".").lower()
+    if fmt and named in FORMATS and named != fmt:
+        raise ReportError(
+            f"{out}: --format {fmt} would write {fmt.upper()} into a .{named} file; "
+            f"name it {out.with_suffix('.' + fmt).name} or leave --format out"
+        )
+    fmt = fmt or named
     if fmt not in FORMATS:
         raise ReportError(
             f"{out}: figure format {fmt or '(none)'!r} unknown (known: {', '.join(FORMATS)}); "

@@ -6,6 +6,7 @@ the tables, the per-trial CSVs give the figures. ``summary.csv`` itself is only 
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from vo_eval.errors import ReportError
@@ -36,11 +37,18 @@ def render_results(results_dir: Path, fmt: str = "png", figures: bool = True) ->
         raise ReportError(f"{results_dir}: not a results folder (no {SUMMARY_CSV})")
     if fmt not in FORMATS:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
+    figures_dir = results_dir / "figures"
+    if figures and figures_dir.is_symlink():
+        # Its files would be replaced wherever it points, outside the results folder.
+        raise ReportError(
+            f"{figures_dir}: a symbolic link (to {os.readlink(figures_dir)!r}); the figures "
+            "are written inside the results folder only: remove the link or use --no-figures"
+        )
     reads = [results_dir / SUMMARY_CSV, results_dir / RUN_JSON, results_dir / "trials"]
     check_io(
         [("RESULTS_DIR", p) for p in reads if p.exists() or p.name == SUMMARY_CSV],
         [Output("RESULTS_DIR", results_dir / n) for n in (SUMMARY_MD, SUMMARY_JSON, SUMMARY_TEX)]
-        + ([Output("RESULTS_DIR", results_dir / "figures", folder=True)] if figures else []),
+        + ([Output("RESULTS_DIR", figures_dir, folder=True)] if figures else []),
     )
     # A run replacing the folder holds its claim: refused naming it, and none starts now.
     with ResultsFolder(results_dir, force=True, role="RESULTS_DIR").claimed():
