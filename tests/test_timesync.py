@@ -204,3 +204,19 @@ def test_estimate_is_bit_identical_to_the_recorded_one(
     est = estimate_time_offset(*sig, **kwargs)
     assert (est.offset_s.hex(), est.correlation.hex()) == (offset, corr)
     assert (est.n_samples, est.reliable, est.reason) == (n, reliable, reason)
+
+
+@pytest.mark.parametrize("stray_ns", [0, T0 - 3_600 * 10**9, T0 + 40 * 365 * 86_400 * 10**9])
+def test_one_frame_stamped_far_from_the_others_is_no_grid_over_the_gap(stray_ns: int) -> None:
+    """A first frame stamped 0 (a driver's), an hour early or one 40 years late: the 1 ms
+    grid spans the gap (10^12 samples for 1970) but only its blocks near a frame are
+    walked; the estimate is the one without the stray frame, to the grid's resolution."""
+    vo_ns, vo_h, gt_ns, gt_y = signals(0.123, seed=4, duration_s=20.0)
+    clean = estimate_time_offset(vo_ns, vo_h, gt_ns, gt_y)
+    early = stray_ns < vo_ns[0]
+    stray = (np.r_[stray_ns, vo_ns], np.r_[vo_h[0], vo_h]) if early else (
+        np.r_[vo_ns, stray_ns], np.r_[vo_h, vo_h[-1]])
+    got = estimate_time_offset(*stray, gt_ns, gt_y)
+    assert clean.reliable and got.reliable
+    assert got.offset_s == pytest.approx(clean.offset_s, abs=1e-3)
+    assert got.correlation == pytest.approx(clean.correlation, abs=1e-3)

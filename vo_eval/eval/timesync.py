@@ -133,6 +133,9 @@ class _Grid:
         margin: samples before the first VO frame (and after the last).
         size: number of grid samples.
         window_s: differentiation window of the rates, s.
+        spans: ``(first, last)`` block numbers of the runs of blocks near a VO frame
+            (within ``margin`` and a sample gap): the rest of the grid, inside a gap of the
+            VO's stamps, has no VO rate and adds nothing to the correlation.
     """
 
     start_s: float
@@ -140,6 +143,7 @@ class _Grid:
     margin: int
     size: int
     window_s: float
+    spans: tuple[tuple[int, int], ...]
 
     def rate(self, sig: _Signal, j0: int, j1: int) -> _Rate:
         """``sig``'s yaw rate (rad/s) and where it is defined, (j1 − j0,) each, on grid
@@ -152,9 +156,22 @@ class _Grid:
         return np.pad(values, pad), np.pad(ok, pad)
 
     def blocks(self) -> Iterator[tuple[int, int]]:
-        """``(j0, j1)`` of consecutive blocks of at most :data:`_BLOCK` samples."""
-        for j0 in range(0, self.size, _BLOCK):
-            yield j0, min(j0 + _BLOCK, self.size)
+        """``(j0, j1)`` of consecutive blocks of at most :data:`_BLOCK` samples, those of
+        ``spans`` only (one frame stamped decades from the others leaves a grid of 10^12
+        samples, nearly all of them in the gap)."""
+        for first, last in self.spans:
+            for b in range(first, last + 1):
+                yield b * _BLOCK, min((b + 1) * _BLOCK, self.size)
+
+
+def _spans(index: NDArray[np.int64], reach: int, size: int) -> tuple[tuple[int, int], ...]:
+    """The runs of consecutive block numbers holding a grid sample within ``reach`` of
+    one of the sorted grid indices ``index``."""
+    lo = np.maximum(index - reach, 0) // _BLOCK
+    hi = np.minimum(index + reach, size - 1) // _BLOCK
+    cuts = np.flatnonzero(lo[1:] > hi[:-1] + 1) + 1
+    starts, ends = np.r_[0, cuts], np.r_[cuts - 1, index.shape[0] - 1]
+    return tuple(zip(lo[starts].tolist(), hi[ends].tolist(), strict=True))
 
 
 def _check_arguments(step_s: float, max_offset_s: float, window_s: float | None) -> None:
@@ -194,9 +211,12 @@ def _common_grid(
     k_max = round(max_offset_s / step_s)
     margin = k_max + math.ceil(w / step_s)
     size = math.floor((vt[-1] - vt[0]) / step_s) + 2 * margin + 1
+    vo_gap_s = max(4.0 * dt_vo, w)
+    index = margin + np.floor((vt - vt[0]) / step_s).astype(np.int64)
+    spans = _spans(index, margin + math.ceil(vo_gap_s / step_s) + 1, size)
     return (
-        _Grid(float(vt[0]), step_s, margin, size, w),
-        _Signal(vt, vo_heading_rad, max(4.0 * dt_vo, w)),
+        _Grid(float(vt[0]), step_s, margin, size, w, spans),
+        _Signal(vt, vo_heading_rad, vo_gap_s),
         _Signal(gt, gt_yaw_rad, max(4.0 * dt_gt, w)),
     )
 
