@@ -432,6 +432,36 @@ def test_rosbag2_cut_or_missing_storage_isassert_one_line(tmp_path: Path) -> Non
     assert_one_line(err, bag, "YAML")
 
 
+def test_rosbag2_files_that_are_no_regular_files_are_named_before_opening(
+    tmp_path: Path,
+) -> None:
+    """A FIFO as the storage file or the metadata blocked ``run`` and ``inspect`` for
+    ever (sqlite opens it and waits for a writer); a folder as the storage file read as
+    "disk I/O error"."""
+    import os
+
+    bag = small_bag(tmp_path, "ros2")
+    (db,) = bag.glob("*.db3")
+    db.unlink()
+    os.mkfifo(db)
+    for attempt in (lambda: BagSource(bag, Config()).open(), lambda: inspect_bag(bag)):
+        with pytest.raises(InputError) as err:
+            attempt()
+        assert_one_line(err, db, "not a regular file (a FIFO)")
+    db.unlink()
+    db.mkdir()
+    with pytest.raises(InputError) as err:
+        BagSource(bag, Config()).open()
+    assert_one_line(err, db, "is a folder, not a file")
+    db.rmdir()
+    meta = bag / "metadata.yaml"
+    meta.unlink()
+    os.mkfifo(meta)
+    with pytest.raises(InputError) as err:
+        BagSource(bag, Config()).open()
+    assert_one_line(err, meta, "not a regular file (a FIFO)")
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_missing_topic_and_wrong_encoding(tmp_path: Path, kind: str) -> None:
     bag = small_bag(tmp_path, kind)

@@ -162,8 +162,9 @@ def is_ros1_bag(path: Path) -> bool:
 
 
 def is_rosbag2(path: Path) -> bool:
-    """A folder with a ``metadata.yaml``."""
-    return path.is_dir() and (path / "metadata.yaml").is_file()
+    """A folder with a ``metadata.yaml`` (of any kind: one that is no regular file is
+    refused when the folder is opened, by name)."""
+    return path.is_dir() and os.path.lexists(path / "metadata.yaml")
 
 
 def reason(exc: BaseException) -> str:

@@ -133,6 +133,23 @@ def _ros1_header_problem(path: Path) -> str:
     return ""
 
 
+# The storage files of a rosbag2 folder (sqlite3, mcap), as rosbag2 names them.
+_ROSBAG2_STORAGE = (".db3", ".mcap")
+
+
+def _check_rosbag2_files(folder: Path) -> None:
+    """Refuse a rosbag2 folder whose metadata or a storage file is not a regular file:
+    opening a FIFO blocks until something writes to it; a folder reads as "disk I/O
+    error"."""
+    files = [folder / "metadata.yaml"] + sorted(
+        p for p in folder.iterdir() if p.suffix.lower() in _ROSBAG2_STORAGE
+    )
+    for path in files:
+        why = file_problem(path)
+        if why and why != "missing":
+            raise InputError(f"{path}: {why}")
+
+
 class RosbagsLog:
     """A ROS 1 bag or a rosbag2 folder opened for reading (a
     :class:`~vo_eval.io.ros.container.LogContainer`); holds the bag open until
@@ -152,6 +169,8 @@ class RosbagsLog:
                 raise InputError(f"{self.path}: {why}")
         elif not is_rosbag2(self.path):
             raise InputError(f"{self.path}: not a rosbag2 folder (no metadata.yaml)")
+        else:
+            _check_rosbag2_files(self.path)
         self._default: Typestore = get_typestore(
             Stores.ROS1_NOETIC if self._ros1 else Stores.ROS2_HUMBLE
         )
