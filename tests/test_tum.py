@@ -282,3 +282,26 @@ def test_the_accelerometer_reads_as_line_by_line_and_refuses_the_same_lines(
     path.write_text("# nothing\n")
     with pytest.raises(InputError, match=r"accelerometer\.txt: no samples"):
         read_accelerometer(path)
+
+
+def test_a_frame_of_another_size_stops_the_trial_by_name(sample_copy: Path) -> None:
+    """Half-size frames in the middle of a trial (the review's MCAP read 0.019 -> 0.007 m
+    ATE with no word): the camera's intrinsics hold for one size, so the run stops there,
+    naming the frame, and writes no results."""
+    from click.testing import CliRunner
+    from vo_eval.cli import main
+
+    names = sorted((sample_copy / "rgb").iterdir())
+    for folder, name in (("rgb", names[6].name), ("depth", None)):
+        paths = [sample_copy / folder / name] if name else sorted(
+            (sample_copy / "depth").iterdir())[6:7]
+        for path in paths:
+            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            cv2.imwrite(str(path), image[::2, ::2])
+    out = sample_copy.parent / "out"
+    result = CliRunner().invoke(main, ["run", str(sample_copy), "--out", str(out),
+                                       "--no-figures"])
+    assert result.exit_code == 2, result.output
+    assert f"{names[6].name}: frame at " in result.stderr
+    assert "is 320x240, the frames before it 640x480" in result.stderr
+    assert not out.exists()

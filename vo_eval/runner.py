@@ -257,7 +257,16 @@ def run_vo(
     )
 
     def features() -> Iterator[tuple[int, Features]]:
+        size: tuple[int, ...] = ()
         for frame in frames:
+            size = size or frame.bgr.shape[:2]
+            if frame.bgr.shape[:2] != size:
+                # One set of intrinsics cannot hold for both: the numbers would be wrong.
+                raise InputError(
+                    f"{frame.source}: frame at {frame.stamp_ns} ns is {frame.bgr.shape[1]}x"
+                    f"{frame.bgr.shape[0]}, the frames before it {size[1]}x{size[0]}: a trial "
+                    "is one camera at one resolution"
+                )
             yield frame.stamp_ns, extract(frame.bgr, frame.depth_m, frame.detection)
 
     odo = run_odometry(features(), cfg, prior, progress, extract)
