@@ -328,6 +328,37 @@ def test_chunk_index_pointing_into_a_record_is_one_line_error(tmp_path: Path) ->
     assert_one_line(exc, bad, f"damaged chunk at byte {chunk_at + 3}")
 
 
+def test_a_chunk_whose_bytes_changed_is_refused_by_its_crc(tmp_path: Path) -> None:
+    """One byte of an image changed inside an uncompressed chunk: the framing is intact,
+    so only the chunk's CRC tells (the review's changed depth payload moved the ATE with
+    no word); a chunk written with CRC 0 (none computed) is read as it is."""
+    messages = sorted(frames_msgs(3), key=lambda m: m[2])
+    path = tmp_path / "log.mcap"
+    with open(path, "wb") as fh:
+        w = RawWriter(fh, chunk_size=1 << 20, compression=CompressionType.NONE)
+        w.start(profile="ros2")
+        schema = w.register_schema(IMAGE, "ros2msg", SCHEMAS[IMAGE].encode())
+        channels = {t: w.register_channel(t, "cdr", schema) for t in (RGB, DEPTH)}
+        for topic, type_name, log_time, msg in messages:
+            data = serialize_dynamic(type_name, SCHEMAS[type_name])[type_name](msg)
+            w.add_message(channels[topic], log_time, data, log_time)
+        w.finish()  # type: ignore[no-untyped-call]
+    read_all(path)
+    data = bytearray(path.read_bytes())
+    (at, _, length), *_ = [r for r in top_level_records(bytes(data)) if r[1] == 0x06]
+    crc_at = at + 9 + 8 + 8 + 8
+    end = at + 9 + length - 1  # the chunk's last byte: the last image's last pixel
+    data[end] ^= 0x40
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(InputError) as exc:
+        read_all(bad)
+    assert_one_line(exc, bad, f"damaged chunk at byte {at}", "do not match its CRC")
+    data[crc_at:crc_at + 4] = bytes(4)  # no CRC written: nothing to check against
+    bad.write_bytes(bytes(data))
+    read_all(bad)
+
+
 @pytest.mark.parametrize("middle", [b"", b"\x00" * 5, b"\x02" * 20])
 def test_tiny_file_with_magic_at_both_ends(tmp_path: Path, middle: bytes) -> None:
     tiny = tmp_path / "tiny.mcap"

@@ -16,6 +16,7 @@ import contextlib
 import heapq
 import io
 import struct
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -64,8 +65,8 @@ _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offse
 
 
 class _Implausible(McapError):
-    """A length, size or offset field that cannot be true: past the end of the file, or
-    over ``_RECORD_LIMIT``."""
+    """A length, size or offset field that cannot be true (past the end of the file, or
+    over ``_RECORD_LIMIT``), or a chunk whose data do not match its CRC."""
 
 
 # What the mcap library and the decompressors raise on damaged or cut data: McapError
@@ -143,6 +144,12 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
         data = chunk.data
     else:
         raise UnsupportedCompressionError(chunk.compression)
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        # A writer that computes no CRC writes 0; any other value must match.
+        raise _Implausible(
+            f"its data do not match its CRC (0x{chunk.uncompressed_crc:08x} written, "
+            f"0x{zlib.crc32(data):08x} read): the bytes changed after it was written"
+        )
     stream = ReadDataStream(io.BytesIO(data))
     records: list[McapRecord] = []
     while stream.count < len(data):
