@@ -359,6 +359,51 @@ def test_a_chunk_whose_bytes_changed_is_refused_by_its_crc(tmp_path: Path) -> No
     read_all(bad)
 
 
+def test_a_topic_of_two_message_types_is_named_not_read_as_one(tmp_path: Path) -> None:
+    """Two channels on one topic with different schemas: mcap_ros2 would decode every
+    message with the first one's (the review: "message has no field 'child_frame_id'",
+    or "no ground truth" with the pose topic listed), as a bag's connections of two types
+    are refused. The ground truth, which no other topic can give, names the topic; an
+    unused one is a note."""
+    messages = sorted(frames_msgs(3), key=lambda m: m[2])
+    extra = [("/robot/pose", POSE, T0 + k * DT, pose(T0 + k * DT, 0.1 * k)) for k in range(3)]
+    extra += [("/robot/pose", TF, T0 + k * DT + 1, tf_msg(T0 + k * DT + 1, ("w", "b", 5.0)))
+              for k in range(3)]
+    extra += [("/other", t, T0 + k, m) for k, (t, m) in enumerate(
+        [(POSE, pose(T0, 0.0)), (TF, tf_msg(T0 + 1, ("w", "b", 1.0)))])]
+
+    def write(path: Path, msgs: Sequence[Msg]) -> Path:
+        with open(path, "wb") as fh:
+            w = RawWriter(fh)
+            w.start(profile="ros2")
+            schemas: dict[str, int] = {}
+            channels: dict[tuple[str, str], int] = {}
+            for topic, type_name, log_time, msg in sorted(msgs, key=lambda m: m[2]):
+                if type_name not in schemas:
+                    text = SCHEMAS[type_name].encode()
+                    schemas[type_name] = w.register_schema(type_name, "ros2msg", text)
+                if (topic, type_name) not in channels:
+                    channels[topic, type_name] = w.register_channel(
+                        topic, "cdr", schemas[type_name])
+                data = serialize_dynamic(type_name, SCHEMAS[type_name])[type_name](msg)
+                w.add_message(channels[topic, type_name], log_time, data, log_time)
+            w.finish()  # type: ignore[no-untyped-call]
+        return path
+
+    bad = write(tmp_path / "gt.mcap", [*messages, *extra[:6]])
+    with pytest.raises(InputError) as exc:
+        McapSource(bad, Config()).open()
+    assert_one_line(exc, bad, "topic '/robot/pose' carries several message types "
+                    f"['{POSE}', '{TF}'], so it cannot be the ground-truth topic")
+    other = write(tmp_path / "other.mcap", [*messages, *extra[:3], *extra[-2:]])
+    with McapSource(other, Config()) as src:
+        assert src.selection.get("gt") == "/robot/pose"
+        assert f"topic '/other' carries several message types ['{POSE}', '{TF}']: not read" \
+            in src.notes
+        with pytest.raises(InputError, match="'/other': channels of several message types"):
+            src._opened().decoder("/other")
+
+
 @pytest.mark.parametrize("middle", [b"", b"\x00" * 5, b"\x02" * 20])
 def test_tiny_file_with_magic_at_both_ends(tmp_path: Path, middle: bytes) -> None:
     tiny = tmp_path / "tiny.mcap"

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import posixpath
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from vo_eval.errors import InputError
@@ -215,6 +215,35 @@ class TopicSelection:
                 f"choose one with {flag}"
             )
         raise InputError(f"{source}: no {role} topic found ({self.how.get(role, '')}); use {flag}")
+
+
+_ROLE_WORDS = {"rgb": "colour", "depth": "depth", "gt": "ground-truth"}
+
+
+def check_several_types(
+    several: Mapping[str, Sequence[str]], sel: TopicSelection, source: str
+) -> list[str]:
+    """Notes on the topics that carry several message types (no role reads such a topic;
+    the type detection leaves them out).
+
+    Raises:
+        InputError: such a topic holds a type of a role a run cannot do without (colour,
+            depth, ground truth) that found no topic: most likely it was that one.
+    """
+    notes = []
+    for topic, kinds in several.items():
+        roles = [r for r in ("rgb", "depth", "gt") if sel.get(r) is None and any(
+            message_kind(k) in _ALLOWED[r] for k in kinds)]
+        if roles:
+            flag = "--" + ROLE_OPTION[roles[0]].replace("_", "-")
+            raise InputError(
+                f"{source}: topic {topic!r} carries several message types {list(kinds)!r}, "
+                f"so it cannot be the {_ROLE_WORDS[roles[0]]} topic; record them on separate "
+                "topics or "
+                f"name another with {flag}"
+            )
+        notes.append(f"topic {topic!r} carries several message types {list(kinds)!r}: not read")
+    return notes
 
 
 def _strip_codec(topic: str) -> str:

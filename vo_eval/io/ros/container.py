@@ -83,7 +83,12 @@ class LogContainer(Protocol):
     indexed: bool
 
     def types(self) -> dict[str, str]:
-        """topic → canonical message type ("" when the topic has no type)."""
+        """topic → canonical message type ("" when the topic has no type, or several)."""
+        ...
+
+    def several_types(self) -> dict[str, list[str]]:
+        """topic → its message types, for the topics whose channels (or connections)
+        carry more than one."""
         ...
 
     def stats(self) -> list[TopicStats]:

@@ -309,12 +309,22 @@ class McapLog:
         return self.schemas.get(channel.schema_id)
 
     def types(self) -> dict[str, str]:
-        """topic → canonical message type ("" when the channel has no schema)."""
-        out: dict[str, str] = {}
+        """topic → canonical message type ("" when a channel has no schema, or for a topic
+        whose channels carry several types, as rosbags gives it)."""
+        kinds: dict[str, set[str]] = {}
         for ch in self.channels.values():
             schema = self.schema_of(ch)
-            out[ch.topic] = canonical_type(schema.name) if schema else ""
-        return out
+            kinds.setdefault(ch.topic, set()).add(canonical_type(schema.name) if schema else "")
+        return {topic: next(iter(k)) if len(k) == 1 else "" for topic, k in kinds.items()}
+
+    def several_types(self) -> dict[str, list[str]]:
+        kinds: dict[str, set[str]] = {}
+        for ch in self.channels.values():
+            schema = self.schema_of(ch)
+            kinds.setdefault(ch.topic, set()).add(
+                canonical_type(schema.name) if schema else "(no schema)"
+            )
+        return {topic: sorted(k) for topic, k in sorted(kinds.items()) if len(k) > 1}
 
     def channel(self, topic: str) -> Channel:
         return next(ch for ch in self.channels.values() if ch.topic == topic)
@@ -441,6 +451,9 @@ class McapLog:
 def _cdr_decoder(log: McapLog, topic: str) -> Callable[[bytes], Any]:
     ch = log.channel(topic)
     where = f"{log.path}: topic {topic!r}"
+    kinds = log.several_types().get(topic)
+    if kinds:  # each message would be decoded with the first channel's schema
+        raise InputError(f"{where}: channels of several message types {kinds!r}")
     if ch.message_encoding != "cdr":
         raise InputError(f"{where}: message encoding {ch.message_encoding!r} is not ROS 2 CDR")
     schema = log.schema_of(ch)

@@ -199,6 +199,12 @@ class RosbagsLog:
         """topic → canonical message type ("" for a topic of several types)."""
         return {name: info.msgtype or "" for name, info in self._open().topics.items()}
 
+    def several_types(self) -> dict[str, list[str]]:
+        kinds: dict[str, set[str]] = {}
+        for c in self._open().connections:
+            kinds.setdefault(c.topic, set()).add(c.msgtype)
+        return {topic: sorted(k) for topic, k in sorted(kinds.items()) if len(k) > 1}
+
     def stats(self) -> list[TopicStats]:
         """Per-topic counts and log-time spans: from the index of a ROS 1 bag, by reading
         every message of a rosbag2 bag (its metadata has counts, not spans)."""
@@ -234,7 +240,7 @@ class RosbagsLog:
         where = f"{self.path}: topic {topic!r}"
         name = self.types().get(topic, "")
         if not name:
-            kinds = sorted({c.msgtype for c in self._connections(topic)})
+            kinds = self.several_types().get(topic, [])
             raise InputError(f"{where}: connections of several message types {kinds!r}")
         reader = self._open()
         store = reader.typestore if name in reader.typestore.fielddefs else self._default

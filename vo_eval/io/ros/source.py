@@ -181,6 +181,7 @@ class RosLogSource:
         src = str(self.path)
         sel = tp.select_topics(log.types(), self.options, src)
         self.selection = sel
+        self.notes += tp.check_several_types(log.several_types(), sel, src)
         self._rgb = sel.require("rgb", src)
         self._depth = sel.require("depth", src)
         if self._rgb == self._depth:
