@@ -33,6 +33,7 @@ from test_mcap_reader import (
     rgbd_log,
     scene,
     tf_msg,
+    write_log,
 )
 
 from vo_eval.config import Config
@@ -402,6 +403,26 @@ def test_a_topic_of_two_message_types_is_named_not_read_as_one(tmp_path: Path) -
             in src.notes
         with pytest.raises(InputError, match="'/other': channels of several message types"):
             src._opened().decoder("/other")
+
+
+def test_image_stamps_a_folder_would_refuse_are_refused(tmp_path: Path) -> None:
+    """Two colour images with one stamp (pairing silently dropped one: 11 frames of 12
+    evaluated) and a ``nanosec`` beyond 10^9 (4294967295 moved the frame by 4.3 s, seen
+    only as a frame without matches): a TUM folder refuses its like."""
+    messages = frames_msgs(3)
+    twin = list(messages[2])
+    twin[3] = {**twin[3], "header": messages[0][3]["header"]}
+    path = write_log(tmp_path / "twin.mcap", [*messages[:2], tuple(twin), *messages[3:]])
+    with pytest.raises(InputError) as exc:
+        McapSource(path, Config()).open()
+    assert_one_line(exc, path, f"topic '{RGB}': two images are stamped {T0} ns")
+    wrapped = list(messages[2])
+    stamp = {"sec": (T0 + DT) // 10**9, "nanosec": 2**32 - 1}
+    wrapped[3] = {**wrapped[3], "header": {"stamp": stamp, "frame_id": "cam"}}
+    path = write_log(tmp_path / "wrapped.mcap", [*messages[:2], tuple(wrapped), *messages[3:]])
+    with pytest.raises(InputError) as exc:
+        McapSource(path, Config()).open()
+    assert_one_line(exc, path, "header.stamp.nanosec = 4294967295 is not a time")
 
 
 @pytest.mark.parametrize("middle", [b"", b"\x00" * 5, b"\x02" * 20])

@@ -34,6 +34,9 @@ class _Recording:
     def types(self) -> dict[str, str]:
         return self._log.types()
 
+    def several_types(self) -> dict[str, list[str]]:
+        return self._log.several_types()
+
     def stats(self) -> list[TopicStats]:
         return self._log.stats()
 

@@ -149,6 +149,8 @@ def header_stamp_ns(encoding: str, data: bytes) -> int | None:
         sec, nsec = struct.unpack_from("<II", data, 4)
     else:
         return None
+    if nsec >= 1_000_000_000:
+        return None  # not a time: the decoder reads it and says so
     return int(sec) * 1_000_000_000 + int(nsec)
 
 

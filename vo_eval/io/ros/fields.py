@@ -81,6 +81,10 @@ def get_items(msg: Any, path: str, where: str) -> list[Any]:
 
 
 def get_stamp_ns(msg: Any, path: str, where: str) -> int:
-    """A ``builtin_interfaces/Time`` field as int ns."""
+    """A ``builtin_interfaces/Time`` field as int ns (its ``nanosec`` below 10^9, as every
+    ROS client library writes it: a larger one moved the frame by seconds)."""
     sec = get_int(msg, f"{path}.sec", where)
-    return sec * 1_000_000_000 + get_int(msg, f"{path}.nanosec", where)
+    nanosec = get_int(msg, f"{path}.nanosec", where)
+    if not 0 <= nanosec < 1_000_000_000:
+        raise InputError(f"{where}: {path}.nanosec = {nanosec} is not a time (0 to 999999999)")
+    return sec * 1_000_000_000 + nanosec

@@ -298,6 +298,14 @@ class RosLogSource:
         for topic in (self._rgb, self._depth):
             if not run.stamps[topic]:
                 raise InputError(f"{self.path}: topic {topic!r} has no messages")
+            stamps = np.sort(np.frombuffer(run.stamps[topic], np.int64))
+            (same,) = np.nonzero(stamps[1:] == stamps[:-1])
+            if same.size:  # a TUM folder's duplicate is refused too; pairing dropped one
+                more = f", and {same.size - 1} more" if same.size > 1 else ""
+                raise InputError(
+                    f"{run.where[topic]}: two images are stamped {stamps[same[0]]} ns{more}: "
+                    "a frame's stamp must be its own"
+                )
 
     def _check_camera(self, run: _Pass) -> Any:
         """The intrinsics, the image limit, and the first colour and depth image decoded
