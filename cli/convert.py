@@ -38,6 +38,8 @@ def _conversion_options(func: F) -> F:
         click.option("--colour-format", type=click.Choice(COLOUR_FORMATS), default="png",
                      show_default=True, help="CompressedImage codec for colour (png is lossless)."),
         click.option("--force", is_flag=True, help="Replace DST if it exists."),
+        click.option("--allow-truncated", is_flag=True,
+                     help="Convert a cut log's frames before the cut (DST is marked cut)."),
     ]  # fmt: skip
     for option in reversed(options):
         func = option(func)
@@ -52,11 +54,21 @@ def _convert(
     depth_format: str,
     colour_format: str,
     force: bool,
+    allow_truncated: bool,
     topics: TopicOptions | None = None,
+    kind: str = "",
 ) -> None:
     from vo_eval.config import DATASET_CONFIG, load_config
+    from vo_eval.errors import InputError
     from vo_eval.io.convert import convert_to_mcap
-    from vo_eval.paths import Output, check_io
+    from vo_eval.io.source import reader_for
+    from vo_eval.paths import Output, check_input, check_io
+
+    check_input(src)
+    reader = reader_for(src)
+    if reader is not None and (reader.name == "tum") != (kind == "tum"):
+        other, wanted = ("bag", "a TUM RGB-D folder") if kind == "tum" else ("tum", "a log")
+        raise InputError(f"{src}: {reader.what}, not {wanted}: use `vo-eval convert {other}`")
 
     # DST may not be, hold or lie inside what the conversion reads.
     check_io(
@@ -65,8 +77,12 @@ def _convert(
     )
     cfg = load_config(configs, overrides, dataset_dir=src if src.is_dir() else None)
     result = convert_to_mcap(
-        src, dst, cfg, depth_format, colour_format=colour_format, overwrite=force, topics=topics
+        src, dst, cfg, depth_format, colour_format=colour_format, overwrite=force, topics=topics,
+        allow_truncated=allow_truncated,
     )
+    if result.truncation:
+        click.echo(f"vo-eval: warning: {result.truncation}; {result.path} holds the frames "
+                   "before the cut and says so in its metadata", err=True)  # fmt: skip
     click.echo(
         f"wrote {result.path}: {result.frames} frames, {result.ground_truth_poses} "
         f"ground-truth poses; topics {', '.join(result.topics)}"
@@ -89,7 +105,7 @@ def _convert(
 def tum(src_dir: Path, dst: Path, **kwargs: Any) -> None:
     """Write the TUM RGB-D folder SRC_DIR as the ROS 2 bag DST (.mcap): colour,
     depth, CameraInfo from the config and ground truth as PoseStamped."""
-    _convert(src_dir, dst, **kwargs)
+    _convert(src_dir, dst, **kwargs, kind="tum")
 
 
 @convert.command("bag")
@@ -104,4 +120,4 @@ def bag(src: Path, dst: Path, **kwargs: Any) -> None:
     same topic options), the log's CameraInfo, its ground truth as PoseStamped and its
     accelerometer as Imu (wheel odometry is not written)."""
     topics = topics_from_options(kwargs)
-    _convert(src, dst, **kwargs, topics=topics)
+    _convert(src, dst, **kwargs, topics=topics, kind="bag")

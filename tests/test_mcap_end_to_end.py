@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -53,3 +54,34 @@ def test_tum_folder_and_mcap_give_identical_results(sample_copy: Path, tmp_path:
     run = json.loads((tmp_path / "b" / "run.json").read_text())
     assert run["trials"][0]["info"]["topics"]["gt"] == {"topic": "/groundtruth", "how": "by type"}
     assert any(n.startswith("levelled from the accelerometer: pitch") for n in notes[0]), notes
+
+
+def test_a_cut_log_converts_only_when_asked_and_stays_cut(sample_copy: Path,
+                                                          tmp_path: Path) -> None:
+    """``convert bag`` of a cut log wrote a clean, indexed MCAP that ran as complete
+    (``truncated`` false): refused unless --allow-truncated, which marks the output in
+    its metadata, so that runs on it are marked truncated too."""
+    runner = CliRunner()
+    whole = tmp_path / "whole.mcap"
+    assert runner.invoke(main, ["convert", "tum", str(sample_copy), str(whole)]).exit_code == 0
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size * 2 // 3])
+    out = tmp_path / "again.mcap"
+    refused = runner.invoke(main, ["convert", "bag", str(cut), str(out)])
+    assert refused.exit_code == 2 and "--allow-truncated converts" in refused.stderr
+    assert not out.exists()
+    conv = runner.invoke(main, ["convert", "bag", str(cut), str(out), "--allow-truncated"])
+    assert conv.exit_code == 0, conv.output
+    assert f"{out} holds the frames before the cut" in conv.stderr
+    res = runner.invoke(main, ["run", str(out), "--out", str(tmp_path / "r"), *OPTIONS,
+                               "--config", str(sample_copy / "vo-eval.toml")])
+    assert res.exit_code == 0, res.output
+    assert "converted from a cut log (" in res.stderr
+    with open(tmp_path / "r" / "summary.csv", newline="") as fh:
+        assert {row["truncated"] for row in csv.DictReader(fh)} == {"true"}
+    # the other subcommand's input is named, not converted
+    wrong = runner.invoke(main, ["convert", "tum", str(whole), str(tmp_path / "w.mcap")])
+    assert wrong.exit_code == 2 and "not a TUM RGB-D folder: use `vo-eval convert bag`" \
+        in wrong.stderr
+    wrong = runner.invoke(main, ["convert", "bag", str(sample_copy), str(tmp_path / "w.mcap")])
+    assert wrong.exit_code == 2 and "not a log: use `vo-eval convert tum`" in wrong.stderr

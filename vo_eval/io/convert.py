@@ -22,10 +22,11 @@ is the one the source associated with it), so the log reproduces the source's fr
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import struct
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ from vo_eval.errors import InputError
 from vo_eval.frames import RGBDFrame
 from vo_eval.io import ros_msgs
 from vo_eval.io.mcap_writer import atomic_output, ros_header
-from vo_eval.io.ros_msgs import COLOUR_FORMATS, DEPTH_FORMATS
+from vo_eval.io.ros_msgs import COLOUR_FORMATS, CUT_SOURCE_KEY, DEPTH_FORMATS, METADATA_NAME
 from vo_eval.io.source import open_source
 from vo_eval.io.topics import TopicOptions
 from vo_eval.trajectory import Trajectory3D
@@ -68,6 +69,8 @@ class ConvertResult:
         ground_truth_poses: poses on the ground-truth topic (0 if the source has none).
         topics: the topics written.
         imu_samples: messages on the Imu topic (0 if the source has no accelerometer).
+        truncation: the source's cut (``FrameSource.truncation``), written into the
+            file's metadata (:data:`CUT_SOURCE_KEY`); "" for a complete source.
     """
 
     path: Path
@@ -75,6 +78,7 @@ class ConvertResult:
     ground_truth_poses: int
     topics: tuple[str, ...]
     imu_samples: int = 0
+    truncation: str = ""
 
 
 def ns_from_seconds(t_s: NDArray[np.float64]) -> NDArray[np.int64]:
@@ -125,6 +129,7 @@ def write_rgbd_mcap(
     depth_format: str = "16UC1",
     colour_format: str = "png",
     overwrite: bool = False,
+    metadata: Mapping[str, str] | None = None,
 ) -> ConvertResult:
     """Write frames, intrinsics, ground truth and accelerometer as a ROS 2 bag (layout:
     module docstring). All topics are interleaved in time order.
@@ -132,6 +137,7 @@ def write_rgbd_mcap(
     Args:
         accelerometer: (n, 4) ``t_s, fx, fy, fz``, the specific force in the colour
             optical frame (m/s²), as ``FrameSource.accelerometer()`` returns it.
+        metadata: written as the file's ``vo-eval`` metadata record (:data:`METADATA_NAME`).
 
     Raises:
         InputError: a bad format or accelerometer array, ``dst`` exists without
@@ -149,6 +155,8 @@ def write_rgbd_mcap(
     n = 0
     with atomic_output(Path(dst), overwrite=overwrite, error=InputError) as fh:
         writer = Writer(fh, chunk_size=4 * 1024 * 1024)
+        if metadata:
+            writer.add_metadata(METADATA_NAME, dict(metadata))
         compressed = writer.register_msgdef(
             "sensor_msgs/msg/CompressedImage", ros_msgs.COMPRESSED_IMAGE
         )
@@ -268,6 +276,7 @@ def convert_to_mcap(
     colour_format: str = "png",
     overwrite: bool = False,
     topics: TopicOptions | None = None,
+    allow_truncated: bool = False,
 ) -> ConvertResult:
     """An input vo-eval reads (a TUM RGB-D folder, a log) → a ROS 2 bag (see the module
     docstring): its associated frames, ground truth and accelerometer.
@@ -275,9 +284,19 @@ def convert_to_mcap(
     The intrinsics written are the input's (a log's CameraInfo), else ``cfg.camera``
     (TUM folders carry none); the Imu topic is written when the input has an
     accelerometer (``accelerometer.txt``, an Imu topic).
+
+    Raises:
+        InputError: among others, the source is cut and not ``allow_truncated``: the
+            output would read as a complete log.
     """
     with open_source(Path(src), cfg, topics) as source:
-        return write_rgbd_mcap(
+        cut = source.truncation
+        if cut and not allow_truncated:
+            raise InputError(
+                f"{cut}; converted, it would read as a complete log: --allow-truncated "
+                "converts the frames before the cut and marks the output"
+            )
+        result = write_rgbd_mcap(
             dst,
             source.frames(),
             source.camera() or cfg.camera,
@@ -286,4 +305,6 @@ def convert_to_mcap(
             depth_format=depth_format,
             colour_format=colour_format,
             overwrite=overwrite,
+            metadata={CUT_SOURCE_KEY: cut} if cut else None,
         )
+        return dataclasses.replace(result, truncation=cut)

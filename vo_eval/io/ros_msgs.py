@@ -13,6 +13,10 @@ from __future__ import annotations
 # colour as a CompressedImage in this codec.
 DEPTH_FORMATS = ("16UC1", "32FC1", "compressedDepth")
 COLOUR_FORMATS = ("png", "jpeg")
+# The metadata record vo-eval writes into an MCAP it converts, and its key saying that the
+# source was cut (its value: the source's truncation note): read back as a truncation.
+METADATA_NAME = "vo-eval"
+CUT_SOURCE_KEY = "source_truncated"
 
 _SEP = "=" * 80
 

@@ -34,6 +34,8 @@ from mcap.records import (
     McapRecord,
     Message,
     MessageIndex,
+    Metadata,
+    MetadataIndex,
     Schema,
 )
 from mcap.stream_reader import StreamReader
@@ -54,7 +56,7 @@ from vo_eval.io.ros.container import (
 )
 from vo_eval.io.ros.inspect import LogInspection, inspect_log
 from vo_eval.io.ros.source import RosLogSource
-from vo_eval.io.ros_msgs import SCHEMAS, canonical_type
+from vo_eval.io.ros_msgs import CUT_SOURCE_KEY, METADATA_NAME, SCHEMAS, canonical_type
 from vo_eval.paths import file_problem
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -191,6 +193,8 @@ def _read_summary(fh: _LogFile) -> Summary | None:
             summary.channels[record.id] = record
         elif isinstance(record, ChunkIndex):
             summary.chunk_indexes.append(record)
+        elif isinstance(record, MetadataIndex):
+            summary.metadata_indexes.append(record)
         elif isinstance(record, Footer):
             break
     return summary
@@ -243,6 +247,10 @@ class McapLog:
             self.channels = dict(self._summary.channels)
             self.schemas = dict(self._summary.schemas)
             self._stats: dict[int, list[int]] | None = None
+            cut = self._cut_source()
+            if cut:  # converted from a cut log: complete as a file, not as a recording
+                self.notes.append(f"{path}: converted from a cut log ({cut})")
+                self.truncation = self.notes[-1]
         else:
             self.indexed = False
             if damage:
@@ -261,6 +269,26 @@ class McapLog:
                 self.truncation = self.notes[-1]
 
     # -- channels ----------------------------------------------------------
+
+    def _cut_source(self) -> str:
+        """What ``vo-eval convert --allow-truncated`` wrote about its cut source into this
+        file's metadata (:data:`~vo_eval.io.ros_msgs.CUT_SOURCE_KEY`), or ""."""
+        assert self._summary is not None
+        where = [m for m in self._summary.metadata_indexes if m.name == METADATA_NAME]
+        with _open_log(self.path) as fh:
+            for index in where:
+                try:
+                    fh.seek(index.offset)
+                    record = next(StreamReader(
+                        fh, skip_magic=True, record_size_limit=_record_limit(fh)).records)
+                except _INDEX_ERRORS as exc:
+                    raise InputError(
+                        f"{self.path}: damaged metadata record at byte {index.offset}: "
+                        f"{reason(exc)}"
+                    ) from exc
+                if isinstance(record, Metadata) and record.metadata.get(CUT_SOURCE_KEY):
+                    return record.metadata[CUT_SOURCE_KEY]
+        return ""
 
     def _scan(self, fh: _LogFile) -> Iterator[Schema | Channel | Message | int]:
         """Records in file order; on damage, yield the byte offset reached and stop."""
