@@ -20,6 +20,7 @@ written (``PYTHONDONTWRITEBYTECODE``, as on our CI machines).
 
     python benchmarks/end_to_end.py [TUM_FOLDER] [--frames 200 | --frames 0 (skip)]
         [--repeat 3] [--oval-frames 120 | --oval-frames 0 (skip)] [--no-compile]
+        [--other OTHER_VENV/bin/vo-eval ...]
 """
 
 from __future__ import annotations
@@ -49,6 +50,11 @@ VO_EVAL = str(Path(sys.executable).with_name("vo-eval"))
 RUN_STAGES = ("import", "plan", "trials", "writing", "figures", "total")
 TRIAL_STAGES = ("open", "prepare", "decode_cpu", "decode_wait", "vo", "evaluation", "import",
                 "figures")
+
+
+_VERSIONS = ("import numpy, scipy, cv2, matplotlib; print(f'numpy {numpy.__version__}, scipy "
+             "{scipy.__version__}, opencv {cv2.__version__}, matplotlib "
+             "{matplotlib.__version__}')")
 
 
 def first_frames(src: Path, dst: Path, frames: int) -> Path:
@@ -92,9 +98,13 @@ def _children_cpu() -> float:
 
 def run_command(args: Sequence[str], out: Path) -> tuple[float, float, dict[str, Any]]:
     """Wall seconds of ``vo-eval run ARGS --out OUT`` in a fresh interpreter, its CPU
-    seconds (every thread and worker process), and its ``run.json`` ``timing_s``."""
+    seconds (every thread and worker process), and its ``run.json`` ``timing_s``
+    (``ARGS`` may start with ``@EXECUTABLE``: another installation's ``vo-eval``)."""
+    exe = VO_EVAL
+    if args and args[0].startswith("@"):
+        exe, args = args[0][1:], args[1:]
     start, cpu = time.perf_counter(), _children_cpu()
-    subprocess.run([VO_EVAL, "run", *args, "--out", str(out), "--force"], check=True,
+    subprocess.run([exe, "run", *args, "--out", str(out), "--force"], check=True,
                    capture_output=True, text=True)
     wall, cpu = time.perf_counter() - start, _children_cpu() - cpu
     timing: dict[str, Any] = json.loads((out / "run.json").read_text())["timing_s"]
@@ -153,6 +163,9 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--no-compile", action="store_true",
                         help="leave vo-eval's bytecode as it is (see above)")
+    parser.add_argument("--other", type=Path, action="append", default=[],
+                        help="another installation's vo-eval executable (e.g. a venv with "
+                        "other library versions): its run with figures, alternated too")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     if not args.no_compile:
@@ -166,11 +179,20 @@ def main() -> None:
             trial = first_frames(args.trial, tmp / args.trial.name, args.frames)
             pairs = frame_files(trial, [args.config])
             common = [str(trial), "--config", str(args.config)]
-            compare(f"{args.trial.name} (first {args.frames} colour frames)", pairs, {
+            variants = {
                 "figures": common,
                 "one decode thread": [*common, "--set", "input.decode_threads=1"],
                 "no figures": [*common, "--no-figures"],
-            }, tmp / "r", args.repeat)
+            }
+            for k, exe in enumerate(args.other):
+                variants[f"figures, other {k + 1}"] = [f"@{exe}", *common]
+                print(f"other {k + 1}: {exe}: " + subprocess.run(
+                    [str(exe.with_name("python")), "-c", _VERSIONS], capture_output=True,
+                    text=True, check=True).stdout.strip())
+            print("this one: " + subprocess.run([sys.executable, "-c", _VERSIONS],
+                  capture_output=True, text=True, check=True).stdout.strip())
+            compare(f"{args.trial.name} (first {args.frames} colour frames)", pairs, variants,
+                    tmp / "r", args.repeat)
         if args.oval_frames > 0:
             oval = tmp / "oval"
             start = time.perf_counter()
