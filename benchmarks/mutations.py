@@ -1,7 +1,8 @@
 """Mutation testing of the evaluation's equations: would the tests catch a wrong formula?
 
 Each mutation is a plausible mistake in one equation (a sign, a missing ``abs``, the
-paper's misprint, a unit, an index shifted by one frame), written as a text patch
+paper's misprint, a unit, an index shifted by one frame) or a check of the input left
+out (one that would let a wrong number through), written as a text patch
 ``old → new`` that must match exactly once. For each, the package and its tests are
 copied to a temporary folder, the patch is applied to the copy (the working tree is
 never touched), and the test files named for it run against the copy (``PYTHONPATH``
@@ -51,6 +52,7 @@ T_EV, T_BO, T_KI, T_SE, T_CO = (
     "tests/test_sensor.py", "tests/test_combine.py",
 )
 T_GT, T_MA = "tests/test_groundtruth.py", "tests/test_matching.py"
+T_DAMAGE = "tests/test_mcap_reader_damage.py"
 T_SAMPLE = "tests/test_cli_run.py::test_shipped_sample_end_to_end"
 T_STAMPS = "tests/test_cli_run.py::test_stamps_agree_exactly_in_frames_series_and_mcap"
 
@@ -228,6 +230,17 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("noise σ² as mean r², not Σ r² / Σ E[r²]/σ²", "vo_eval/eval/groundtruth.py",
              "return float(np.sqrt(np.sum(r2[keep]) / np.sum(expected[keep])))",
              "return float(np.sqrt(np.mean(r2[keep])))", (T_GT,)),
+    # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
+    Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
+             "if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:",
+             "if False:", (T_DAMAGE,)),
+    Mutation("a frame of another size run with the first frame's intrinsics", "vo_eval/runner.py",
+             "if frame.bgr.shape[:2] != size:", "if False:",
+             ("tests/test_tum.py::test_a_frame_of_another_size_stops_the_trial_by_name",)),
+    Mutation("two images with one stamp in a log accepted", "vo_eval/io/ros/source.py",
+             "if same.size:  # a TUM folder's", "if False:  # a TUM folder's", (T_DAMAGE,)),
+    Mutation("a header nanosec of 10^9 or more read as a time", "vo_eval/io/ros/fields.py",
+             "if not 0 <= nanosec < 1_000_000_000:", "if False:", (T_DAMAGE,)),
 )
 
 
