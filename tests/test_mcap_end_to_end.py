@@ -79,6 +79,17 @@ def test_a_cut_log_converts_only_when_asked_and_stays_cut(sample_copy: Path,
     assert "converted from a cut log (" in res.stderr
     with open(tmp_path / "r" / "summary.csv", newline="") as fh:
         assert {row["truncated"] for row in csv.DictReader(fh)} == {"true"}
+    # without its summary (read by scanning) the mark is still found, and still refused
+    data = bytearray(out.read_bytes())
+    footer = len(data) - 8 - 29  # the footer record, then the magic
+    data[footer + 9:footer + 17] = bytes(8)  # summary_start = 0: no summary
+    scanned = tmp_path / "scanned.mcap"
+    scanned.write_bytes(bytes(data))
+    res = runner.invoke(main, ["run", str(scanned), "--out", str(tmp_path / "s"), *OPTIONS,
+                               "--config", str(sample_copy / "vo-eval.toml")])
+    assert res.exit_code == 0 and "converted from a cut log (" in res.stderr, res.output
+    again = runner.invoke(main, ["convert", "bag", str(scanned), str(tmp_path / "z.mcap")])
+    assert again.exit_code == 2 and "--allow-truncated" in again.stderr
     # the other subcommand's input is named, not converted
     wrong = runner.invoke(main, ["convert", "tum", str(whole), str(tmp_path / "w.mcap")])
     assert wrong.exit_code == 2 and "not a TUM RGB-D folder: use `vo-eval convert bag`" \

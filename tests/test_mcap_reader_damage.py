@@ -355,6 +355,13 @@ def test_a_chunk_whose_bytes_changed_is_refused_by_its_crc(tmp_path: Path) -> No
     with pytest.raises(InputError) as exc:
         read_all(bad)
     assert_one_line(exc, bad, f"damaged chunk at byte {at}", "do not match its CRC")
+    scanned = bytearray(data)
+    footer = len(scanned) - 8 - 29
+    scanned[footer + 9:footer + 17] = bytes(8)  # no summary: read by scanning
+    (tmp_path / "scanned.mcap").write_bytes(bytes(scanned))
+    with pytest.raises(InputError) as exc:  # the scan stops there, saying why
+        read_all(tmp_path / "scanned.mcap")
+    assert "do not match its CRC" in str(exc.value) and "truncated?" not in str(exc.value)
     data[crc_at:crc_at + 4] = bytes(4)  # no CRC written: nothing to check against
     bad.write_bytes(bytes(data))
     read_all(bad)
@@ -392,8 +399,10 @@ def test_a_topic_of_two_message_types_is_named_not_read_as_one(tmp_path: Path) -
         return path
 
     bad = write(tmp_path / "gt.mcap", [*messages, *extra[:6]])
-    with pytest.raises(InputError) as exc:
-        McapSource(bad, Config()).open()
+    with McapSource(bad, Config()) as src:  # frames read: a --gt-file run needs no more
+        assert len(list(src.frames())) == 3
+        with pytest.raises(InputError) as exc:
+            src.ground_truth()
     assert_one_line(exc, bad, "topic '/robot/pose' carries several message types "
                     f"['{POSE}', '{TF}'], so it cannot be the ground-truth topic")
     other = write(tmp_path / "other.mcap", [*messages, *extra[:3], *extra[-2:]])

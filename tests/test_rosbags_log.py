@@ -454,6 +454,12 @@ def test_rosbag2_files_that_are_no_regular_files_are_named_before_opening(
         BagSource(bag, Config()).open()
     assert_one_line(err, db, "is a folder, not a file")
     db.rmdir()
+    # metadata.yaml may list any name (`data`, `x.db3.zstd`): a FIFO of no suffix too
+    os.mkfifo(bag / "data")
+    with pytest.raises(InputError) as err:
+        inspect_bag(bag)
+    assert_one_line(err, bag / "data", "not a regular file (a FIFO)")
+    (bag / "data").unlink()
     meta = bag / "metadata.yaml"
     meta.unlink()
     os.mkfifo(meta)

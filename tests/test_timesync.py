@@ -220,3 +220,15 @@ def test_one_frame_stamped_far_from_the_others_is_no_grid_over_the_gap(stray_ns:
     assert clean.reliable and got.reliable
     assert got.offset_s == pytest.approx(clean.offset_s, abs=1e-3)
     assert got.correlation == pytest.approx(clean.correlation, abs=1e-3)
+
+
+@pytest.mark.parametrize("strays", [(0,), (0, T0 + 10**18)])
+def test_a_short_trial_of_stray_stamps_is_unreliable_at_once(strays: tuple[int, ...]) -> None:
+    """Three or four frames, one or two of them stray: the median step is the stray jump,
+    which widened the rate window and the gaps over the whole 10^12-sample grid (the
+    second review: run hung again). The sampling is capped at 1 s: no rate, at once."""
+    vo_ns = np.sort(np.r_[T0 + np.arange(2) * 33_000_000, strays]).astype(np.int64)
+    gt_ns = T0 + np.arange(-100, 200) * 8_333_333
+    got = estimate_time_offset(vo_ns, np.arange(vo_ns.size) * 0.1, gt_ns,
+                               np.sin(np.arange(gt_ns.size) / 30.0))
+    assert not got.reliable

@@ -303,5 +303,5 @@ def test_a_frame_of_another_size_stops_the_trial_by_name(sample_copy: Path) -> N
                                        "--no-figures"])
     assert result.exit_code == 2, result.output
     assert f"{names[6].name}: frame at " in result.stderr
-    assert "is 320x240, the frames before it 640x480" in result.stderr
+    assert "is 320x240, the first frame (" in result.stderr and ") 640x480" in result.stderr
     assert not out.exists()

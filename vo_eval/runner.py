@@ -246,11 +246,13 @@ def run_vo(
     prior: MotionPrior,
     extrinsic: ExtrinsicConfig,
     progress: Callable[[int], None] | None = None,
+    cut: str = "",
 ) -> OdometryResult:
     """Features of every frame, then the VO over them (:func:`run_odometry`).
 
     Raises:
-        EvaluationError: fewer than 2 frames.
+        EvaluationError: fewer than 2 frames (saying ``cut``, where a log cut or damaged
+            early stops).
     """
     extract = FeatureExtractor(
         cfg.features, cfg.camera, cfg.sensor, extrinsic, cfg.matching.correspondence
@@ -258,20 +260,24 @@ def run_vo(
 
     def features() -> Iterator[tuple[int, Features]]:
         size: tuple[int, ...] = ()
+        first = ""
         for frame in frames:
-            size = size or frame.bgr.shape[:2]
+            if not size:
+                size, first = frame.bgr.shape[:2], f"{frame.source} at {frame.stamp_ns} ns"
             if frame.bgr.shape[:2] != size:
                 # One set of intrinsics cannot hold for both: the numbers would be wrong.
                 raise InputError(
                     f"{frame.source}: frame at {frame.stamp_ns} ns is {frame.bgr.shape[1]}x"
-                    f"{frame.bgr.shape[0]}, the frames before it {size[1]}x{size[0]}: a trial "
-                    "is one camera at one resolution"
+                    f"{frame.bgr.shape[0]}, the first frame ({first}) {size[1]}x{size[0]}: "
+                    "a trial is one camera at one resolution"
                 )
             yield frame.stamp_ns, extract(frame.bgr, frame.depth_m, frame.detection)
 
     odo = run_odometry(features(), cfg, prior, progress, extract)
     if len(odo) < 2:
-        raise EvaluationError(f"{name}: needs at least 2 frames, got {len(odo)}")
+        raise EvaluationError(
+            f"{name}: needs at least 2 frames, got {len(odo)}" + (f"; {cut}" if cut else "")
+        )
     return odo
 
 
@@ -477,7 +483,7 @@ def evaluate_trial(
     opencv = OpenCvOdometry(cfg.camera, cfg.sensor) if cfg.baselines.opencv_rgbd else None
     if opencv is not None:
         frames = opencv.tee(frames)
-    odo = run_vo(name, frames, cfg, prior, extrinsic, progress)
+    odo = run_vo(name, frames, cfg, prior, extrinsic, progress, cut=truncation)
     laps.lap("frames")
     doubtful = doubtful_steps(odo, cfg.prior.min_matches)
     vo = {m: vo_estimate(odo, m, doubtful) for m in cfg.methods}

@@ -35,6 +35,9 @@ MIN_RATE_STD_RAD_S = 1e-4
 _MIN_OVERLAP_FRACTION = 0.5
 # Grid samples per block of the correlation (memory ~ a few MB whatever the trial length).
 _BLOCK = 1 << 15
+# The coarsest sampling whose rate is correlated, s: a signal sampled more sparsely has
+# no yaw rate to speak of (its rate window and gaps are taken as this spacing's).
+_MAX_STEP_S = 1.0
 
 _Rate = tuple[NDArray[np.float64], NDArray[np.bool_]]
 
@@ -206,7 +209,10 @@ def _common_grid(
     # seconds from the first frame: int ns subtracted first, so no precision is lost
     vt = (vo_ns - vo_ns[0]).astype(np.float64) / 1e9
     gt = (gt_ns - vo_ns[0]).astype(np.float64) / 1e9
-    dt_vo, dt_gt = _median_step_s(vt), _median_step_s(gt)
+    # A stray stamp (a frame at 0) is most of the steps of a short trial: its median
+    # step would widen the rate window and the gaps to the whole span (10^12 samples).
+    dt_vo = min(_median_step_s(vt), _MAX_STEP_S)
+    dt_gt = min(_median_step_s(gt), _MAX_STEP_S)
     w = window_s if window_s is not None else 2.0 * max(dt_vo, dt_gt, step_s)
     k_max = round(max_offset_s / step_s)
     margin = k_max + math.ceil(w / step_s)

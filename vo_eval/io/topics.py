@@ -222,28 +222,34 @@ _ROLE_WORDS = {"rgb": "colour", "depth": "depth", "gt": "ground-truth"}
 
 def check_several_types(
     several: Mapping[str, Sequence[str]], sel: TopicSelection, source: str
-) -> list[str]:
+) -> tuple[list[str], str]:
     """Notes on the topics that carry several message types (no role reads such a topic;
-    the type detection leaves them out).
+    the type detection leaves them out), and the ground-truth problem they make: a pose
+    topic of several types when no ground-truth topic was found (most likely it was that
+    one; raised only if the run asks the log for its ground truth, not with a ground-truth
+    file), else "".
 
     Raises:
-        InputError: such a topic holds a type of a role a run cannot do without (colour,
-            depth, ground truth) that found no topic: most likely it was that one.
+        InputError: such a topic holds an image type while the colour or depth topic
+            was not found.
     """
-    notes = []
+    notes, gt_problem = [], ""
     for topic, kinds in several.items():
         roles = [r for r in ("rgb", "depth", "gt") if sel.get(r) is None and any(
             message_kind(k) in _ALLOWED[r] for k in kinds)]
-        if roles:
-            flag = "--" + ROLE_OPTION[roles[0]].replace("_", "-")
-            raise InputError(
-                f"{source}: topic {topic!r} carries several message types {list(kinds)!r}, "
-                f"so it cannot be the {_ROLE_WORDS[roles[0]]} topic; record them on separate "
-                "topics or "
-                f"name another with {flag}"
-            )
         notes.append(f"topic {topic!r} carries several message types {list(kinds)!r}: not read")
-    return notes
+        if not roles:
+            continue
+        flag = "--" + ROLE_OPTION[roles[0]].replace("_", "-")
+        problem = (
+            f"{source}: topic {topic!r} carries several message types {list(kinds)!r}, so it "
+            f"cannot be the {_ROLE_WORDS[roles[0]]} topic; record them on separate topics or "
+            f"name another with {flag}"
+        )
+        if roles[0] != "gt":
+            raise InputError(problem)
+        gt_problem = gt_problem or problem
+    return notes, gt_problem
 
 
 def _strip_codec(topic: str) -> str:

@@ -18,6 +18,7 @@ import io
 import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +101,19 @@ _SCHEMA_ERRORS: tuple[type[Exception], ...] = (
 # struct.error past the end, ValueError (short payload, bad UTF-8), RuntimeError from
 # CdrReader, RecursionError (a RuntimeError) from a schema that contains itself.
 _CDR_ERRORS: tuple[type[Exception], ...] = (struct.error, ValueError, RuntimeError)
+
+
+@dataclass
+class _Scanned:
+    """What scanning a log without its summary found: its channels and schemas, each
+    channel's message count and log-time span, where and why its data stopped being
+    readable (None: at its end) and a cut source's note from its ``vo-eval`` metadata."""
+
+    channels: dict[int, Channel]
+    schemas: dict[int, Schema]
+    stats: dict[int, list[int]]
+    end: tuple[int, str] | None
+    cut: str
 
 
 class _LogFile(BoundedFile):
@@ -257,16 +271,24 @@ class McapLog:
                 why = f"has a damaged summary{damage}"
             else:
                 why = "has no summary" if tail == MAGIC else "does not end with the MCAP magic"
-            self.channels, self.schemas, self._stats, end = self._scan_channels()
+            scanned = self._scan_channels()
+            self.channels, self.schemas, self._stats = (
+                scanned.channels, scanned.schemas, scanned.stats)
+            end = scanned.end
             if end is not None:
+                # a file without its end is cut; one with it is damaged where it stops
+                what = "truncated?" if tail != MAGIC else end[1]
                 self.notes.append(
-                    f"{path}: file {why} and its data stops being readable at byte {end} "
-                    f"of {size} (truncated?); read by scanning, later messages are lost"
+                    f"{path}: file {why} and its data stops being readable at byte {end[0]} "
+                    f"of {size} ({what}); read by scanning, later messages are lost"
                 )
             elif self._summary is None:
                 self.notes.append(f"{path}: file {why}; read by scanning")
             if end is not None or tail != MAGIC:  # data lost, or the file's end is missing
                 self.truncation = self.notes[-1]
+            if scanned.cut:
+                self.notes.append(f"{path}: converted from a cut log ({scanned.cut})")
+                self.truncation = self.truncation or self.notes[-1]
 
     # -- channels ----------------------------------------------------------
 
@@ -290,8 +312,11 @@ class McapLog:
                     return record.metadata[CUT_SOURCE_KEY]
         return ""
 
-    def _scan(self, fh: _LogFile) -> Iterator[Schema | Channel | Message | int]:
-        """Records in file order; on damage, yield the byte offset reached and stop."""
+    def _scan(
+        self, fh: _LogFile
+    ) -> Iterator[Schema | Channel | Message | Metadata | tuple[int, str]]:
+        """Records in file order; on damage, yield ``(the byte offset reached, why)`` and
+        stop."""
         records = StreamReader(
             fh, skip_magic=False, emit_chunks=True, record_size_limit=_record_limit(fh)
         ).records
@@ -301,24 +326,26 @@ class McapLog:
                 found = _chunk_records(record) if isinstance(record, Chunk) else [record]
             except StopIteration:
                 return
-            except _DATA_ERRORS:
-                yield fh.tell()
+            except _DATA_ERRORS as exc:
+                yield fh.tell(), reason(exc)
                 return
             for r in found:
-                if isinstance(r, Schema | Channel | Message):
+                if isinstance(r, Schema | Channel | Message | Metadata):
                     yield r
 
-    def _scan_channels(
-        self,
-    ) -> tuple[dict[int, Channel], dict[int, Schema], dict[int, list[int]], int | None]:
+    def _scan_channels(self) -> _Scanned:
         channels: dict[int, Channel] = {}
         schemas: dict[int, Schema] = {}
         stats: dict[int, list[int]] = {}
-        end: int | None = None
+        end: tuple[int, str] | None = None
+        cut = ""
         with _open_log(self.path) as fh:
             for record in self._scan(fh):
-                if isinstance(record, int):
+                if isinstance(record, tuple):
                     end = record
+                elif isinstance(record, Metadata):
+                    if record.name == METADATA_NAME:
+                        cut = cut or record.metadata.get(CUT_SOURCE_KEY, "")
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -328,7 +355,7 @@ class McapLog:
                     s[0] += 1
                     s[1] = min(s[1], record.log_time)
                     s[2] = max(s[2], record.log_time)
-        return channels, schemas, stats, end
+        return _Scanned(channels, schemas, stats, end, cut)
 
     def close(self) -> None:
         """Nothing is held open (class docstring)."""
@@ -384,7 +411,7 @@ class McapLog:
         with _open_log(self.path) as fh:
             for chunk in self._summary.chunk_indexes:
                 if not chunk.message_index_offsets:
-                    return self._scan_channels()[2]  # no per-chunk indexes: count by reading
+                    return self._scan_channels().stats  # no per-chunk indexes: count by reading
                 for cid, offset in chunk.message_index_offsets.items():
                     try:
                         fh.seek(offset)

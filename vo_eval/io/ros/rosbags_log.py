@@ -138,16 +138,17 @@ _ROSBAG2_STORAGE = (".db3", ".mcap")
 
 
 def _check_rosbag2_files(folder: Path) -> None:
-    """Refuse a rosbag2 folder whose metadata or a storage file is not a regular file:
-    opening a FIFO blocks until something writes to it; a folder reads as "disk I/O
-    error"."""
-    files = [folder / "metadata.yaml"] + sorted(
-        p for p in folder.iterdir() if p.suffix.lower() in _ROSBAG2_STORAGE
-    )
-    for path in files:
+    """Refuse a rosbag2 folder whose metadata or any file in it is not a regular file
+    (the storage files are whatever ``metadata.yaml`` lists: ``data``, ``x.db3.zstd``):
+    opening a FIFO blocks until something writes to it; a folder named as a storage
+    file reads as "disk I/O error"."""
+    for path in [folder / "metadata.yaml", *sorted(folder.iterdir())]:
         why = file_problem(path)
-        if why and why != "missing":
-            raise InputError(f"{path}: {why}")
+        if not why or why == "missing" or (
+            path.is_dir() and path.suffix.lower() not in _ROSBAG2_STORAGE
+        ):
+            continue
+        raise InputError(f"{path}: {why}")
 
 
 class RosbagsLog:

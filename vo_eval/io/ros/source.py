@@ -181,7 +181,8 @@ class RosLogSource:
         src = str(self.path)
         sel = tp.select_topics(log.types(), self.options, src)
         self.selection = sel
-        self.notes += tp.check_several_types(log.several_types(), sel, src)
+        several, self._gt_problem = tp.check_several_types(log.several_types(), sel, src)
+        self.notes += several
         self._rgb = sel.require("rgb", src)
         self._depth = sel.require("depth", src)
         if self._rgb == self._depth:
@@ -419,6 +420,8 @@ class RosLogSource:
 
     def ground_truth(self) -> Trajectory3D | None:
         self._opened()
+        if self._gt is None and self._gt_problem:
+            raise InputError(self._gt_problem)
         return self._gt
 
     def odometry(self) -> Trajectory3D | None:
