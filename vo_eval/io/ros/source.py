@@ -303,9 +303,10 @@ class RosLogSource:
             (same,) = np.nonzero(stamps[1:] == stamps[:-1])
             if same.size:  # a TUM folder's duplicate is refused too; pairing dropped one
                 more = f", and {same.size - 1} more" if same.size > 1 else ""
+                hint = "" if use_log_time else " (--use-log-time stamps them by the log)"
                 raise InputError(
                     f"{run.where[topic]}: two images are stamped {stamps[same[0]]} ns{more}: "
-                    "a frame's stamp must be its own"
+                    f"a frame's stamp must be its own{hint}"
                 )
 
     def _check_camera(self, run: _Pass) -> Any:
