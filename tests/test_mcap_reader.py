@@ -536,6 +536,24 @@ def test_imu_fields_read_in_place_match_the_decoder() -> None:
         assert _imu_fields(raw) == (T0 + n, frame, 0.25 * n, -9.5, 1.5, -1.0 if n == 3 else 0.0)
     assert _imu_fields(b"\x00\x00" + raw[2:]) is None  # big-endian: left to the decoder
     assert _imu_fields(raw[:40]) is None
+    # a nanosec of 10^9 or more is no time: left to the decoder, which refuses it
+    wrapped = raw[:8] + struct.pack("<I", 2**32 - 1) + raw[12:]
+    assert _imu_fields(wrapped) is None
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    from vo_eval.io.ros.container import CDR, TopicDecoder
+    from vo_eval.io.ros.imu import ImuCollector
+
+    schema = Schema(id=1, name=IMU, encoding="ros2msg", data=SCHEMAS[IMU].encode())
+    decode = DecoderFactory().decoder_for("cdr", schema)
+    assert decode is not None
+    decoder = TopicDecoder(CDR, decode)
+    with pytest.raises(InputError, match=r"header\.stamp\.nanosec = 4294967295 is not a time"):
+        ImuCollector("log: topic '/imu'", False, decoder).add(wrapped, T0)
+    by_log = ImuCollector("log: topic '/imu'", True, decoder)  # the stamp is not used
+    by_log.add(wrapped, T0 + 7)
+    assert list(by_log.stamps) == [T0 + 7]
 
 
 def test_imu_frame_must_be_the_camera_optical_frame(tmp_path: Path) -> None:

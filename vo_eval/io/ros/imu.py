@@ -41,8 +41,8 @@ def imu_fields(data: bytes) -> tuple[int, str, float, float, float, float] | Non
         return None
     sec, nsec, length = struct.unpack_from("<iII", data, 4)
     start = 16 + length
-    if length == 0 or start > len(data) or data[start - 1] != 0:
-        return None
+    if length == 0 or start > len(data) or data[start - 1] != 0 or nsec >= 1_000_000_000:
+        return None  # (a nanosec that is no time: the decoder reads it and says so)
     body = 4 + ((start - 4 + 7) & ~7)
     if body + _IMU_TAIL.size > len(data):
         return None
@@ -62,7 +62,7 @@ def imu_fields_ros1(data: bytes) -> tuple[int, str, float, float, float, float] 
         return None
     _, sec, nsec, length = struct.unpack_from("<IIII", data)
     start = 16 + length
-    if start + _IMU_TAIL.size > len(data):
+    if start + _IMU_TAIL.size > len(data) or nsec >= 1_000_000_000:
         return None
     try:
         frame = data[16:start].decode()
@@ -91,7 +91,7 @@ class ImuCollector:
             if not cov:
                 raise InputError(f"{where}: Imu linear_acceleration_covariance is empty")
             fields = (
-                get_stamp_ns(msg, "header.stamp", where),
+                log_time if self.use_log_time else get_stamp_ns(msg, "header.stamp", where),
                 get_str(msg, "header.frame_id", where),
                 get_float(msg, "linear_acceleration.x", where),
                 get_float(msg, "linear_acceleration.y", where),
