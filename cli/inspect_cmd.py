@@ -146,9 +146,11 @@ def _estimate_lines(result: LogInspection) -> list[str]:
     gt = result.selection.get("gt")
     odom = result.selection.get("odom")
     kinds = {s.topic: tp.message_kind(s.type) for s in result.topics if s.count}
+    several = {s.topic for s in result.topics if tp.message_kind(s.type) != kinds.get(s.topic)}
     found: list[tuple[str, str]] = []
     for topic, kind in kinds.items():
-        if kind in tp.ESTIMATE_TYPES and kind != tp.TF_MESSAGE and topic != gt:
+        # a topic of several types cannot be read (run refuses it as an estimate)
+        if kind in tp.ESTIMATE_TYPES and kind != tp.TF_MESSAGE and topic not in (gt, *several):
             found.append((topic, kind + ("  (also the wheel odometry)" if topic == odom else "")))
     moving = [t for t, k in kinds.items() if k == tp.TF_MESSAGE and not t.endswith("_static")]
     chain = result.gt_chain.split(" (", 1)[0].split(" -> ")  # "a -> b -> c (kinds)"

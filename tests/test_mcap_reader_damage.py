@@ -377,8 +377,8 @@ def test_a_topic_of_two_message_types_is_named_not_read_as_one(tmp_path: Path) -
     extra = [("/robot/pose", POSE, T0 + k * DT, pose(T0 + k * DT, 0.1 * k)) for k in range(3)]
     extra += [("/robot/pose", TF, T0 + k * DT + 1, tf_msg(T0 + k * DT + 1, ("w", "b", 5.0)))
               for k in range(3)]
-    extra += [("/other", t, T0 + k, m) for k, (t, m) in enumerate(
-        [(POSE, pose(T0, 0.0)), (TF, tf_msg(T0 + 1, ("w", "b", 1.0)))])]
+    extra += [("/other", t, T0 + k, m) for k, (t, m) in enumerate(  # the pose channel last
+        [(TF, tf_msg(T0, ("w", "b", 1.0))), (POSE, pose(T0 + 1, 0.0))])]
 
     def write(path: Path, msgs: Sequence[Msg]) -> Path:
         with open(path, "wb") as fh:
@@ -412,6 +412,13 @@ def test_a_topic_of_two_message_types_is_named_not_read_as_one(tmp_path: Path) -
             in src.notes
         with pytest.raises(InputError, match="'/other': channels of several message types"):
             src._opened().decoder("/other")
+    from click.testing import CliRunner
+    from vo_eval.cli import main
+
+    shown = CliRunner().invoke(main, ["inspect", str(other)])
+    assert shown.exit_code == 0, shown.output
+    could = shown.output.split("could name")[1]
+    assert "/other" not in could  # run would refuse it as an estimate
 
 
 def test_image_stamps_a_folder_would_refuse_are_refused(tmp_path: Path) -> None:
