@@ -232,8 +232,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              "return float(np.sqrt(np.mean(r2[keep])))", (T_GT,)),
     # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
     Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
-             "if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:",
-             "if False:", (T_DAMAGE,)),
+             "crc = zlib.crc32(data) if chunk.uncompressed_crc else 0",
+             "crc = chunk.uncompressed_crc", (T_DAMAGE,)),
     Mutation("a frame of another size run with the first frame's intrinsics", "vo_eval/runner.py",
              "if frame.bgr.shape[:2] != size:", "if False:",
              ("tests/test_tum.py::test_a_frame_of_another_size_stops_the_trial_by_name",)),

@@ -62,19 +62,17 @@ def _convert(
     from vo_eval.errors import InputError
     from vo_eval.io.convert import convert_to_mcap
     from vo_eval.io.source import reader_for
-    from vo_eval.paths import Output, check_input, check_io
-
-    check_input(src)
-    reader = reader_for(src)
-    if reader is not None and (reader.name == "tum") != (kind == "tum"):
-        other, wanted = ("bag", "a TUM RGB-D folder") if kind == "tum" else ("tum", "a log")
-        raise InputError(f"{src}: {reader.what}, not {wanted}: use `vo-eval convert {other}`")
+    from vo_eval.paths import Output, check_io
 
     # DST may not be, hold or lie inside what the conversion reads.
     check_io(
         [("SRC", src), *(("--config", p) for p in configs)],
         [Output("DST", dst, parent_must_exist=True, suffix=".mcap")],
     )
+    reader = reader_for(src)
+    if reader is not None and (reader.name == "tum") != (kind == "tum"):
+        other, wanted = ("bag", "a TUM RGB-D folder") if kind == "tum" else ("tum", "a log")
+        raise InputError(f"{src}: {reader.what}, not {wanted}: use `vo-eval convert {other}`")
     cfg = load_config(configs, overrides, dataset_dir=src if src.is_dir() else None)
     result = convert_to_mcap(
         src, dst, cfg, depth_format, colour_format=colour_format, overwrite=force, topics=topics,

@@ -160,11 +160,12 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
         data = chunk.data
     else:
         raise UnsupportedCompressionError(chunk.compression)
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        # A writer that computes no CRC writes 0; any other value must match.
+    # A writer that computes no CRC writes 0; any other value must match.
+    crc = zlib.crc32(data) if chunk.uncompressed_crc else 0
+    if crc != chunk.uncompressed_crc:
         raise _Implausible(
             f"its data do not match its CRC (0x{chunk.uncompressed_crc:08x} written, "
-            f"0x{zlib.crc32(data):08x} read): the bytes changed after it was written"
+            f"0x{crc:08x} read): the bytes changed after it was written"
         )
     stream = ReadDataStream(io.BytesIO(data))
     records: list[McapRecord] = []
@@ -262,9 +263,6 @@ class McapLog:
             self.schemas = dict(self._summary.schemas)
             self._stats: dict[int, list[int]] | None = None
             cut = self._cut_source()
-            if cut:  # converted from a cut log: complete as a file, not as a recording
-                self.notes.append(f"{path}: converted from a cut log ({cut})")
-                self.truncation = self.notes[-1]
         else:
             self.indexed = False
             if damage:
@@ -286,9 +284,10 @@ class McapLog:
                 self.notes.append(f"{path}: file {why}; read by scanning")
             if end is not None or tail != MAGIC:  # data lost, or the file's end is missing
                 self.truncation = self.notes[-1]
-            if scanned.cut:
-                self.notes.append(f"{path}: converted from a cut log ({scanned.cut})")
-                self.truncation = self.truncation or self.notes[-1]
+            cut = scanned.cut
+        if cut:  # converted from a cut log: complete as a file, maybe, not as a recording
+            self.notes.append(f"{path}: converted from a cut log ({cut})")
+            self.truncation = self.truncation or self.notes[-1]
 
     # -- channels ----------------------------------------------------------
 
@@ -297,6 +296,8 @@ class McapLog:
         file's metadata (:data:`~vo_eval.io.ros_msgs.CUT_SOURCE_KEY`), or ""."""
         assert self._summary is not None
         where = [m for m in self._summary.metadata_indexes if m.name == METADATA_NAME]
+        if not where:  # nothing to open the file again for (every log but a converted one)
+            return ""
         with _open_log(self.path) as fh:
             for index in where:
                 try:
@@ -363,23 +364,26 @@ class McapLog:
     def schema_of(self, channel: Channel) -> Schema | None:
         return self.schemas.get(channel.schema_id)
 
-    def types(self) -> dict[str, str]:
-        """topic → canonical message type ("" when a channel has no schema, or for a topic
-        whose channels carry several types, as rosbags gives it)."""
+    def _topic_types(self) -> dict[str, set[str]]:
+        """topic → the canonical types of its channels ("" for a channel without schema)."""
         kinds: dict[str, set[str]] = {}
         for ch in self.channels.values():
             schema = self.schema_of(ch)
             kinds.setdefault(ch.topic, set()).add(canonical_type(schema.name) if schema else "")
+        return kinds
+
+    def types(self) -> dict[str, str]:
+        """topic → canonical message type ("" when a channel has no schema, or for a topic
+        whose channels carry several types, as rosbags gives it)."""
+        kinds = self._topic_types()
         return {topic: next(iter(k)) if len(k) == 1 else "" for topic, k in kinds.items()}
 
     def several_types(self) -> dict[str, list[str]]:
-        kinds: dict[str, set[str]] = {}
-        for ch in self.channels.values():
-            schema = self.schema_of(ch)
-            kinds.setdefault(ch.topic, set()).add(
-                canonical_type(schema.name) if schema else "(no schema)"
-            )
-        return {topic: sorted(k) for topic, k in sorted(kinds.items()) if len(k) > 1}
+        return {
+            topic: sorted(t or "(no schema)" for t in k)
+            for topic, k in sorted(self._topic_types().items())
+            if len(k) > 1
+        }
 
     def channel(self, topic: str) -> Channel:
         return next(ch for ch in self.channels.values() if ch.topic == topic)
