@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import gc
 import importlib
-from collections.abc import Mapping
+import sys
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import click
@@ -118,6 +119,34 @@ class LazyGroup(click.Group):
         results.extend(click.Command.shell_complete(self, ctx, incomplete))
         return results
 
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
+        """As click's, but a usage error (an unknown option or command, a missing argument, a
+        value click cannot convert) is one line on stderr like every other error, with the
+        usage and where the help is, exit 2 (click prints it in four)."""
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except click.exceptions.NoArgsIsHelpError as exc:  # `vo-eval` alone: the help
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.exceptions.ClickException as exc:
+            click.echo(usage_error_line(exc), err=True)
+            sys.exit(exc.exit_code)
+        except click.exceptions.Abort:
+            click.echo("Aborted!", err=True)
+            sys.exit(1)
+        # A command that finished returns its value (click exits 0 on it); --help,
+        # --version and ctx.exit(n) return their exit code.
+        sys.exit(code if isinstance(code, int) and not isinstance(code, bool) else 0)
+
     def resolve_command(
         self, ctx: click.Context, args: list[str]
     ) -> tuple[str | None, click.Command | None, list[str]]:
@@ -127,6 +156,17 @@ class LazyGroup(click.Group):
             raise click.exceptions.NoSuchCommand(
                 exc.command_name, possibilities=self.list_commands(ctx), ctx=ctx
             ) from None
+
+
+def usage_error_line(exc: click.exceptions.ClickException) -> str:
+    """``vo-eval: error: MESSAGE (usage: ...; see 'vo-eval CMD --help')`` for a usage error,
+    ``vo-eval: error: MESSAGE`` for another of click's errors: one line either way."""
+    line = f"vo-eval: error: {' '.join(exc.format_message().split())}"
+    ctx = exc.ctx if isinstance(exc, click.exceptions.UsageError) else None
+    if ctx is None:
+        return line
+    usage = " ".join(ctx.get_usage().split()).removeprefix("Usage: ")
+    return f"{line} (usage: {usage}; see '{ctx.command_path} --help')"
 
 
 @click.group(

@@ -187,6 +187,49 @@ def test_unknown_command_is_clicks_usage_error() -> None:
     assert "No such command 'chek'. Did you mean 'check'?" in result.output
 
 
+@pytest.mark.parametrize(
+    ("args", "message", "command"),
+    [
+        (["run", "--bogus"], "No such option '--bogus'.", "vo-eval run"),
+        (["chek"], "No such command 'chek'. Did you mean 'check'?", "vo-eval"),
+        (["run"], "Missing argument 'INPUTS...'.", "vo-eval run"),
+        (["run", "x", "--out", "o", "--jobs", "abc"], "Invalid value for '--jobs'",
+         "vo-eval run"),
+        # click raises this one without its command (it prints no usage for it either)
+        (["check", "--baseline"], "Option '--baseline' requires an argument.", None),
+        (["--bogus"], "No such option '--bogus'.", "vo-eval"),
+    ],
+)
+def test_a_usage_error_is_one_line_like_every_other_error(
+    args: list[str], message: str, command: str | None
+) -> None:
+    """click prints a usage error in four lines (usage, hint, blank, error): here it is
+    one, with the usage and where the help is, exit 2."""
+    result = CliRunner().invoke(main, args, prog_name="vo-eval")
+    assert result.exit_code == 2
+    assert result.stdout == ""
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"vo-eval: error: {message}"), lines[0]
+    if command is None:
+        assert lines[0] == f"vo-eval: error: {message}"
+        return
+    assert lines[0].endswith(f"; see '{command} --help')"), lines[0]
+    assert f"(usage: {command} [OPTIONS]" in lines[0]
+
+
+def test_no_command_shows_the_help() -> None:
+    result = CliRunner().invoke(main, [], prog_name="vo-eval")
+    assert result.exit_code == 2
+    assert result.output.startswith("Usage: vo-eval [OPTIONS] COMMAND [ARGS]...")
+    assert "Commands:" in result.output and "vo-eval: error" not in result.output
+
+
+def test_help_and_a_finished_command_exit_0() -> None:
+    assert CliRunner().invoke(main, ["run", "--help"], prog_name="vo-eval").exit_code == 0
+    assert CliRunner().invoke(main, ["--help"], prog_name="vo-eval").exit_code == 0
+
+
 def test_version() -> None:
     result = CliRunner().invoke(main, ["--version"])
     assert result.exit_code == 0

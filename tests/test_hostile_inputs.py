@@ -440,6 +440,10 @@ def test_a_cut_bag_is_marked_and_noted_in_the_summary(world: Path, tmp_path: Pat
         code, stderr = _cli("run", bag, "--out", tmp_path / name, "--no-figures")
         if name == "10":  # inside the bag's first chunk: nothing to run, and it says why
             assert code == 2 and "(truncated?)" in stderr and stderr.count("\n") == 1, stderr
+            # ... as the cut, not as a topic to name ("no rgb topic found …; use --rgb-topic")
+            assert stderr.startswith(f"vo-eval: error: {bag}: no message can be read before "
+                                     "the cut: "), stderr
+            assert "--rgb-topic" not in stderr
             assert not (tmp_path / name).exists()
             continue
         assert code == 0, stderr

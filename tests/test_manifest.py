@@ -102,10 +102,32 @@ def test_errors_name_the_manifest_and_the_key(root: Path, text: str, fragment: s
     assert fragment in str(info.value)
 
 
-def test_a_bad_value_in_a_trial_set_names_its_origin(root: Path) -> None:
-    path = _write(root, '[[trial]]\npath = "data/a"\nset = ["matching.k_b=-1"]\n')
-    with pytest.raises(ConfigError, match=r"matching.k_b must be > 0"):
+@pytest.mark.parametrize(
+    ("text", "start"),
+    [
+        ('[[trial]]\npath = "data/a"\nset = ["matching.k_b=-1"]\n',
+         "trial[0].set[0] = 'matching.k_b=-1': matching.k_b must be > 0"),
+        ('set = ["matching.k_b=-1"]\n[[trial]]\npath = "data/a"\n',
+         "set[0] = 'matching.k_b=-1': matching.k_b must be > 0"),
+        ('[[trial]]\npath = "data/a"\nset = ["matching.nokey=1"]\n',
+         "trial[0].set[0] = 'matching.nokey=1': unknown key"),
+        ('[[trial]]\npath = "data/a"\nset = ["evaluation.estimate_time_offset=true", '
+         '"evaluation.apply_time_offset=false"]\n',
+         "trial[0].set[0] = 'evaluation.estimate_time_offset=true' and "),
+    ],
+)
+def test_a_bad_value_in_a_manifest_set_names_its_place(root: Path, text: str, start: str) -> None:
+    """Not "--set …": the user wrote no --set; the manifest and the entry are named."""
+    path = _write(root, text)
+    with pytest.raises(ConfigError) as info:
         plan_trials([path])
+    assert str(info.value).startswith(f"{path}: {start}"), str(info.value)
+
+
+def test_a_command_line_set_is_still_named_as_one(root: Path) -> None:
+    path = _write(root, '[[trial]]\npath = "data/a"\nset = ["matching.k_b=2"]\n')
+    with pytest.raises(ConfigError, match=r"^--set matching.k_b=x: matching.k_b must be"):
+        plan_trials([path], overrides=["matching.k_b=x"])
 
 
 def test_estimates_per_trial_and_from_the_command_line(root: Path) -> None:

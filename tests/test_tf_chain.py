@@ -15,7 +15,7 @@ from vo_eval.cli import main
 
 from vo_eval.config import Config
 from vo_eval.errors import InputError
-from vo_eval.io.ros.poses import TfTree, compose_chain
+from vo_eval.io.ros.poses import TfTree, _trajectory, compose_chain
 from vo_eval.io.ros.rosbags_log import BagSource, inspect_bag
 from vo_eval.io.topics import TopicOptions
 
@@ -162,3 +162,25 @@ def test_tree_errors_name_the_frames() -> None:
     tree.add("w", "c", 2, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0), False)  # w -> c moves
     with pytest.raises(InputError, match=r"static transform c->d has no valid rotation"):
         compose_chain(tree.chain("d", "w", "log"), "log", [])
+
+
+def test_repeated_stamps_are_noted_and_say_when_their_poses_disagree() -> None:
+    """A driver that sends one stamp twice: the first sample is kept. Repeats of the same
+    pose are only counted; repeats with another pose say so, and how far apart."""
+    stamps = np.array([1, 2, 2, 3, 3, 3], np.int64)
+    pose = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], (6, 1))
+    pose[:, 0] = [0.0, 1.0, 1.0, 2.0, 2.0, 2.0]
+    notes: list[str] = []
+    traj = _trajectory(stamps, pose.copy(), "/gt", notes)
+    assert traj.stamp_ns.tolist() == [1, 2, 3]
+    assert notes == ["/gt: dropped 3 samples repeating a timestamp"]
+    pose[2, 0] = 1.5  # half a metre from the first sample of its stamp
+    pose[5, 3:] = [0.0, 0.0, math.sin(0.05), math.cos(0.05)]  # turned by 0.1 rad
+    pose[4, 3:] = [0.0, 0.0, 0.0, -1.0]  # -q: the same rotation, not a disagreement
+    notes = []
+    traj = _trajectory(stamps, pose.copy(), "/gt", notes)
+    assert traj.position_m[:, 0].tolist() == [0.0, 1.0, 2.0]  # the first of each stamp
+    assert notes == [
+        "/gt: dropped 3 samples repeating a timestamp (2 with another pose than the first "
+        "sample of their stamp, which is kept: up to 0.5 m and 5.73° apart)"
+    ]

@@ -612,8 +612,11 @@ def config_layers(
     overrides: Sequence[str] = (),
     dataset_dir: Path | None = None,
     sensor: Path | None = None,
+    origins: Sequence[str] = (),
 ) -> list[Layer]:
-    """The layers of :func:`load_config`, lowest first, read and parsed (not validated)."""
+    """The layers of :func:`load_config`, lowest first, read and parsed (not validated).
+    ``origins[i]``, where given, names ``overrides[i]`` in messages (a manifest's
+    ``trial[0].set[1] = '…'``); the others are named ``--set TEXT``."""
     files: list[Path] = []
     if dataset_dir is not None and (dataset_dir / DATASET_CONFIG).exists():
         files.append(dataset_dir / DATASET_CONFIG)  # a FIFO or folder there is refused
@@ -624,8 +627,11 @@ def config_layers(
         if "sensor" not in table:
             raise ConfigError(f"{sensor}: a sensor file needs a [sensor] table")
         tables.append((str(sensor), _rename_deprecated({"sensor": table["sensor"]}, str(sensor))))
-    check_renamed_overrides(overrides)
-    tables.extend(override_layer(text) for text in overrides)
+    check_renamed_overrides(overrides, origins)
+    tables.extend(
+        override_layer(text, origins[i] if i < len(origins) else None)
+        for i, text in enumerate(overrides)
+    )
     return tables
 
 
@@ -633,27 +639,28 @@ def _file_layer(path: Path) -> Layer:
     return str(path), _rename_deprecated(read_toml(path), str(path))
 
 
-def check_renamed_overrides(overrides: Sequence[str]) -> None:
+def check_renamed_overrides(overrides: Sequence[str], origins: Sequence[str] = ()) -> None:
     """Refuse ``--set`` texts that give a key under both its old and its new name.
 
     Raises:
-        ConfigError: naming both ``--set`` texts.
+        ConfigError: naming both texts (``origins`` as in :func:`config_layers`).
     """
-    given: dict[str, str] = {}  # --set key -> its first text
-    for text in overrides:
-        given.setdefault(text.partition("=")[0].strip(), text)
+    given: dict[str, str] = {}  # key -> the first text's name
+    for i, text in enumerate(overrides):
+        given.setdefault(text.partition("=")[0].strip(),
+                         origins[i] if i < len(origins) else f"--set {text}")
     for old, new in RENAMED_KEYS.items():
         if old in given and new in given:
             raise ConfigError(
-                f"--set {given[old]} and --set {given[new]}: {old} is the old name of {new}: "
+                f"{given[old]} and {given[new]}: {old} is the old name of {new}: "
                 f"keep only {new}"
             )
 
 
-def override_layer(text: str) -> Layer:
-    """``--set section.key=value`` as a layer."""
+def override_layer(text: str, origin: str | None = None) -> Layer:
+    """``--set section.key=value`` as a layer, named ``origin`` (default ``--set TEXT``)."""
     key, value = parse_override(text)
-    origin = f"--set {text}"
+    origin = origin or f"--set {text}"
     return origin, _rename_deprecated(_nest(key, value), origin)
 
 

@@ -52,6 +52,7 @@ class ManifestTrial:
     name: str | None = None
     configs: tuple[Path, ...] = ()
     overrides: tuple[str, ...] = ()  # ``section.key=value``, the manifest's own first
+    override_origins: tuple[str, ...] = ()  # where each override is, for messages
     topics: TopicOptions | None = None
     estimates: tuple[EstimateSpec, ...] = ()  # in the order the table lists them
 
@@ -83,14 +84,16 @@ def _config_paths(value: Any, where: str, base: Path) -> tuple[Path, ...]:
     return tuple(paths)
 
 
-def _overrides(value: Any, where: str) -> tuple[str, ...]:
+def _overrides(value: Any, where: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The ``set`` texts and where each is (``WHERE[i] = 'text'``, for messages)."""
     sets = _strings(value, where)
-    for i, text in enumerate(sets):
+    origins = tuple(f"{where}[{i}] = {text!r}" for i, text in enumerate(sets))
+    for text, origin in zip(sets, origins, strict=True):
         try:
             parse_override(text)
         except ConfigError:  # says the same as this one, without the manifest's place
-            raise ConfigError(f"{where}[{i}] = {text!r}: expected 'section.key=value'") from None
-    return sets
+            raise ConfigError(f"{origin}: expected 'section.key=value'") from None
+    return sets, origins
 
 
 def _topics(value: Any, where: str) -> TopicOptions:
@@ -123,7 +126,10 @@ def _estimates(value: Any, where: str, base: Path) -> tuple[EstimateSpec, ...]:
 
 
 def _trial(
-    entry: Any, where: str, base: Path, common: tuple[tuple[Path, ...], tuple[str, ...]]
+    entry: Any,
+    where: str,
+    base: Path,
+    common: tuple[tuple[Path, ...], tuple[tuple[str, ...], tuple[str, ...]]],
 ) -> ManifestTrial:
     if not isinstance(entry, Mapping):
         raise ConfigError(f"{where} must be a table, got {entry!r}")
@@ -147,18 +153,20 @@ def _trial(
             "(it names a folder; '@' is reserved for sweep labels)"
         )
     configs = common[0] + _config_paths(entry.get("config", []), f"{where}.config", base)
-    overrides = common[1] + _overrides(entry.get("set", []), f"{where}.set")
+    own, own_origins = _overrides(entry.get("set", []), f"{where}.set")
+    overrides, origins = common[1][0] + own, common[1][1] + own_origins
     if "prior" in entry:
         prior = entry["prior"]
         if prior not in {k.value for k in PriorKind}:
             allowed = ", ".join(repr(k.value) for k in PriorKind)
             raise ConfigError(f"{where}.prior = {prior!r} is not one of {allowed}")
         overrides += (f"prior.kind={prior}",)
+        origins += (f"{where}.prior = {prior!r}",)
     topics = _topics(entry["topics"], f"{where}.topics") if "topics" in entry else None
     estimates = _estimates(entry.get("estimates", {}), f"{where}.estimates", base)
     return ManifestTrial(
-        path=path, name=name, configs=configs, overrides=overrides, topics=topics,
-        estimates=estimates,
+        path=path, name=name, configs=configs, overrides=overrides, override_origins=origins,
+        topics=topics, estimates=estimates,
     )
 
 

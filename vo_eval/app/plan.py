@@ -126,6 +126,7 @@ class _BaseTrial:
     topics: TopicOptions | None
     estimates: tuple[EstimateSpec, ...] = ()
     notes: tuple[str, ...] = ()
+    override_origins: tuple[str, ...] = ()  # a manifest's place of each override
 
 
 def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_BaseTrial]:
@@ -133,7 +134,7 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
     found: list[
         tuple[
             str | None, Path, tuple[Path, ...], tuple[str, ...], TopicOptions | None,
-            tuple[EstimateSpec, ...],
+            tuple[EstimateSpec, ...], tuple[str, ...],
         ]
     ]  # fmt: skip
     found = []
@@ -142,17 +143,18 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
         if is_manifest(inp):
             for t in load_manifest(inp):
                 found.append(
-                    (t.name, t.path, t.configs, t.overrides, t.topics or topics, t.estimates)
+                    (t.name, t.path, t.configs, t.overrides, t.topics or topics, t.estimates,
+                     t.override_origins)
                 )
         else:
-            found.extend((None, p, (), (), topics, ()) for p in discover_trials(inp))
+            found.extend((None, p, (), (), topics, (), ()) for p in discover_trials(inp))
     explicit = [name for name, *_ in found if name is not None]
     if len(set(explicit)) != len(explicit):
         dup = next(n for n in explicit if explicit.count(n) > 1)
         raise ConfigError(f"trial name {dup!r} is given by two manifests")
     taken = set(explicit)
     out: list[_BaseTrial] = []
-    for name, path, configs, overrides, tops, estimates in found:
+    for name, path, configs, overrides, tops, estimates, origins in found:
         said: tuple[str, ...] = ()
         if name is None:
             # `x/..` and `.` have no name of their own: name them from where they lead
@@ -165,7 +167,7 @@ def _base_trials(inputs: Sequence[Path], topics: TopicOptions | None) -> list[_B
             taken.add(name)
             if k > 1:
                 said = (f"named {name!r}: {base!r} is another trial's (name it in a manifest)",)
-        out.append(_BaseTrial(name, path, configs, overrides, tops, estimates, said))
+        out.append(_BaseTrial(name, path, configs, overrides, tops, estimates, said, origins))
     return out
 
 
@@ -207,12 +209,13 @@ def plan_trials(
             b.overrides,
             dataset_dir=b.path if b.path.is_dir() else None,
             sensor=sensor,
+            origins=b.override_origins,
         )
         for b in bases
     ]
     layers = {text: override_layer(text) for _, combo in combos for text in combo}
     for b in bases:  # any two --set texts of different keys meet in some combination
-        check_renamed_overrides([*b.overrides, *layers])
+        check_renamed_overrides([*b.overrides, *layers], b.override_origins)
     for layer in itertools.chain(*base_layers, layers.values()):
         check_layer(layer)
     specs: list[TrialSpec] = []

@@ -326,6 +326,24 @@ class PoseCollector:
         return _trajectory(*edges[0].samples(), where, notes)
 
 
+def _disagreeing(values: NDArray[np.float64], keep: NDArray[np.bool_]) -> str:
+    """For the note on dropped repeats: how many of them (``~keep``) give another pose than
+    the sample kept for their stamp (the first), and how far the farthest is; "" if none."""
+    first = np.maximum.accumulate(np.where(keep, np.arange(keep.size), 0))[~keep]
+    dropped = values[~keep]
+    moved = np.linalg.norm(dropped[:, :3] - values[first, :3], axis=1)
+    # q and -q are one rotation: the angle between them from |<q1, q2>| of unit quaternions
+    q1 = values[first, 3:] / np.linalg.norm(values[first, 3:], axis=1, keepdims=True)
+    q2 = dropped[:, 3:] / np.linalg.norm(dropped[:, 3:], axis=1, keepdims=True)
+    turned = 2.0 * np.arccos(np.clip(np.abs(np.sum(q1 * q2, axis=1)), 0.0, 1.0))
+    other = (moved > 1e-9) | (turned > 1e-9)
+    if not other.any():
+        return ""
+    return (f" ({np.count_nonzero(other)} with another pose than the first sample of their "
+            f"stamp, which is kept: up to {moved.max():.3g} m and "
+            f"{np.degrees(turned.max()):.3g}° apart)")
+
+
 def _trajectory(
     stamps: NDArray[np.int64], values: NDArray[np.float64], where: str, notes: list[str]
 ) -> Trajectory3D:
@@ -348,7 +366,8 @@ def _trajectory(
     keep = np.ones(stamps.shape[0], bool)
     keep[1:] = np.diff(stamps) > 0
     if np.count_nonzero(~keep):
-        notes.append(f"{where}: dropped {np.count_nonzero(~keep)} samples repeating a timestamp")
+        notes.append(f"{where}: dropped {np.count_nonzero(~keep)} samples repeating a timestamp"
+                     + _disagreeing(values, keep))
     values, norms = values[keep], norms[keep]
     # Renormalise only quaternions that are not unit to double precision, so that poses
     # written from an already normalised trajectory read back bit for bit.

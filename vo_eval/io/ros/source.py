@@ -139,6 +139,11 @@ class RosLogSource:
         try:
             self.notes = list(log.notes)
             self.truncation = log.truncation
+            if log.truncation and not log.types():
+                # Cut inside its first chunk (or before it): no topic to choose from, and
+                # "use --rgb-topic" would be beside the point.
+                where = log.truncation.removeprefix(f"{self.path}: ")
+                raise InputError(f"{self.path}: no message can be read before the cut: {where}")
             try:
                 self._open(log)
             except InputError as exc:
