@@ -6,6 +6,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import cv2
@@ -19,6 +20,7 @@ from vo_eval.cli import main
 
 from vo_eval.config import Config
 from vo_eval.errors import InputError
+from vo_eval.io.ros.images import CameraInfos
 from vo_eval.io.ros.mcap_log import McapSource, inspect_mcap
 from vo_eval.io.ros_msgs import SCHEMAS
 from vo_eval.io.topics import TopicOptions
@@ -801,3 +803,48 @@ def test_inspect_says_when_no_estimate_topic_is_there_and_frames_need_a_tf_topic
                        r"'geometry_msgs/msg/PoseStamped': ':map->base' picks a transform of a "
                        r"TF topic only"):  # fmt: skip
         McapSource(log, Config(), opts).open()
+
+
+def test_a_camera_info_that_changes_mid_log_stops_the_trial(tmp_path: Path) -> None:
+    """One camera model holds for a trial: later CameraInfos of the same intrinsics (another
+    stamp, frame id or ROI) are fine; one with another K is refused, naming it (only the
+    first was read: the frames after it were run with the first model)."""
+    same = [camera_info_msg(T0 + i * DT) for i in range(3)]
+    same[1]["header"]["frame_id"] = "a_much_longer_camera_frame"  # shifts the CDR padding
+    same[2]["roi"]["width"] = 4
+    infos = [(INFO, "sensor_msgs/msg/CameraInfo", m["header"]["stamp"]["sec"] * 10**9
+              + m["header"]["stamp"]["nanosec"], m) for m in same]
+    with McapSource(rgbd_log(tmp_path / "same.mcap", extra=infos), Config()) as src:
+        assert src.camera() is not None and src.camera().fx == 500.0  # type: ignore[union-attr]
+    changed = camera_info_msg(T0 + 2 * DT, fx=510.0)
+    log = rgbd_log(tmp_path / "changed.mcap",
+                   extra=[*infos[:2], (INFO, "sensor_msgs/msg/CameraInfo", T0 + 2 * DT, changed)])
+    with pytest.raises(InputError) as err:
+        McapSource(log, Config()).open()
+    assert str(err.value).startswith(f"{log}: topic '{INFO}': CameraInfo 3 gives other "
+                                     "intrinsics than the first (K (500.0, "), str(err.value)
+    assert "→ (510.0, " in str(err.value) and "\n" not in str(err.value)
+
+
+def test_camera_infos_decode_only_what_differs_after_the_header() -> None:
+    """The bytes after a header (ROS 1: seq, stamp, frame id) decide whether a CameraInfo
+    is decoded again; a change of stamp or frame id alone is not."""
+    def payload(seq: int, frame: bytes, body: bytes) -> bytes:
+        return struct.pack("<IIII", seq, 100 + seq, 0, len(frame)) + frame + body
+
+    decoded: list[bytes] = []
+    bodies = {b"A": 500.0, b"B": 500.0, b"C": 510.0}
+
+    def decode(data: bytes) -> Any:
+        decoded.append(data[-1:])
+        fx = bodies[data[-1:]]
+        return SimpleNamespace(width=W, height=H, K=[fx, 0, 8.0, 0, 501.0, 6.0, 0, 0, 1],
+                               distortion_model="plumb_bob", D=[0.0] * 5)
+
+    infos = CameraInfos("bag: topic '/info'")
+    for seq, frame, body in [(1, b"cam", b"A"), (2, b"camera", b"A"), (3, b"cam", b"B"),
+                             (4, b"cam", b"B")]:
+        infos.add(payload(seq, frame, body), "ros1", decode)
+    assert decoded == [b"A", b"B"]  # the first, and the one whose body changed (same K)
+    with pytest.raises(InputError, match=r"CameraInfo 5 gives other intrinsics .*K \(500.0"):
+        infos.add(payload(5, b"cam", b"C"), "ros1", decode)

@@ -22,6 +22,7 @@ from vo_eval.config import CameraConfig
 from vo_eval.errors import InputError
 from vo_eval.io import topics as tp
 from vo_eval.io.images import PNG_SIGNATURE, ImageLimit, decode_image
+from vo_eval.io.ros.container import CDR, ROS1
 from vo_eval.io.ros.fields import get_bytes, get_floats, get_int, get_str
 from vo_eval.io.ros_msgs import canonical_type
 
@@ -167,3 +168,73 @@ def camera_from_info(msg: Any, base: CameraConfig, where: str) -> CameraConfig:
     if len(d) not in (4, 5, 8, 12, 14) or not all(math.isfinite(v) for v in d):
         raise InputError(f"{where}: distortion {d!r} is not an OpenCV coefficient vector")
     return dataclasses.replace(base, fx=fx, fy=fy, cx=cx, cy=cy, distortion=d, depth_scale=MM_PER_M)
+
+
+def _intrinsics(msg: Any, where: str) -> dict[str, Any]:
+    """What of a CameraInfo the VO uses: the image size, K, the distortion model and D."""
+    k_field, d_field = ("K", "D") if not hasattr(msg, "k") and hasattr(msg, "K") else ("k", "d")
+    return {
+        "width": get_int(msg, "width", where),
+        "height": get_int(msg, "height", where),
+        "K": tuple(get_floats(msg, k_field, where)),
+        "distortion model": get_str(msg, "distortion_model", where),
+        "D": tuple(get_floats(msg, d_field, where)),
+    }
+
+
+class CameraInfos:
+    """The first CameraInfo of a log, and every later one checked against it: one camera
+    model holds for a trial, as one image size does (a driver that changes its resolution
+    or calibration mid-log would have the frames after it read with the first model).
+
+    A later message whose bytes after its header (stamp and frame) are those of the last
+    one checked is the same camera, without decoding it.
+    """
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.first: Any = None  # the first message, decoded
+        self._model: dict[str, Any] = {}
+        self._tail: bytes | None = None
+        self._count = 0
+
+    def add(self, data: bytes, encoding: str, decode: Any) -> None:
+        """One CameraInfo payload; ``decode`` turns it into a message.
+
+        Raises:
+            InputError: it gives other intrinsics (size, K, D) than the first one.
+        """
+        self._count += 1
+        tail = _after_header(encoding, data)
+        if self.first is not None and tail is not None and tail == self._tail:
+            return
+        msg = decode(data)
+        model = _intrinsics(msg, self.where)
+        self._tail = tail
+        if self.first is None:
+            self.first, self._model = msg, model
+            return
+        changed = [
+            f"{name} {reprlib.repr(self._model[name])} → {reprlib.repr(value)}"
+            for name, value in model.items() if value != self._model[name]
+        ]
+        if changed:
+            raise InputError(
+                f"{self.where}: CameraInfo {self._count} gives other intrinsics than the first "
+                f"({'; '.join(changed)}): one camera model holds for a trial (cut the log "
+                "where it changes)"
+            )
+
+
+def _after_header(encoding: str, data: bytes) -> bytes | None:
+    """The payload after its ``std_msgs/Header`` (stamp, frame id), or None if it cannot be
+    found without decoding: CDR (after the 4-byte encapsulation) and ROS 1 (after ``seq``)
+    both put the stamp's 8 bytes at offset 4 and the frame id's length at offset 12."""
+    if len(data) < 16 or encoding not in (CDR, ROS1):
+        return None
+    if encoding == CDR and not (data[0] == 0 and data[1] in (0, 1)):
+        return None
+    little = encoding == ROS1 or data[1] == 1
+    (length,) = struct.unpack_from("<I" if little else ">I", data, 12)
+    end = 16 + length
+    return data[end:] if end <= len(data) else None

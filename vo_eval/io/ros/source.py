@@ -32,7 +32,7 @@ from vo_eval.io.images import ImageLimit
 from vo_eval.io.ros import poses
 from vo_eval.io.ros.container import LogContainer, TopicDecoder, header_stamp_ns
 from vo_eval.io.ros.fields import get_int, get_stamp_ns
-from vo_eval.io.ros.images import camera_from_info, decode_colour, decode_depth
+from vo_eval.io.ros.images import CameraInfos, camera_from_info, decode_colour, decode_depth
 from vo_eval.io.ros.imu import ImuCollector
 from vo_eval.io.ros.poses import PoseCollector
 from vo_eval.io.tum import associate
@@ -69,7 +69,7 @@ class _Pass:
         accel: the Imu collector (None: no usable Imu topic).
         stamps: colour/depth topic → the stamps of its messages, in log order (int ns).
         first: colour/depth topic → its first payload.
-        info_msg: the first CameraInfo message, decoded.
+        infos: the CameraInfo messages: the first, the others checked against it.
     """
 
     info: str | None
@@ -87,7 +87,7 @@ class _Pass:
     accel: ImuCollector | None = None
     stamps: dict[str, array[int]] = field(default_factory=dict)
     first: dict[str, bytes] = field(default_factory=dict)
-    info_msg: Any = None
+    infos: CameraInfos | None = None
 
 
 class RosLogSource:
@@ -283,8 +283,9 @@ class RosLogSource:
                 run.stamps[topic].append(stamp)
                 run.first.setdefault(topic, data)
             elif topic == run.info:
-                if run.info_msg is None:
-                    run.info_msg = decoder.decode(data)
+                if run.infos is None:
+                    run.infos = CameraInfos(run.where[topic])
+                run.infos.add(data, decoder.encoding, decoder.decode)
             elif topic == run.imu:
                 if run.accel is not None:
                     try:
@@ -320,11 +321,12 @@ class RosLogSource:
         self._camera: CameraConfig | None = None
         w = h = 0
         if run.info is not None:
-            if run.info_msg is None:
+            if run.infos is None:
                 raise InputError(f"{run.where[run.info]}: no CameraInfo messages")
-            self._camera = camera_from_info(run.info_msg, self.cfg.camera, run.where[run.info])
-            w = get_int(run.info_msg, "width", run.where[run.info])
-            h = get_int(run.info_msg, "height", run.where[run.info])
+            info = run.infos.first
+            self._camera = camera_from_info(info, self.cfg.camera, run.where[run.info])
+            w = get_int(info, "width", run.where[run.info])
+            h = get_int(info, "height", run.where[run.info])
         # The camera's size bounds every image; without a CameraInfo size, the config's cap.
         self._limit = ImageLimit(self.cfg.input.max_image_pixels, max(w, 0), max(h, 0))
         types, where = self.selection.types, run.where
