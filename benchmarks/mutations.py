@@ -241,6 +241,24 @@ MUTATIONS: tuple[Mutation, ...] = (
              "if same.size:  # a TUM folder's", "if False:  # a TUM folder's", (T_DAMAGE,)),
     Mutation("a header nanosec of 10^9 or more read as a time", "vo_eval/io/ros/fields.py",
              "if not 0 <= nanosec < 1_000_000_000:", "if False:", (T_DAMAGE,)),
+    Mutation("a CameraInfo of other intrinsics mid-log accepted", "vo_eval/io/ros/images.py",
+             "        if changed:", "        if False:", ("tests/test_mcap_reader.py",)),
+    Mutation("a CameraInfo whose header alone differs is not decoded: compared whole",
+             "vo_eval/io/ros/images.py", "    return data[end:] if end <= len(data) else None",
+             "    return data", ("tests/test_mcap_reader.py",)),
+    Mutation("a usage error printed in click's four lines", "cli/__init__.py",
+             "            code = super().main(args, prog_name, complete_var, False, **extra)",
+             "            code = super().main(args, prog_name, complete_var, True, **extra)",
+             ("tests/test_cli_startup.py",)),
+    Mutation("a log cut before any message asks for a topic", "vo_eval/io/ros/source.py",
+             "            if log.truncation and not log.types():", "            if False:",
+             ("tests/test_hostile_inputs.py::test_a_cut_bag_is_marked_and_noted_in_the_summary",)),
+    Mutation("repeated pose stamps of other poses noted as plain repeats",
+             "vo_eval/io/ros/poses.py", "    if not other.any():", "    if True:",
+             ("tests/test_tf_chain.py",)),
+    Mutation("a manifest's set named as --set", "vo_eval/config.py",
+             "        override_layer(text, origins[i] if i < len(origins) else None)",
+             "        override_layer(text, None)", ("tests/test_manifest.py",)),
 )
 
 
@@ -274,7 +292,8 @@ def run(m: Mutation, every_failure: bool = False) -> tuple[str, str]:
         return "does not apply", f"{m.path}: {m.old!r} occurs {source.count(m.old)} times"
     with tempfile.TemporaryDirectory(prefix="vo-eval-mutant-") as tmp:
         repo = _copy(Path(tmp))
-        target = repo / m.path
+        # ``cli`` is copied as ``vo_eval/cli`` (what the installed package imports)
+        target = repo / ("vo_eval/" + m.path if m.path.startswith("cli/") else m.path)
         target.write_text(source.replace(m.old, m.new), encoding="utf-8")
         env = _env(repo)
         where = subprocess.run(
