@@ -12,8 +12,19 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+import simplejpeg
 from conftest import cut_sample
-from test_mcap_reader import RGB, H, W, camera_info_msg, compressed_msg, png, rgbd_log
+from test_mcap_reader import (
+    DT,
+    RGB,
+    T0,
+    H,
+    W,
+    camera_info_msg,
+    compressed_msg,
+    png,
+    rgbd_log,
+)
 
 from vo_eval.config import Config
 from vo_eval.errors import InputError
@@ -59,12 +70,13 @@ def test_header_sizes_match_what_opencv_decodes(w: int, h: int) -> None:
 
 @pytest.fixture
 def no_decoder(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Fail the test if OpenCV is asked to decode."""
+    """Fail the test if OpenCV or simplejpeg is asked to decode."""
 
-    def refuse(*args: object) -> None:
-        raise AssertionError("cv2.imdecode was called")
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a decoder was called")
 
     monkeypatch.setattr(cv2, "imdecode", refuse)
+    monkeypatch.setattr(simplejpeg, "decode_jpeg", refuse)
 
 
 def test_a_631_byte_jpeg_claiming_30000_squared_is_refused_unread(no_decoder: None) -> None:
@@ -149,6 +161,86 @@ def test_cut_jpeg_is_refused(no_decoder: None) -> None:
         decode_image(data[: len(data) - 100], cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24))
 
 
+@pytest.mark.parametrize("grey", [False, True])
+@pytest.mark.parametrize("progressive", [False, True])
+def test_a_jpeg_decodes_to_the_pixels_opencv_gives(grey: bool, progressive: bool) -> None:
+    image = _noise(64, 48)[:, :, 0] if grey else _noise(64, 48)
+    params = [cv2.IMWRITE_JPEG_QUALITY, 80, cv2.IMWRITE_JPEG_PROGRESSIVE, int(progressive)]
+    data = bytes(cv2.imencode(".jpg", image, params)[1].tobytes())
+    for flags in (cv2.IMREAD_COLOR, cv2.IMREAD_UNCHANGED):
+        ours = decode_image(data, flags, "f.jpg", ImageLimit(1 << 24))
+        theirs = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+        assert ours.dtype == np.uint8 and ours.shape == theirs.shape
+        assert np.array_equal(ours, theirs)
+
+
+def _scan_start(data: bytes) -> int:
+    """Where a baseline JPEG's entropy-coded data begins (after its SOS segment)."""
+    pos = data.index(b"\xff\xda")
+    return pos + 2 + struct.unpack_from(">H", data, pos + 2)[0]
+
+
+@pytest.mark.parametrize(
+    ("damage", "fragment"),
+    [  # the file still ends with EOI, so the header check passes both
+        (lambda d, s: d[:s] + bytes(range(40, 240)) + d[s + 200 :], "Corrupt JPEG data"),
+        (lambda d, s: d[: (s + len(d)) // 2] + b"\xff\xd9", "premature end of data segment"),
+    ],
+    ids=["bytes changed in the scan", "cut and closed with EOI"],
+)
+def test_a_jpeg_damaged_in_its_scan_is_refused_where_opencv_fills_it_grey(
+    damage: Any, fragment: str
+) -> None:
+    good = _jpeg(320, 240)
+    data = damage(good, _scan_start(good))
+    assert image_size(data) == ("JPEG", 320, 240)
+    grey = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    assert grey is not None and grey.shape == (240, 320, 3)  # OpenCV: an image, and a warning
+    refused = f"^f.jpg: corrupt or unsupported image: JPEG: .*{fragment}"
+    with pytest.raises(InputError, match=refused):
+        decode_image(data, cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24))
+
+
+def test_a_damaged_jpeg_frame_stops_a_run_in_one_line(tmp_path: Path) -> None:
+    """libjpeg's own warning ("Corrupt JPEG data: ...", from C to the process's stderr)
+    is not printed beside ours, and no result is written."""
+    trial = cut_sample(tmp_path / "t", 6)
+    lines = (trial / "rgb.txt").read_text().splitlines()
+    stamp, name = lines[3].split()
+    good = bytes(cv2.imencode(".jpg", cv2.imread(str(trial / name)))[1].tobytes())
+    start = _scan_start(good)
+    (trial / name).unlink()
+    jpg = name.replace(".png", ".jpg")
+    (trial / jpg).write_bytes(good[:start] + bytes(range(40, 240)) + good[start + 200 :])
+    lines[3] = f"{stamp} {jpg}"
+    (trial / "rgb.txt").write_text("\n".join(lines) + "\n")
+    exe = Path(sys.executable).parent / "vo-eval"
+    proc = subprocess.run([str(exe), "run", str(trial), "--out", str(tmp_path / "r"),
+                           "--no-figures"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("vo-eval: error: "), proc.stderr
+    assert f"{jpg}: corrupt or unsupported image: JPEG: Corrupt JPEG data" in proc.stderr
+    assert not (tmp_path / "r" / "run.json").exists()
+
+
+def test_a_damaged_jpeg_in_a_log_is_refused_naming_its_message(tmp_path: Path) -> None:
+    def colour(t: int, bgr: np.ndarray) -> Any:
+        data = bytes(cv2.imencode(".jpg", bgr)[1].tobytes())
+        if t == T0 + DT:
+            start = _scan_start(data)
+            data = data[:start] + bytes(range(40, 240)) + data[start + 200 :]
+        return RGB + "/compressed", "sensor_msgs/msg/CompressedImage", t + 10**6, \
+            compressed_msg(t, "jpeg", data)
+
+    log = rgbd_log(tmp_path / "jpeg.mcap", colour=colour)
+    with McapSource(log, Config()) as src:
+        frames = src.frames()
+        assert next(frames).bgr.shape == (H, W, 3)
+        with pytest.raises(InputError, match=r"/compressed.*: corrupt or unsupported image: "
+                           r"JPEG: Corrupt JPEG data"):
+            next(frames)
+
+
 def test_tum_frame_bomb_is_refused_before_decoding(tmp_path: Path, no_decoder: None) -> None:
     trial = cut_sample(tmp_path / "t", 3)
     first = (trial / "rgb.txt").read_text().split()[1]
@@ -169,7 +261,14 @@ def test_mcap_compressed_bomb_is_refused_against_camera_info(
         decoded.append(img.shape)
         return img
 
+    def recording_jpeg(data: bytes, *args: Any, **kwargs: Any) -> Any:
+        img = decode_jpeg(data, *args, **kwargs)
+        decoded.append(img.shape)
+        return img
+
+    decode_jpeg = simplejpeg.decode_jpeg
     monkeypatch.setattr(cv2, "imdecode", recording)
+    monkeypatch.setattr(simplejpeg, "decode_jpeg", recording_jpeg)
     big = _forge_jpeg(_jpeg(8, 8), 30000, 30000) if kind == "jpeg" else png(_noise(W * 2, H))
     info = [("/camera/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", 1,
              camera_info_msg(0))]

@@ -13,6 +13,14 @@ data (from C, past Python's ``sys.stderr``, in the decode thread too). A file cu
 changed after it was written fails these checks and is refused with one message of ours,
 without calling the decoder. Only a stream forged with valid CRCs can still reach libpng.
 
+A JPEG has no checksum, and libjpeg only warns about damaged scan data (bytes changed,
+or a file cut and closed with an EOI again): OpenCV prints the warning and returns the
+image with the rest of it grey, which the VO would track as if it were the scene. JPEGs
+are therefore decoded by libjpeg-turbo through ``simplejpeg`` in strict mode, where each
+such warning is an error; its pixels are libjpeg-turbo's, as OpenCV's (the same
+library), but as stored: an EXIF orientation tag, which OpenCV would apply, is not (a
+camera's intrinsics hold for the pixels it wrote).
+
 Both header readers are small loops over the bytes already in memory: no allocation
 that depends on a field read from the file.
 """
@@ -147,7 +155,8 @@ def image_size(data: bytes) -> tuple[str, int, int]:
 
 
 def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDArray[Any]:
-    """Decode PNG or JPEG ``data`` with OpenCV after checking its header (module docstring).
+    """Decode PNG ``data`` with OpenCV, JPEG with libjpeg-turbo in strict mode, after
+    checking its header (module docstring).
 
     Args:
         flags: ``cv2.IMREAD_COLOR`` (→ (H, W, 3) BGR) or ``cv2.IMREAD_UNCHANGED``.
@@ -167,6 +176,8 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
         raise InputError(
             f"{where}: {fmt} header claims a {width}x{height} image: {why}; refused before decoding"
         )
+    if fmt == "JPEG":
+        return _decode_jpeg(data, flags, where)
     import cv2  # here, not at the top: reading a log's index decodes nothing
 
     try:
@@ -178,6 +189,20 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     if img is None:
         raise InputError(f"{where}: corrupt or unsupported image ({fmt}, {len(data)} bytes)")
     return np.asarray(img)
+
+
+def _decode_jpeg(data: bytes, flags: int, where: str) -> NDArray[np.uint8]:
+    """A JPEG decoded strictly (module docstring): (H, W, 3) BGR, or with
+    ``cv2.IMREAD_UNCHANGED`` a greyscale JPEG as (H, W), as OpenCV gives them."""
+    import cv2
+    import simplejpeg
+
+    try:
+        grey = flags != cv2.IMREAD_COLOR and simplejpeg.decode_jpeg_header(data)[2] == "Gray"
+        img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=True)
+    except ValueError as exc:
+        raise InputError(f"{where}: corrupt or unsupported image: JPEG: {exc}") from exc
+    return np.asarray(img[:, :, 0] if grey else img)
 
 
 __all__ = ["PNG_SIGNATURE", "ImageLimit", "decode_image", "image_size"]
