@@ -61,7 +61,7 @@ def _convert(
     from vo_eval.config import DATASET_CONFIG, load_config
     from vo_eval.errors import InputError
     from vo_eval.io.convert import convert_to_mcap
-    from vo_eval.io.source import reader_for
+    from vo_eval.io.source import READERS, reader_for
     from vo_eval.paths import Output, check_io
 
     # DST may not be, hold or lie inside what the conversion reads.
@@ -69,14 +69,17 @@ def _convert(
         [("SRC", src), *(("--config", p) for p in configs)],
         [Output("DST", dst, parent_must_exist=True, suffix=".mcap")],
     )
-    reader = reader_for(src)
-    if reader is not None and (reader.name == "tum") != (kind == "tum"):
+    # The subcommand names the kind: a folder that is both a TUM folder and a rosbag2
+    # one is read as the one it names.
+    kinds = ("tum",) if kind == "tum" else tuple(r.name for r in READERS if r.name != "tum")
+    other_reader = None if reader_for(src, kinds) else reader_for(src)
+    if other_reader is not None:
         other, wanted = ("bag", "a TUM RGB-D folder") if kind == "tum" else ("tum", "a log")
-        raise InputError(f"{src}: {reader.what}, not {wanted}: use `vo-eval convert {other}`")
+        raise InputError(f"{src}: {other_reader.what}, not {wanted}: use `vo-eval convert {other}`")
     cfg = load_config(configs, overrides, dataset_dir=src if src.is_dir() else None)
     result = convert_to_mcap(
         src, dst, cfg, depth_format, colour_format=colour_format, overwrite=force, topics=topics,
-        allow_truncated=allow_truncated,
+        allow_truncated=allow_truncated, kinds=kinds,
     )
     if result.truncation:
         click.echo(f"vo-eval: warning: {result.truncation}; {result.path} holds the frames "

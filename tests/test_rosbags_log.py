@@ -22,7 +22,9 @@ from vo_eval.config import CameraConfig, Config, load_config
 from vo_eval.errors import InputError
 from vo_eval.frames import RGBDFrame
 from vo_eval.io.convert import ns_from_seconds
+from vo_eval.io.ros.mcap_log import McapSource
 from vo_eval.io.ros.rosbags_log import BagSource, inspect_bag
+from vo_eval.io.source import discover_trials
 from vo_eval.io.topics import TopicOptions
 from vo_eval.io.tum import TumSource
 from vo_eval.trajectory import Trajectory3D
@@ -588,3 +590,37 @@ def test_rosbag2_without_stored_definitions_uses_the_humble_types(tmp_path: Path
         assert src.ground_truth() is not None and src.camera() is not None
     for got, exp in zip(frames, _scene(), strict=True):
         np.testing.assert_array_equal(got.bgr, exp.bgr)
+
+
+def test_a_folder_both_tum_and_rosbag2_is_refused_not_read_as_either(tmp_path: Path) -> None:
+    """A rosbag2 folder with a TUM layout beside it (rgb.txt): run, inspect and convert
+    say so in one line instead of reading the TUM lists and leaving the bag unread."""
+    import subprocess
+    import sys
+
+    from conftest import cut_sample
+
+    both = tum_folder_bag(cut_sample(tmp_path / "tum", 3), tmp_path / "both", "ros2")
+    for name in ("depth.txt", "rgb", "depth"):
+        (both / name).symlink_to(tmp_path / "tum" / name)
+    rgb = (tmp_path / "tum" / "rgb.txt").read_text().splitlines()
+    (both / "rgb.txt").write_text("\n".join(rgb[:2]) + "\n")  # the folder: 2 frames, the bag 3
+    with pytest.raises(InputError) as err:
+        discover_trials(both)
+    assert_one_line(err, both, "both a TUM RGB-D folder (rgb.txt) and a rosbag2 folder")
+    exe = Path(sys.executable).parent / "vo-eval"
+    for args in (["run", str(both), "--out", str(tmp_path / "r")], ["inspect", str(both)]):
+        proc = subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert proc.stderr.count("\n") == 1 and "which one to read is not clear" in proc.stderr
+    assert not (tmp_path / "r").exists()
+    # convert names the kind: each subcommand reads the one it names
+    for kind in ("tum", "bag"):
+        dst = tmp_path / f"{kind}.mcap"
+        proc = subprocess.run([str(exe), "convert", kind, str(both), str(dst)],
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        with McapSource(dst, Config()) as src:
+            assert len(src) == (2 if kind == "tum" else 3)
+    (both / "metadata.yaml").unlink()  # then it is a TUM folder again
+    assert discover_trials(both) == [both]

@@ -26,7 +26,7 @@ import dataclasses
 import heapq
 import math
 import struct
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -277,9 +277,11 @@ def convert_to_mcap(
     overwrite: bool = False,
     topics: TopicOptions | None = None,
     allow_truncated: bool = False,
+    kinds: Sequence[str] = (),
 ) -> ConvertResult:
-    """An input vo-eval reads (a TUM RGB-D folder, a log) → a ROS 2 bag (see the module
-    docstring): its associated frames, ground truth and accelerometer.
+    """An input vo-eval reads (a TUM RGB-D folder, a log; ``kinds``: read as one of these,
+    :func:`~vo_eval.io.source.reader_for`) → a ROS 2 bag (see the module docstring): its
+    associated frames, ground truth and accelerometer.
 
     The intrinsics written are the input's (a log's CameraInfo), else ``cfg.camera``
     (TUM folders carry none); the Imu topic is written when the input has an
@@ -289,7 +291,7 @@ def convert_to_mcap(
         InputError: among others, the source is cut and not ``allow_truncated``: the
             output would read as a complete log.
     """
-    with open_source(Path(src), cfg, topics) as source:
+    with open_source(Path(src), cfg, topics, kinds) as source:
         cut = source.truncation
         if cut and not allow_truncated:
             raise InputError(

@@ -12,7 +12,7 @@ or inspected, so reading one kind of input does not load every other kind's libr
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -117,9 +117,22 @@ def input_kinds() -> str:
     return _either([r.what for r in READERS])
 
 
-def reader_for(path: Path) -> Reader | None:
-    """The reader that recognises ``path``, or None."""
-    return next((r for r in READERS if r.recognises(Path(path))), None)
+def reader_for(path: Path, kinds: Sequence[str] = ()) -> Reader | None:
+    """The reader that recognises ``path``, or None; ``kinds``: only these readers (by
+    :attr:`Reader.name`), as ``vo-eval convert tum`` or ``convert bag`` names them.
+
+    Raises:
+        InputError: more than one does (a folder with both an ``rgb.txt`` and a
+            ``metadata.yaml``): which recording the numbers would come from is not clear.
+    """
+    found = [r for r in READERS if (not kinds or r.name in kinds) and r.recognises(Path(path))]
+    if len(found) > 1:
+        raise InputError(
+            f"{path}: both {' and '.join(r.what for r in found)}: which one to read is not "
+            "clear (move one of them to a folder of its own, or convert the one you mean: "
+            "`vo-eval convert tum` or `vo-eval convert bag`)"
+        )
+    return found[0] if found else None
 
 
 def is_trial(path: Path) -> bool:
@@ -142,10 +155,13 @@ def discover_trials(path: Path) -> list[Path]:
     raise InputError(f"{path}: unsupported input (expected {kinds})")
 
 
-def open_source(path: Path, cfg: Config, topics: TopicOptions | None = None) -> FrameSource:
-    """A context-managed frame source for ``path`` (not yet opened). A path no reader
-    recognises goes to the TUM reader, whose errors say what a folder lacks."""
-    reader = reader_for(path) or READERS[0]
+def open_source(
+    path: Path, cfg: Config, topics: TopicOptions | None = None, kinds: Sequence[str] = ()
+) -> FrameSource:
+    """A context-managed frame source for ``path`` (not yet opened), read by the reader
+    :func:`reader_for` gives. A path no reader recognises goes to the TUM reader, whose
+    errors say what a folder lacks."""
+    reader = reader_for(path, kinds) or READERS[0]
     return reader.open(Path(path), cfg, topics)
 
 
