@@ -257,7 +257,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "vo_eval/io/ros/poses.py", "    if not other.any():", "    if True:",
              ("tests/test_tf_chain.py",)),
     Mutation("a JPEG decoded leniently: damaged scan data filled grey", "vo_eval/io/images.py",
-             'img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=True)',
+             'img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=strict)',
              'img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=False)',
              ("tests/test_images.py",)),
     Mutation("a folder both TUM and rosbag2 read as the TUM folder", "vo_eval/io/source.py",

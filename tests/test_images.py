@@ -196,9 +196,22 @@ def test_a_jpeg_damaged_in_its_scan_is_refused_where_opencv_fills_it_grey(
     assert image_size(data) == ("JPEG", 320, 240)
     grey = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     assert grey is not None and grey.shape == (240, 320, 3)  # OpenCV: an image, and a warning
-    refused = f"^f.jpg: corrupt or unsupported image: JPEG: .*{fragment}"
+    refused = f"^f.jpg: corrupt or unsupported image: JPEG: .*{fragment}.*accept_damaged_jpeg"
     with pytest.raises(InputError, match=refused):
         decode_image(data, cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24))
+    # input.accept_damaged_jpeg: used as libjpeg decodes it, as OpenCV would
+    used = decode_image(data, cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24, damaged_jpeg=True))
+    assert np.array_equal(used, grey)
+
+
+def test_a_jpeg_no_decoder_can_read_is_refused_without_the_hint() -> None:
+    good = _jpeg(64, 48)
+    start = _scan_start(good)
+    data = good[: start - 30] + bytes(30) + good[start:]  # inside the SOS/DHT headers
+    for lenient in (False, True):
+        with pytest.raises(InputError, match=r"^f\.jpg: corrupt or unsupported image: JPEG") as err:
+            decode_image(data, cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24, damaged_jpeg=lenient))
+        assert "accept_damaged_jpeg" not in str(err.value)
 
 
 def test_a_damaged_jpeg_frame_stops_a_run_in_one_line(tmp_path: Path) -> None:
@@ -221,6 +234,11 @@ def test_a_damaged_jpeg_frame_stops_a_run_in_one_line(tmp_path: Path) -> None:
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("vo-eval: error: "), proc.stderr
     assert f"{jpg}: corrupt or unsupported image: JPEG: Corrupt JPEG data" in proc.stderr
     assert not (tmp_path / "r" / "run.json").exists()
+    proc = subprocess.run([str(exe), "run", str(trial), "--out", str(tmp_path / "r"),
+                           "--no-figures", "--set", "input.accept_damaged_jpeg=true"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "Corrupt JPEG" not in proc.stderr  # libjpeg's warning is not printed either
 
 
 def test_a_damaged_jpeg_in_a_log_is_refused_naming_its_message(tmp_path: Path) -> None:

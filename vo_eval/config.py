@@ -251,6 +251,10 @@ class InputConfig:
     # rgb.txt / depth.txt entries that are absolute or climb out of the dataset folder
     # with '..' are refused unless this is set (symlinks inside the folder are followed).
     allow_paths_outside: bool = False
+    # A JPEG that libjpeg decodes only with a warning (damaged scan data: the rest of the
+    # image grey; or bytes after the last block, as some webcams pad their frames) is
+    # refused unless this is set; then it is used as decoded.
+    accept_damaged_jpeg: bool = False
     # Frames decode on this many threads while the VO runs (PNG/JPEG decoding releases
     # the GIL); `--jobs N` worker processes decode in their VO thread instead.
     decode_threads: int = 2

@@ -54,11 +54,14 @@ class ImageLimit:
         max_pixels: width × height cap (``input.max_image_pixels``).
         width, height: the camera's image size when the log states it (CameraInfo);
             0 when unknown. An image wider or taller than that is refused.
+        damaged_jpeg: a JPEG libjpeg decodes only with a warning is used as decoded
+            (``input.accept_damaged_jpeg``), not refused.
     """
 
     max_pixels: int
     width: int = 0
     height: int = 0
+    damaged_jpeg: bool = False  # input.accept_damaged_jpeg: decode as libjpeg can
 
     def problem(self, width: int, height: int) -> str:
         """Why a ``width`` × ``height`` image is refused ("" when it is not)."""
@@ -177,7 +180,7 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
             f"{where}: {fmt} header claims a {width}x{height} image: {why}; refused before decoding"
         )
     if fmt == "JPEG":
-        return _decode_jpeg(data, flags, where)
+        return _decode_jpeg(data, flags, where, strict=not limit.damaged_jpeg)
     import cv2  # here, not at the top: reading a log's index decodes nothing
 
     try:
@@ -191,18 +194,33 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     return np.asarray(img)
 
 
-def _decode_jpeg(data: bytes, flags: int, where: str) -> NDArray[np.uint8]:
-    """A JPEG decoded strictly (module docstring): (H, W, 3) BGR, or with
-    ``cv2.IMREAD_UNCHANGED`` a greyscale JPEG as (H, W), as OpenCV gives them."""
+def _decode_jpeg(data: bytes, flags: int, where: str, strict: bool) -> NDArray[np.uint8]:
+    """A JPEG decoded (``strict``: libjpeg's warnings are errors; module docstring):
+    (H, W, 3) BGR, or with ``cv2.IMREAD_UNCHANGED`` a greyscale JPEG as (H, W), as OpenCV
+    gives them."""
     import cv2
     import simplejpeg
 
     try:
         grey = flags != cv2.IMREAD_COLOR and simplejpeg.decode_jpeg_header(data)[2] == "Gray"
-        img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=True)
+        img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=strict)
     except ValueError as exc:
-        raise InputError(f"{where}: corrupt or unsupported image: JPEG: {exc}") from exc
+        hint = ""
+        if strict and _decodes_leniently(data):
+            hint = " (input.accept_damaged_jpeg = true uses it as decoded)"
+        raise InputError(f"{where}: corrupt or unsupported image: JPEG: {exc}{hint}") from exc
     return np.asarray(img[:, :, 0] if grey else img)
+
+
+def _decodes_leniently(data: bytes) -> bool:
+    """Whether libjpeg decodes ``data`` when its warnings are not errors."""
+    import simplejpeg
+
+    try:
+        simplejpeg.decode_jpeg(data, "BGR", strict=False)
+    except ValueError:
+        return False
+    return True
 
 
 __all__ = ["PNG_SIGNATURE", "ImageLimit", "decode_image", "image_size"]
