@@ -92,6 +92,10 @@ def _convert(
     if own is not None and own.is_file():  # its settings are in no topic of the bag
         click.echo(f"vo-eval: note: {own} (vertical, forward axis, levelling, ...) is not in "
                    f"the bag: run it with --config {own}", err=True)  # fmt: skip
+    if cfg.input.accept_damaged_jpeg:
+        click.echo(f"vo-eval: note: input.accept_damaged_jpeg = true: a JPEG frame libjpeg "
+                   f"found damaged is written to {result.path} as decoded (grey where the "
+                   "damage is), and nothing in it says so", err=True)  # fmt: skip
     if depth_format == "16UC1" and cfg.camera.depth_scale > 1000:
         click.echo(f"vo-eval: note: depth written in mm (16UC1): the source's "
                    f"1/{cfg.camera.depth_scale:g} m steps are rounded to 1 mm; "

@@ -174,6 +174,46 @@ def test_a_jpeg_decodes_to_the_pixels_opencv_gives(grey: bool, progressive: bool
         assert np.array_equal(ours, theirs)
 
 
+@pytest.mark.parametrize("name", ["sampling_4x2.jpg", "sampling_1x4.jpg"])
+def test_a_jpeg_of_unusual_chroma_sampling_decodes_as_opencv_decodes_it(name: str) -> None:
+    """4:1:0 (luma 4x2), which TurboJPEG's header reader cannot name, and 4:4:1 (1x4),
+    which simplejpeg cannot (made with libjpeg-turbo's cjpeg -sample): both decode, with
+    either flag, to OpenCV's pixels, not an error or a traceback."""
+    data = (Path(__file__).parent / "data" / name).read_bytes()
+    for flags in (cv2.IMREAD_COLOR, cv2.IMREAD_UNCHANGED):
+        for lenient in (False, True):
+            ours = decode_image(data, flags, name, ImageLimit(1 << 24, damaged_jpeg=lenient))
+            theirs = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+            assert ours.shape == theirs.shape == (32, 48, 3)
+            assert np.array_equal(ours, theirs)
+
+
+@pytest.mark.parametrize("fmt", ["PNG", "JPEG"])
+def test_an_exif_orientation_is_not_applied_to_either_format(fmt: str) -> None:
+    """The pixels as the camera stored them (its intrinsics hold for those): OpenCV would
+    turn a PNG's or a JPEG's image by an EXIF orientation of 6 (90°) by default."""
+    import io
+
+    from PIL import Image
+
+    image = Image.fromarray(_noise(40, 20))
+    exif = Image.Exif()
+    exif[0x0112] = 6  # Orientation: rotate 90° clockwise to view
+    buf = io.BytesIO()
+    image.save(buf, fmt, exif=exif, **({"quality": 95} if fmt == "JPEG" else {}))
+    data = buf.getvalue()
+    assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (40, 20, 3)
+    for flags in (cv2.IMREAD_COLOR, cv2.IMREAD_UNCHANGED):
+        assert decode_image(data, flags, "f", ImageLimit(1 << 24)).shape == (20, 40, 3)
+
+
+@pytest.mark.parametrize("padding", [b"\x00" * 7, b"\xff" * 16, b"\x00\xff\x00"])
+def test_bytes_after_the_end_marker_are_ignored(padding: bytes) -> None:
+    data = _jpeg(64, 48)
+    ours = decode_image(data + padding, cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24))
+    assert np.array_equal(ours, cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR))
+
+
 def _scan_start(data: bytes) -> int:
     """Where a baseline JPEG's entropy-coded data begins (after its SOS segment)."""
     pos = data.index(b"\xff\xda")
@@ -209,7 +249,7 @@ def test_a_jpeg_no_decoder_can_read_is_refused_without_the_hint() -> None:
     start = _scan_start(good)
     data = good[: start - 30] + bytes(30) + good[start:]  # inside the SOS/DHT headers
     for lenient in (False, True):
-        with pytest.raises(InputError, match=r"^f\.jpg: corrupt or unsupported image: JPEG") as err:
+        with pytest.raises(InputError, match=r"^f\.jpg: corrupt or unsupported image.*JPEG") as err:
             decode_image(data, cv2.IMREAD_COLOR, "f.jpg", ImageLimit(1 << 24, damaged_jpeg=lenient))
         assert "accept_damaged_jpeg" not in str(err.value)
 
@@ -239,6 +279,12 @@ def test_a_damaged_jpeg_frame_stops_a_run_in_one_line(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Corrupt JPEG" not in proc.stderr  # libjpeg's warning is not printed either
+    # converted so, the output cannot tell: convert says that it does not
+    proc = subprocess.run([str(exe), "convert", "tum", str(trial), str(tmp_path / "c.mcap"),
+                           "--set", "input.accept_damaged_jpeg=true"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "found damaged is written to" in proc.stderr and "nothing in it says so" in proc.stderr
 
 
 def test_a_damaged_jpeg_in_a_log_is_refused_naming_its_message(tmp_path: Path) -> None:

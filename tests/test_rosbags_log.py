@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
@@ -24,7 +25,7 @@ from vo_eval.frames import RGBDFrame
 from vo_eval.io.convert import ns_from_seconds
 from vo_eval.io.ros.mcap_log import McapSource
 from vo_eval.io.ros.rosbags_log import BagSource, inspect_bag
-from vo_eval.io.source import discover_trials
+from vo_eval.io.source import discover_trials, reader_for
 from vo_eval.io.topics import TopicOptions
 from vo_eval.io.tum import TumSource
 from vo_eval.trajectory import Trajectory3D
@@ -605,8 +606,9 @@ def test_a_folder_both_tum_and_rosbag2_is_refused_not_read_as_either(tmp_path: P
         (both / name).symlink_to(tmp_path / "tum" / name)
     rgb = (tmp_path / "tum" / "rgb.txt").read_text().splitlines()
     (both / "rgb.txt").write_text("\n".join(rgb[:2]) + "\n")  # the folder: 2 frames, the bag 3
+    assert discover_trials(both) == [both]  # a trial, of two kinds: opening it says so
     with pytest.raises(InputError) as err:
-        discover_trials(both)
+        reader_for(both)
     assert_one_line(err, both, "both a TUM RGB-D folder (rgb.txt) and a rosbag2 folder")
     exe = Path(sys.executable).parent / "vo-eval"
     for args in (["run", str(both), "--out", str(tmp_path / "r")], ["inspect", str(both)]):
@@ -622,5 +624,30 @@ def test_a_folder_both_tum_and_rosbag2_is_refused_not_read_as_either(tmp_path: P
         assert proc.returncode == 0, proc.stderr
         with McapSource(dst, Config()) as src:
             assert len(src) == (2 if kind == "tum" else 3)
+    # beside another trial in a folder, it is a failed row and the other one runs
+    parent = tmp_path / "parent"
+    parent.mkdir()
+    (parent / "good").symlink_to(tmp_path / "tum")
+    (parent / "both").symlink_to(both)
+    proc = subprocess.run([str(exe), "run", str(parent), "--out", str(tmp_path / "p"),
+                           "--no-figures"], capture_output=True, text=True, timeout=300)
+    rows = pd.read_csv(tmp_path / "p" / "summary.csv")
+    assert set(rows[rows.trial == "both"].method) == {"failed"}, proc.stderr
+    assert "failed" not in set(rows[rows.trial == "good"].method)
+    assert "which one to read is not clear" in proc.stderr
     (both / "metadata.yaml").unlink()  # then it is a TUM folder again
     assert discover_trials(both) == [both]
+
+
+def test_convert_bag_names_what_it_reads_when_the_source_is_neither(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "readme.txt").write_text("not a log\n")
+    exe = Path(sys.executable).parent / "vo-eval"
+    proc = subprocess.run([str(exe), "convert", "bag", str(tmp_path / "notes"),
+                           str(tmp_path / "x.mcap")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert proc.stderr == (f"vo-eval: error: {tmp_path / 'notes'}: not an .mcap file, a ROS 1 "
+                           ".bag file or a rosbag2 folder (metadata.yaml)\n")

@@ -18,8 +18,10 @@ or a file cut and closed with an EOI again): OpenCV prints the warning and retur
 image with the rest of it grey, which the VO would track as if it were the scene. JPEGs
 are therefore decoded by libjpeg-turbo through ``simplejpeg`` in strict mode, where each
 such warning is an error; its pixels are libjpeg-turbo's, as OpenCV's (the same
-library), but as stored: an EXIF orientation tag, which OpenCV would apply, is not (a
-camera's intrinsics hold for the pixels it wrote).
+library). One whose chroma sampling TurboJPEG's header reader cannot name (4:1:0, 3x1,
+which libjpeg decodes) goes to OpenCV as before. Neither a JPEG's nor a PNG's EXIF
+orientation, which OpenCV would apply, is: a camera's intrinsics hold for the pixels
+as it stored them.
 
 Both header readers are small loops over the bytes already in memory: no allocation
 that depends on a field read from the file.
@@ -116,8 +118,16 @@ def _png_size(data: bytes) -> tuple[int, int]:
 
 
 def _jpeg_size(data: bytes) -> tuple[int, int]:
-    """Width and height from a JPEG's first SOFn segment; the data must end with EOI."""
-    if not data.rstrip(b"\x00").endswith(_JPEG_EOI):
+    """Width and height from a JPEG's first SOFn segment (:func:`_jpeg_frame`)."""
+    width, height, _ = _jpeg_frame(data)
+    return width, height
+
+
+def _jpeg_frame(data: bytes) -> tuple[int, int, int]:
+    """Width, height and number of components from a JPEG's first SOFn segment; the data
+    must end with EOI (what follows it, zero or 0xFF padding as some cameras write, is
+    ignored as decoders ignore it)."""
+    if not data.rstrip(b"\x00\xff").endswith(_JPEG_EOI):
         raise ValueError("JPEG is cut short (no end-of-image marker)")
     pos = len(_JPEG_SOI)
     while pos + 4 <= len(data):
@@ -134,10 +144,10 @@ def _jpeg_size(data: bytes) -> tuple[int, int]:
         if length < 2:
             raise ValueError(f"JPEG segment at byte {pos} has length {length}")
         if marker in _SOF:
-            if pos + 9 > len(data):
+            if pos + 10 > len(data):
                 break
-            height, width = struct.unpack_from(">HH", data, pos + 5)
-            return width, height
+            height, width, components = struct.unpack_from(">HHB", data, pos + 5)
+            return width, height, components
         if marker in (0xDA, 0xD9):  # start of scan or end of image before any frame
             raise ValueError("JPEG has no frame header before its data")
         pos += 2 + length
@@ -181,8 +191,14 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
         )
     if fmt == "JPEG":
         return _decode_jpeg(data, flags, where, strict=not limit.damaged_jpeg)
+    return _decode_with_opencv(data, flags, where, fmt)
+
+
+def _decode_with_opencv(data: bytes, flags: int, where: str, fmt: str) -> NDArray[Any]:
     import cv2  # here, not at the top: reading a log's index decodes nothing
 
+    if flags == cv2.IMREAD_COLOR:  # the pixels as stored, as a JPEG's (module docstring)
+        flags |= cv2.IMREAD_IGNORE_ORIENTATION
     try:
         img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     except cv2.error as exc:
@@ -194,19 +210,28 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     return np.asarray(img)
 
 
-def _decode_jpeg(data: bytes, flags: int, where: str, strict: bool) -> NDArray[np.uint8]:
+# simplejpeg reads a JPEG's header through TurboJPEG's API, which knows the usual chroma
+# samplings only (4:4:4, 4:2:2, 4:2:0, 4:4:0, 4:1:1, 4:4:1, grey): it refuses 4:1:0 or
+# 3x1, which libjpeg itself decodes, with this message (and a damaged table with it).
+_UNKNOWN_SAMPLING = "Could not determine subsampling"
+
+
+def _decode_jpeg(data: bytes, flags: int, where: str, strict: bool) -> NDArray[Any]:
     """A JPEG decoded (``strict``: libjpeg's warnings are errors; module docstring):
     (H, W, 3) BGR, or with ``cv2.IMREAD_UNCHANGED`` a greyscale JPEG as (H, W), as OpenCV
-    gives them."""
+    gives them. One TurboJPEG cannot read the header of, or (not ``strict``) cannot
+    decode, goes to OpenCV, which decodes what libjpeg can."""
     import cv2
     import simplejpeg
 
+    grey = flags != cv2.IMREAD_COLOR and _jpeg_frame(data)[2] == 1
     try:
-        grey = flags != cv2.IMREAD_COLOR and simplejpeg.decode_jpeg_header(data)[2] == "Gray"
         img = simplejpeg.decode_jpeg(data, "GRAY" if grey else "BGR", strict=strict)
-    except ValueError as exc:
+    except (ValueError, KeyError) as exc:  # KeyError: a sampling simplejpeg has no name for
+        if not strict or _UNKNOWN_SAMPLING in str(exc):
+            return _decode_with_opencv(data, flags, where, "JPEG")
         hint = ""
-        if strict and _decodes_leniently(data):
+        if _decodes_leniently(data):
             hint = " (input.accept_damaged_jpeg = true uses it as decoded)"
         raise InputError(f"{where}: corrupt or unsupported image: JPEG: {exc}{hint}") from exc
     return np.asarray(img[:, :, 0] if grey else img)
@@ -218,7 +243,7 @@ def _decodes_leniently(data: bytes) -> bool:
 
     try:
         simplejpeg.decode_jpeg(data, "BGR", strict=False)
-    except ValueError:
+    except (ValueError, KeyError):
         return False
     return True
 

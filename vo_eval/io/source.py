@@ -136,8 +136,14 @@ def reader_for(path: Path, kinds: Sequence[str] = ()) -> Reader | None:
 
 
 def is_trial(path: Path) -> bool:
-    """True for an existing file or folder that a reader recognises."""
-    return (path.is_file() or path.is_dir()) and reader_for(path) is not None
+    """True for an existing file or folder that a reader recognises, or several do (it is
+    a trial; opening it says which kinds it is)."""
+    if not (path.is_file() or path.is_dir()):
+        return False
+    try:
+        return reader_for(path) is not None
+    except InputError:
+        return True
 
 
 def discover_trials(path: Path) -> list[Path]:
@@ -160,8 +166,13 @@ def open_source(
 ) -> FrameSource:
     """A context-managed frame source for ``path`` (not yet opened), read by the reader
     :func:`reader_for` gives. A path no reader recognises goes to the TUM reader, whose
-    errors say what a folder lacks."""
-    reader = reader_for(path, kinds) or READERS[0]
+    errors say what a folder lacks, unless ``kinds`` leaves it out."""
+    reader = reader_for(path, kinds)
+    if reader is None and kinds and READERS[0].name not in kinds:
+        check_input(path)
+        expected = _either([r.what for r in READERS if r.name in kinds])
+        raise InputError(f"{path}: not {expected}")
+    reader = reader or READERS[0]
     return reader.open(Path(path), cfg, topics)
 
 
