@@ -268,7 +268,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_rosbags_log.py",)),
     Mutation("a folder of both kinds among trials stops the run instead of failing its row",
              "vo_eval/io/source.py",
-             "        return reader_for(path) is not None\n    except InputError:\n        return True",
+             "        return reader_for(path) is not None\n"
+             "    except InputError:\n        return True",
              "        return reader_for(path) is not None\n    except InputError:\n        raise",
              ("tests/test_rosbags_log.py",)),
     Mutation("a JPEG of a sampling TurboJPEG cannot name refused", "vo_eval/io/images.py",
