@@ -284,3 +284,22 @@ def test_image_noise_table_is_the_rounded_gaussian() -> None:
         table = rounded_gaussian_table(sigma).astype(np.float64)
         assert table.mean() == pytest.approx(0.0, abs=1e-3)
         assert table.std() == pytest.approx(math.sqrt(sigma**2 + 1 / 12), rel=0.01)
+
+
+def test_texture_photos_are_read_as_frames_are_and_a_damaged_one_is_named(tmp_path: Any) -> None:
+    """``room.texture_dir``'s photos go through the frames' reader: the same pixels as
+    OpenCV's for good ones, a damaged JPEG (which OpenCV would fill grey) refused by name."""
+    from vo_eval.errors import InputError
+    from vo_eval.sim.scene import load_photos
+
+    rng = np.random.default_rng(3)
+    photo = cv2.GaussianBlur(rng.integers(0, 256, (60, 80, 3)).astype(np.uint8), (5, 5), 0)
+    cv2.imwrite(str(tmp_path / "a.png"), photo)
+    good = bytes(cv2.imencode(".jpg", photo)[1].tobytes())
+    (tmp_path / "b.jpg").write_bytes(good)
+    got = load_photos(tmp_path)
+    assert np.array_equal(got[0], photo)
+    assert np.array_equal(got[1], cv2.imdecode(np.frombuffer(good, np.uint8), cv2.IMREAD_COLOR))
+    (tmp_path / "b.jpg").write_bytes(good[: len(good) * 2 // 3] + b"\xff\xd9")
+    with pytest.raises(InputError, match=r"b\.jpg: corrupt or unsupported image: JPEG: Corrupt"):
+        load_photos(tmp_path)

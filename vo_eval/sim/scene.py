@@ -107,17 +107,18 @@ def _uv_extent(
 
 
 def load_photos(folder: Path) -> list[NDArray[np.uint8]]:
-    """The colour images of ``folder`` (sorted by name), as BGR uint8."""
+    """The colour images of ``folder`` (sorted by name), as BGR uint8, read as a trial's
+    frames are (:func:`~vo_eval.io.tum.read_image`: sized from the header, a damaged
+    one refused by name)."""
+    from vo_eval.config import InputConfig
+    from vo_eval.io.images import ImageLimit
+    from vo_eval.io.tum import read_image
+
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in {".png", ".jpg", ".jpeg"})
     if not files:
         raise InputError(f"{folder}: no .png/.jpg images to cut textures from")
-    photos = []
-    for f in files:
-        img = cv2.imread(str(f), cv2.IMREAD_COLOR)
-        if img is None:
-            raise InputError(f"{f}: cannot read image")
-        photos.append(np.asarray(img, dtype=np.uint8))
-    return photos
+    limit = ImageLimit(InputConfig().max_image_pixels)
+    return [np.asarray(read_image(f, cv2.IMREAD_COLOR, limit), np.uint8) for f in files]
 
 
 def _patches(
