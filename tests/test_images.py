@@ -220,11 +220,18 @@ def _scan_start(data: bytes) -> int:
     return pos + 2 + struct.unpack_from(">H", data, pos + 2)[0]
 
 
+def _scan_changed(data: bytes) -> bytes:
+    """``data`` with 200 bytes of its scan, from its start, replaced (still ending in EOI)."""
+    start = _scan_start(data)
+    return data[:start] + bytes(range(40, 240)) + data[start + 200 :]
+
+
 @pytest.mark.parametrize(
     ("damage", "fragment"),
     [  # the file still ends with EOI, so the header check passes both
-        (lambda d, s: d[:s] + bytes(range(40, 240)) + d[s + 200 :], "Corrupt JPEG data"),
-        (lambda d, s: d[: (s + len(d)) // 2] + b"\xff\xd9", "premature end of data segment"),
+        (_scan_changed, "Corrupt JPEG data"),
+        (lambda d: d[: (_scan_start(d) + len(d)) // 2] + b"\xff\xd9",
+         "premature end of data segment"),
     ],
     ids=["bytes changed in the scan", "cut and closed with EOI"],
 )
@@ -232,7 +239,7 @@ def test_a_jpeg_damaged_in_its_scan_is_refused_where_opencv_fills_it_grey(
     damage: Any, fragment: str
 ) -> None:
     good = _jpeg(320, 240)
-    data = damage(good, _scan_start(good))
+    data = damage(good)
     assert image_size(data) == ("JPEG", 320, 240)
     grey = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     assert grey is not None and grey.shape == (240, 320, 3)  # OpenCV: an image, and a warning
@@ -261,10 +268,9 @@ def test_a_damaged_jpeg_frame_stops_a_run_in_one_line(tmp_path: Path) -> None:
     lines = (trial / "rgb.txt").read_text().splitlines()
     stamp, name = lines[3].split()
     good = bytes(cv2.imencode(".jpg", cv2.imread(str(trial / name)))[1].tobytes())
-    start = _scan_start(good)
     (trial / name).unlink()
     jpg = name.replace(".png", ".jpg")
-    (trial / jpg).write_bytes(good[:start] + bytes(range(40, 240)) + good[start + 200 :])
+    (trial / jpg).write_bytes(_scan_changed(good))
     lines[3] = f"{stamp} {jpg}"
     (trial / "rgb.txt").write_text("\n".join(lines) + "\n")
     exe = Path(sys.executable).parent / "vo-eval"
@@ -291,8 +297,7 @@ def test_a_damaged_jpeg_in_a_log_is_refused_naming_its_message(tmp_path: Path) -
     def colour(t: int, bgr: np.ndarray) -> Any:
         data = bytes(cv2.imencode(".jpg", bgr)[1].tobytes())
         if t == T0 + DT:
-            start = _scan_start(data)
-            data = data[:start] + bytes(range(40, 240)) + data[start + 200 :]
+            data = _scan_changed(data)
         return RGB + "/compressed", "sensor_msgs/msg/CompressedImage", t + 10**6, \
             compressed_msg(t, "jpeg", data)
 

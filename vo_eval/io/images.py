@@ -32,12 +32,15 @@ from __future__ import annotations
 import struct
 import zlib
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.errors import InputError
+
+if TYPE_CHECKING:
+    from vo_eval.config import InputConfig
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_SOI = b"\xff\xd8"
@@ -64,6 +67,11 @@ class ImageLimit:
     width: int = 0
     height: int = 0
     damaged_jpeg: bool = False  # input.accept_damaged_jpeg: decode as libjpeg can
+
+    @classmethod
+    def of(cls, cfg: InputConfig, width: int = 0, height: int = 0) -> ImageLimit:
+        """The limit ``[input]`` sets, for a camera of ``width`` × ``height`` (0: unknown)."""
+        return cls(cfg.max_image_pixels, max(width, 0), max(height, 0), cfg.accept_damaged_jpeg)
 
     def problem(self, width: int, height: int) -> str:
         """Why a ``width`` × ``height`` image is refused ("" when it is not)."""

@@ -368,8 +368,7 @@ class TumSource:
         """One loader per associated frame, in time order; each reads and decodes its
         colour and depth PNG (:class:`~vo_eval.frames.FrameSource`)."""
         scale = self.cfg.camera.depth_scale
-        limit = ImageLimit(self.cfg.input.max_image_pixels,
-                           damaged_jpeg=self.cfg.input.accept_damaged_jpeg)
+        limit = ImageLimit.of(self.cfg.input)
         for stamp, rgb_rel, depth_rel in zip(
             self._stamps.tolist(), self._rgb, self._depth, strict=True
         ):

@@ -117,7 +117,7 @@ def load_photos(folder: Path) -> list[NDArray[np.uint8]]:
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in {".png", ".jpg", ".jpeg"})
     if not files:
         raise InputError(f"{folder}: no .png/.jpg images to cut textures from")
-    limit = ImageLimit(InputConfig().max_image_pixels)
+    limit = ImageLimit.of(InputConfig())
     return [np.asarray(read_image(f, cv2.IMREAD_COLOR, limit), np.uint8) for f in files]
 
 

@@ -328,10 +328,7 @@ class RosLogSource:
             w = get_int(info, "width", run.where[run.info])
             h = get_int(info, "height", run.where[run.info])
         # The camera's size bounds every image; without a CameraInfo size, the config's cap.
-        self._limit = ImageLimit(
-            self.cfg.input.max_image_pixels, max(w, 0), max(h, 0),
-            self.cfg.input.accept_damaged_jpeg,
-        )
+        self._limit = ImageLimit.of(self.cfg.input, w, h)
         types, where = self.selection.types, run.where
         colour_msg = run.decoders[self._rgb].decode(run.first[self._rgb])
         colour0 = decode_colour(colour_msg, types[self._rgb], where[self._rgb], self._limit)
