@@ -121,6 +121,7 @@ trial = Path(sys.argv[2])
 spec = app_run.TrialSpec("t", trial, load_config([], dataset_dir=trial))
 app_run.run_and_draw(spec, figures=sys.argv[3] == "1")
 seen["after"] = [m for m in LIBS if m in sys.modules]
+seen["unused"] = [m for m in ("scipy.signal", "scipy.stats") if m in sys.modules]
 Path(sys.argv[1]).write_text(json.dumps(seen))
 """
 
@@ -143,6 +144,7 @@ def test_a_trial_decodes_before_it_imports_scipy_pandas_or_matplotlib(
     seen = json.loads(out.read_text())
     assert seen["imported"] == [] and seen["first_frame"] == []
     assert seen["after"] == (["scipy", "pandas", "matplotlib"] if figures else ["scipy"])
+    assert seen["unused"] == []  # 0.7 s of imports for two filters (vo_eval.eval.filters)
 
 
 # ------------------------------------------------------------------ the table of commands

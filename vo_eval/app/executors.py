@@ -118,7 +118,7 @@ class SerialExecutor(Executor[T, R]):
 # thread straight away; LATER: the evaluation's, imported on a background thread while
 # the VO runs. The worker processes' fork server imports both (ProcessExecutor).
 FIRST_MODULES = ("scipy.special", "scipy.spatial", "scipy.spatial.transform")
-LATER_MODULES = ("scipy.signal",)
+LATER_MODULES = ("scipy.fft",)
 HEAVY_MODULES = FIRST_MODULES + LATER_MODULES
 
 _DONE = object()

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vo_eval.config import EvaluationConfig, Smoothing, Vertical
 from vo_eval.errors import EvaluationError
+from vo_eval.eval.filters import savgol_filter
 from vo_eval.trajectory import Trajectory3D
 
 # scipy is imported in the functions that use it: a run starts decoding its frames before
@@ -376,13 +377,11 @@ def _smooth_segment(
         for j, col in enumerate(data):
             out[:, j] = col
         return
-    from scipy.signal import savgol_filter
-
     grid = np.linspace(t_s[0], t_s[-1], m)
     resampled = out if m == len(t_s) else np.empty((m, len(data)))
     for j, col in enumerate(data):
         resampled[:, j] = np.interp(grid, t_s, col)
-    smoothed = savgol_filter(resampled, window, _SAVGOL_ORDER, axis=0, mode="interp")
+    smoothed = savgol_filter(resampled, window, _SAVGOL_ORDER)
     del resampled
     for j in range(len(data)):
         out[:, j] = np.interp(t_s, grid, smoothed[:, j])

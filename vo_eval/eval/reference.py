@@ -61,8 +61,8 @@ class GroundTruth:
     @functools.cached_property
     def track(self) -> PlanarTrack:
         """``planar`` smoothed before differencing: what the metrics use. Smoothed when
-        first asked for, after the VO unless the prior is the ground truth's: scipy.signal
-        is then loaded (app.executors.LATER_MODULES)."""
+        first asked for, after the VO unless the prior is the ground truth's: the
+        evaluation's libraries are then loaded (app.executors.LATER_MODULES)."""
         return smooth_track(self.planar, self.smoothing_window_s, self.smoothing)
 
 

@@ -22,8 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-# scipy is imported in the functions that use it: a run starts decoding its frames before
-# it loads (vo_eval.app.executors.HEAVY_MODULES).
+from vo_eval.eval.filters import correlate_valid
 
 # A yaw rate whose standard deviation is below this is flat (the robot does not turn,
 # or the signal is synthetic and constant): its correlation is undefined. Real sensors'
@@ -249,8 +248,6 @@ def _lagged_sums(
     widened by k_max. The rates are computed again here rather than kept from pass 1:
     that would hold whole-grid arrays, and recomputing costs less than the correlations.
     """
-    from scipy import signal
-
     sums = np.zeros((6, 2 * k_max + 1))
     for j0, j1 in grid.blocks():
         x, mx = grid.rate(vo, j0, j1)
@@ -258,10 +255,11 @@ def _lagged_sums(
         x = np.where(mx, x - mean[0], 0.0)  # centred: less cancellation in the sums below
         y = np.where(my, y - mean[1], 0.0)
         fx, fy = mx.astype(np.float64), my.astype(np.float64)
-        pairs = ((fx, fy), (x, fy), (fx, y), (x, y), (x * x, fy), (fx, y * y))
-        for total, (a, b) in zip(sums, pairs, strict=True):
-            # correlate(b, a, "valid")[j] = Σ_i a[i] b[i + j]: lag k = k_max − j
-            total += signal.correlate(b, a, mode="valid", method="fft")[::-1]
+        # (fx, fy), (x, fy), (fx, y), (x, y), (x², fy), (fx, y²): the sums' order above
+        pairs = ((0, 0), (1, 0), (0, 1), (1, 1), (2, 0), (0, 2))
+        lagged = correlate_valid((fx, x, x * x), (fy, y, y * y), pairs)
+        for total, c in zip(sums, lagged, strict=True):
+            total += c[::-1]  # c[j] = Σ_i a[i] b[i + j]: lag k = k_max − j
     return sums
 
 
