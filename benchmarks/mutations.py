@@ -230,6 +230,11 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("noise σ² as mean r², not Σ r² / Σ E[r²]/σ²", "vo_eval/eval/groundtruth.py",
              "return float(np.sqrt(np.sum(r2[keep]) / np.sum(expected[keep])))",
              "return float(np.sqrt(np.mean(r2[keep])))", (T_GT,)),
+    Mutation("Savitzky–Golay edges fitted one sample in", "vo_eval/eval/filters.py",
+             "(fit @ columns[:window])", "(fit @ columns[1 : window + 1])",
+             ("tests/test_filters.py",)),
+    Mutation("cross-correlation read one lag late", "vo_eval/eval/filters.py",
+             "nfft)[n - 1 : size]", "nfft)[n : size + 1]", ("tests/test_filters.py",)),
     # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
     Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
              "crc = zlib.crc32(data) if chunk.uncompressed_crc else 0",
