@@ -4,8 +4,9 @@ Importing scipy.signal costs a run about 0.7 s of CPU holding the GIL (it import
 scipy.stats, scipy.interpolate and scipy.optimize whole, and scipy 1.17 parses every
 decorated function's docstring while doing so). What the two do on the 200 frames of
 ``tum_fr1_xyz`` is far less: 0.13 ms to smooth its 664 mocap samples (three columns),
-5.5 ms for the clock-offset estimate. ``benchmarks/end_to_end.py`` measures the run. The tests compare both with scipy.signal's own: the correlation gives the same bits,
-the smoothing agrees to 1e-12 of the signal's size.
+5.5 ms for the clock-offset estimate. ``benchmarks/end_to_end.py`` measures the run.
+The tests compare both with scipy.signal's own: the correlation gives the same bits, the
+smoothing agrees to 1e-12 of the signal's size.
 """
 
 from __future__ import annotations
