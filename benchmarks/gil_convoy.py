@@ -39,8 +39,9 @@ from end_to_end import decode, first_frames, frame_files
 
 from vo_eval.app import executors
 from vo_eval.config import load_config
-from vo_eval.io import images
+from vo_eval.io import png as png_module
 from vo_eval.io.images import image_size
+from vo_eval.io.png import checked_png, png_layout
 from vo_eval.io.tum import TumSource
 from vo_eval.paths import file_problem
 from vo_eval.vo.features import detect_frame
@@ -106,7 +107,7 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
     if beside_busy:
         hog.start()
     spent: dict[str, float] = {}
-    piece = images._CRC_PIECE
+    piece = png_module._CRC_PIECE
 
     def timed(step: str, fn: Any, *args: Any) -> Any:
         start = time.perf_counter()
@@ -114,7 +115,7 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
         spent[step] = spent.get(step, 0.0) + time.perf_counter() - start
         return value
 
-    def decoded(data: bytes, flags: int) -> Any:
+    def decoded(data: bytes | bytearray, flags: int) -> Any:
         return cv2.imdecode(np.frombuffer(data, np.uint8), flags)
 
     for rgb, depth in pairs:
@@ -124,12 +125,14 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
         depth_b = timed("read the bytes", depth.read_bytes)
         timed("header and CRCs", image_size, rgb_b)
         timed("header and CRCs", image_size, depth_b)
-        images._CRC_PIECE = 1 << 30  # each chunk's CRC in one zlib.crc32 call, as before
+        png_module._CRC_PIECE = 1 << 30  # each chunk's CRC in one zlib.crc32 call, as before
         timed("  (whole chunks)", image_size, rgb_b)
         timed("  (whole chunks)", image_size, depth_b)
-        images._CRC_PIECE = piece
-        bgr = timed("decode colour", decoded, rgb_b, cv2.IMREAD_COLOR)
-        raw = timed("decode depth", decoded, depth_b, cv2.IMREAD_UNCHANGED)
+        png_module._CRC_PIECE = piece
+        rgb_s = timed("inflate, check, store", checked_png, rgb_b, png_layout(rgb_b))
+        depth_s = timed("inflate, check, store", checked_png, depth_b, png_layout(depth_b))
+        bgr = timed("decode colour", decoded, rgb_s, cv2.IMREAD_COLOR)
+        raw = timed("decode depth", decoded, depth_s, cv2.IMREAD_UNCHANGED)
         depth_m = timed("depth to metres", np.divide, raw, scale)
         timed("detection", detect_frame, bgr, depth_m, cfg.features, True)
     stop.set()

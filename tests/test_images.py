@@ -138,7 +138,7 @@ def test_the_crc_check_never_lets_the_gil_go(monkeypatch: pytest.MonkeyPatch) ->
     back from it waits behind the VO's thread. The header check hands it no more."""
     import zlib
 
-    import vo_eval.io.images as images
+    import vo_eval.io.png as png_module
 
     sizes: list[int] = []
 
@@ -148,7 +148,7 @@ def test_the_crc_check_never_lets_the_gil_go(monkeypatch: pytest.MonkeyPatch) ->
             sizes.append(len(data))
             return zlib.crc32(data, value)
 
-    monkeypatch.setattr(images, "zlib", Recording)
+    monkeypatch.setattr(png_module, "zlib", Recording)
     data = png(_noise(640, 480))
     assert image_size(data) == ("PNG", 640, 480)
     assert sizes and max(sizes) <= 5 * 1024

@@ -6,12 +6,14 @@ from the PNG ``IHDR`` chunk or the JPEG ``SOFn`` segment and refused above the l
 (:class:`ImageLimit`: the camera's size when the log states it, else
 ``input.max_image_pixels``) before OpenCV sees the data.
 
-A PNG's chunks are also checked against their CRCs, and a JPEG must end with its EOI
+A PNG's chunks are also checked against their CRCs and its image data against their
+zlib checksum and the header's size (``vo_eval.io.png``), and a JPEG must end with its EOI
 marker: OpenCV's decoders leave libpng's and libjpeg's default message handlers in
 place, which print ``libpng error: …`` or ``Corrupt JPEG data: …`` to stderr on damaged
-data (from C, past Python's ``sys.stderr``, in the decode thread too). A file cut short or
-changed after it was written fails these checks and is refused with one message of ours,
-without calling the decoder. Only a stream forged with valid CRCs can still reach libpng.
+data (from C, past Python's ``sys.stderr``, in the decode thread too), and libpng only
+warns about a wrong zlib checksum, decoding the wrong pixels. A file cut short, changed
+after it was written or written with corrupt image data fails these checks and is
+refused with one message of ours, without calling the decoder.
 
 A JPEG has no checksum, and libjpeg only warns about damaged scan data (bytes changed,
 or a file cut and closed with an EOI again): OpenCV prints the warning and returns the
@@ -30,7 +32,6 @@ that depends on a field read from the file.
 from __future__ import annotations
 
 import struct
-import zlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -38,11 +39,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vo_eval.errors import InputError
+from vo_eval.io.png import PNG_SIGNATURE, PngLayout, checked_png, png_layout
 
 if TYPE_CHECKING:
     from vo_eval.config import InputConfig
 
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _JPEG_SOI = b"\xff\xd8"
 _JPEG_EOI = b"\xff\xd9"
 # Start-of-frame markers (baseline, extended, progressive, lossless, arithmetic): the
@@ -82,47 +83,6 @@ class ImageLimit:
         if width * height > self.max_pixels:
             return f"too large (more than input.max_image_pixels = {self.max_pixels} pixels)"
         return ""
-
-
-# CPython's zlib.crc32 lets the GIL go for any buffer over 5 kB and a PNG's IDAT chunks
-# are 8 kB, about 80 a frame; coming back from each, a decode thread waits for the GIL
-# behind the VO's thread (up to the switch interval). Pieces of at most 5 kB keep it: the
-# whole header check takes about 0.4 ms a frame, 0.9 ms beside a busy Python thread
-# against 7 ms in whole chunks (python benchmarks/gil_convoy.py, "header and CRCs").
-_CRC_PIECE = 5 * 1024
-
-
-def _crc32(chunk: memoryview) -> int:
-    """zlib's CRC-32 of ``chunk``, computed without releasing the GIL."""
-    crc = 0
-    for start in range(0, len(chunk), _CRC_PIECE):
-        crc = zlib.crc32(chunk[start : start + _CRC_PIECE], crc)
-    return crc
-
-
-def _png_size(data: bytes) -> tuple[int, int]:
-    """Width and height of a PNG, after checking every chunk's CRC up to ``IEND``."""
-    view = memoryview(data)  # slices without copies
-    pos = len(PNG_SIGNATURE)
-    size: tuple[int, int] | None = None
-    while True:
-        if pos + 8 > len(data):
-            raise ValueError("PNG is cut short (no IEND chunk)")
-        length, raw_kind = struct.unpack_from(">I4s", data, pos)
-        kind = raw_kind.decode("latin-1")
-        end = pos + 8 + length + 4
-        if end > len(data):
-            raise ValueError(f"PNG is cut short inside its {kind!r} chunk")
-        (crc,) = struct.unpack_from(">I", data, end - 4)
-        if _crc32(view[pos + 4 : end - 4]) != crc:
-            raise ValueError(f"PNG {kind!r} chunk fails its CRC (damaged file)")
-        if size is None:
-            if kind != "IHDR" or length < 8:
-                raise ValueError("PNG does not start with an IHDR chunk")
-            size = struct.unpack_from(">II", data, pos + 8)
-        if kind == "IEND":
-            return size
-        pos = end
 
 
 def _jpeg_size(data: bytes) -> tuple[int, int]:
@@ -169,7 +129,8 @@ def image_size(data: bytes) -> tuple[str, int, int]:
         ValueError: another format, or a damaged or cut header (the message says which).
     """
     if data.startswith(PNG_SIGNATURE):
-        return ("PNG", *_png_size(data))
+        layout = png_layout(data)
+        return ("PNG", layout.width, layout.height)
     if data.startswith(_JPEG_SOI):
         return ("JPEG", *_jpeg_size(data))
     raise ValueError(f"not a PNG or JPEG image (starts with {data[:8]!r})")
@@ -189,7 +150,8 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     if not data:
         raise InputError(f"{where}: empty image data")
     try:
-        fmt, width, height = image_size(data)
+        layout = png_layout(data) if data.startswith(PNG_SIGNATURE) else None
+        fmt, width, height = ("PNG", layout.width, layout.height) if layout else image_size(data)
     except ValueError as exc:
         raise InputError(f"{where}: corrupt or unsupported image: {exc}") from exc
     why = limit.problem(width, height)
@@ -197,12 +159,24 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
         raise InputError(
             f"{where}: {fmt} header claims a {width}x{height} image: {why}; refused before decoding"
         )
-    if fmt == "JPEG":
+    if layout is None:
         return _decode_jpeg(data, flags, where, strict=not limit.damaged_jpeg)
-    return _decode_with_opencv(data, flags, where, fmt)
+    return _decode_png(data, layout, flags, where)
 
 
-def _decode_with_opencv(data: bytes, flags: int, where: str, fmt: str) -> NDArray[Any]:
+def _decode_png(data: bytes, layout: PngLayout, flags: int, where: str) -> NDArray[Any]:
+    """A PNG decoded by OpenCV once its image data passed their zlib check
+    (``vo_eval.io.png``)."""
+    try:
+        stored = checked_png(data, layout)
+    except ValueError as exc:
+        raise InputError(f"{where}: corrupt or unsupported image: {exc}") from exc
+    return _decode_with_opencv(stored, flags, where, "PNG")
+
+
+def _decode_with_opencv(
+    data: bytes | bytearray, flags: int, where: str, fmt: str
+) -> NDArray[Any]:
     import cv2  # here, not at the top: reading a log's index decodes nothing
 
     if flags == cv2.IMREAD_COLOR:  # the pixels as stored, as a JPEG's (module docstring)

@@ -1,0 +1,213 @@
+"""vo_eval/io/png.py: a PNG's zlib stream is checked before OpenCV decodes it, and the
+stored form handed to OpenCV decodes to the original's pixels, for every PNG layout."""
+
+from __future__ import annotations
+
+import io
+import struct
+import subprocess
+import sys
+import tracemalloc
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from conftest import cut_sample
+from PIL import Image
+
+from vo_eval.errors import InputError
+from vo_eval.io.images import ImageLimit, decode_image
+from vo_eval.io.png import checked_png, png_layout
+
+LIMIT = ImageLimit(1 << 24)
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+
+def _with_stream(data: bytes, stream: bytes) -> bytes:
+    """``data`` with its IDAT chunks replaced by one holding ``stream``, every CRC valid:
+    what a writer that corrupted its own data before checksumming the chunks gives."""
+    out, pos, placed = [data[:8]], 8, False
+    while pos < len(data):
+        length, kind = struct.unpack_from(">I4s", data, pos)
+        end = pos + 12 + length
+        if kind != b"IDAT":
+            out.append(data[pos:end])
+        elif not placed:
+            out.append(_chunk(b"IDAT", stream))
+            placed = True
+        pos = end
+    return b"".join(out)
+
+
+def _stream(data: bytes) -> bytes:
+    parts, pos = [], 8
+    while pos < len(data):
+        length, kind = struct.unpack_from(">I4s", data, pos)
+        if kind == b"IDAT":
+            parts.append(data[pos + 8 : pos + 8 + length])
+        pos += 12 + length
+    return b"".join(parts)
+
+
+def _rng_image(shape: tuple[int, ...], dtype: type) -> np.ndarray:
+    top = 256 if dtype is np.uint8 else 65536
+    smooth = np.linspace(0, top - 1, shape[1], dtype=np.float64)[None, :]  # compresses
+    noise = np.random.default_rng(sum(shape)).integers(0, top // 8, shape)
+    base = np.broadcast_to(smooth if len(shape) == 2 else smooth[..., None], shape)
+    return ((base + noise) % top).astype(dtype)
+
+
+def _pil_png(img: Image.Image) -> bytes:
+    buffer = io.BytesIO()
+    img.save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def _interlaced(grey: np.ndarray) -> bytes:
+    """An 8-bit grey Adam7-interlaced PNG of ``grey``, written here (no encoder we have
+    writes one): each pass's rows with filter byte 0."""
+    h, w = grey.shape
+    rows = []
+    for x0, y0, dx, dy in ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4),
+                           (0, 2, 2, 4), (1, 0, 2, 2), (0, 1, 1, 2)):  # fmt: skip
+        sub = grey[y0::dy, x0::dx]
+        if sub.size:
+            rows += [b"\x00" + row.tobytes() for row in sub]
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 1)
+    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr)
+            + _chunk(b"IDAT", zlib.compress(b"".join(rows))) + _chunk(b"IEND", b""))  # fmt: skip
+
+
+def _layouts() -> dict[str, bytes]:
+    grey8 = _rng_image((37, 53), np.uint8)
+    return {
+        "grey 8": bytes(cv2.imencode(".png", grey8)[1]),
+        "grey 16 (depth)": bytes(cv2.imencode(".png", _rng_image((48, 64), np.uint16))[1]),
+        "BGR 8": bytes(cv2.imencode(".png", _rng_image((480, 640, 3), np.uint8))[1]),
+        "BGR 16": bytes(cv2.imencode(".png", _rng_image((31, 29, 3), np.uint16))[1]),
+        "BGRA 8": bytes(cv2.imencode(".png", _rng_image((20, 30, 4), np.uint8))[1]),
+        "grey+alpha 8": _pil_png(Image.fromarray(_rng_image((9, 11, 2), np.uint8), "LA")),
+        "palette": _pil_png(Image.fromarray(grey8).convert("P")),
+        "1 bit": _pil_png(Image.fromarray(grey8 > 128)),
+        "interlaced, 13x11": _interlaced(_rng_image((11, 13), np.uint8)),
+        "interlaced, 1x1": _interlaced(np.array([[7]], dtype=np.uint8)),
+        "1x1": bytes(cv2.imencode(".png", np.zeros((1, 1), np.uint8))[1]),
+        "blocks of 65535 bytes": bytes(cv2.imencode(".png", _rng_image((300, 400), np.uint8))[1]),
+    }
+
+
+@pytest.mark.parametrize("name", list(_layouts()))
+@pytest.mark.parametrize("flags", [cv2.IMREAD_COLOR, cv2.IMREAD_UNCHANGED])
+def test_the_stored_png_decodes_to_the_originals_pixels(name: str, flags: int) -> None:
+    data = _layouts()[name]
+    expected = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    assert expected is not None
+    stored = _stream(bytes(checked_png(data, png_layout(data))))
+    # a zlib header, then a stored block (BTYPE 00): the data are not deflated again
+    assert stored[:2] == b"\x78\x01" and stored[2] & 0b110 == 0
+    assert zlib.decompress(stored) == zlib.decompress(_stream(data))
+    got = decode_image(data, flags, "f.png", LIMIT)
+    assert got.dtype == expected.dtype and np.array_equal(got, expected), name
+
+
+def test_the_inflated_size_is_the_headers_for_every_layout() -> None:
+    for name, data in _layouts().items():
+        assert len(zlib.decompress(_stream(data))) == png_layout(data).raw_size, name
+
+
+def _frame() -> bytes:
+    return bytes(cv2.imencode(".png", _rng_image((48, 64, 3), np.uint8))[1])
+
+
+def _flip(stream: bytes, at: int) -> bytes:
+    return stream[:at] + bytes([stream[at] ^ 0x5A]) + stream[at + 1 :]
+
+
+@pytest.mark.parametrize(
+    ("forge", "fragment"),
+    [
+        # the last 4 bytes of the stream are its Adler-32: libpng only warns
+        (lambda s: s[:-4] + bytes(4), "damaged"),
+        (lambda s: s[:-9], "cut short"),  # libpng: "Not enough image data"
+        (lambda s: zlib.compress(zlib.decompress(s) + bytes(200)), "longer than its 64x48"),
+        (lambda s: zlib.compress(zlib.decompress(s)[:-200]), "shorter than its 64x48"),
+        (lambda s: b"\x78\x9c" + bytes(40), "damaged"),
+    ],
+)
+def test_a_zlib_stream_forged_with_valid_crcs_is_refused(forge: object, fragment: str) -> None:
+    data = _frame()
+    forged = _with_stream(data, forge(_stream(data)))  # type: ignore[operator]
+    png_layout(forged)  # every chunk passes its CRC
+    with pytest.raises(InputError, match=f"f.png: corrupt or unsupported image: PNG image data "
+                       f"are .*{fragment}"):  # fmt: skip
+        decode_image(forged, cv2.IMREAD_COLOR, "f.png", LIMIT)
+
+
+def test_a_changed_byte_inside_the_stream_is_refused_wherever_it_is() -> None:
+    """libpng decodes some of these with a warning only ("IDAT: incorrect data check"),
+    giving wrong pixels; every one is refused here."""
+    data = _frame()
+    stream = _stream(data)
+    for at in range(2, len(stream), max(1, len(stream) // 40)):
+        with pytest.raises(InputError, match="PNG image data are"):
+            decode_image(_with_stream(data, _flip(stream, at)), cv2.IMREAD_COLOR, "f.png", LIMIT)
+
+
+def test_bytes_after_the_zlib_stream_are_ignored_as_libpng_ignores_them() -> None:
+    data = _frame()
+    padded = _with_stream(data, _stream(data) + b"\x00" * 7)
+    assert np.array_equal(decode_image(padded, cv2.IMREAD_COLOR, "f.png", LIMIT),
+                          decode_image(data, cv2.IMREAD_COLOR, "f.png", LIMIT))  # fmt: skip
+
+
+def test_a_zlib_bomb_is_refused_without_inflating_it() -> None:
+    """A 64x48 header over a stream of 64 MB of zeros (64 kB compressed): inflating stops
+    a byte past the 9264 the header needs."""
+    stream = zlib.compress(bytes(64 << 20), 9)
+    forged = _with_stream(_frame(), stream)
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match="longer than its 64x48 header needs"):
+            decode_image(forged, cv2.IMREAD_COLOR, "f.png", LIMIT)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 << 20, f"peak {peak / 2**20:.1f} MB"
+
+
+@pytest.mark.parametrize(
+    ("ihdr", "fragment"),
+    [((8, 1), "colour type 1 at bit depth 8"), ((16, 3), "colour type 3 at bit depth 16")],
+)
+def test_an_invalid_header_is_refused(ihdr: tuple[int, int], fragment: str) -> None:
+    data = _frame()
+    body = struct.pack(">IIBBBBB", 64, 48, *ihdr, 0, 0, 0)
+    forged = data[:8] + _chunk(b"IHDR", body) + data[8 + 25 :]
+    with pytest.raises(InputError, match=fragment):
+        decode_image(forged, cv2.IMREAD_COLOR, "f.png", LIMIT)
+
+
+def test_a_png_forged_with_valid_crcs_stops_a_run_in_one_line(tmp_path: Path) -> None:
+    """Before, libpng printed "libpng warning: IDAT: incorrect data check", the run went
+    on with the wrong pixels and exited 0. The input is left as it was."""
+    trial = cut_sample(tmp_path / "t", 6)
+    name = [ln for ln in (trial / "rgb.txt").read_text().splitlines() if ln[0] != "#"][3].split()[1]
+    path = trial / name
+    data = path.read_bytes()
+    stream = _stream(data)
+    forged = _with_stream(data, stream[:-4] + struct.pack(">I", ~zlib.adler32(b"") & 0xFFFFFFFF))
+    path.write_bytes(forged)
+    exe = Path(sys.executable).parent / "vo-eval"
+    proc = subprocess.run([str(exe), "run", str(trial), "--out", str(tmp_path / "r"),
+                           "--no-figures"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("vo-eval: error: "), proc.stderr
+    assert f"{name}: corrupt or unsupported image: PNG image data are damaged" in proc.stderr
+    assert "libpng" not in proc.stderr
+    assert not (tmp_path / "r").exists()
+    assert path.read_bytes() == forged

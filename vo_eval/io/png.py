@@ -1,0 +1,189 @@
+"""A PNG's chunks and image data checked in full before OpenCV decodes it.
+
+Two checks, both before libpng sees a byte:
+
+- every chunk's CRC up to ``IEND`` (:func:`png_layout`), which refuses a file cut short
+  or changed after it was written;
+- the image data's zlib stream (:func:`checked_png`): inflated here, it must end, pass
+  its Adler-32 checksum and hold exactly the bytes the header's size needs. A stream that
+  was corrupt before its chunks' CRCs were computed (a writer's bug, or a forged file)
+  passes the first check, and libpng treats a wrong checksum or extra image data as
+  warnings: it prints "libpng warning: IDAT: incorrect data check" and decodes what the
+  stream gives, which the VO would track as the scene.
+
+Inflating twice would cost a frame twice the inflation. Instead, what is inflated here is
+handed to OpenCV as the same PNG with its image data in stored (uncompressed) deflate
+blocks: libpng copies them instead of inflating, and undoes the row filters as before,
+so the pixels are the same. Inflating with ISA-L (``isal``), that costs less than
+OpenCV's own decoding of the original (``benchmarks/png_decode.py``).
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+import zlib
+from dataclasses import dataclass
+from typing import cast
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+# CPython's zlib.crc32 lets the GIL go for any buffer over 5 kB and a PNG's IDAT chunks
+# are 8 kB, about 80 a frame; coming back from each, a decode thread waits for the GIL
+# behind the VO's thread (up to the switch interval). Pieces of at most 5 kB keep it: the
+# whole header check takes about 0.4 ms a frame, 0.9 ms beside a busy Python thread
+# against 7 ms in whole chunks (python benchmarks/gil_convoy.py, "header and CRCs").
+_CRC_PIECE = 5 * 1024
+# Channels per colour type, and the bit depths each allows (PNG spec, 11.2.2 IHDR).
+_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+_DEPTHS = {0: (1, 2, 4, 8, 16), 2: (8, 16), 3: (1, 2, 4, 8), 4: (8, 16), 6: (8, 16)}
+# Adam7's passes: (first column, first row, column step, row step).
+_ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4),
+          (1, 0, 2, 2), (0, 1, 1, 2))  # fmt: skip
+_STORED_BLOCK = 0xFFFF  # the most bytes one stored deflate block holds
+
+
+@dataclass(frozen=True)
+class PngLayout:
+    """What :func:`png_layout` read of a PNG.
+
+    Attributes:
+        width, height: from ``IHDR``, pixels.
+        raw_size: bytes the image data inflate to (each row's filter byte included).
+        idat: ``(start, end)`` of every IDAT chunk's data in the file, in order.
+        ends: ``(end of the first IDAT chunk before its data, start of what follows the
+            last IDAT chunk)``: the file is ``data[:a]`` + the image data + ``data[b:]``.
+    """
+
+    width: int
+    height: int
+    raw_size: int
+    idat: tuple[tuple[int, int], ...]
+    ends: tuple[int, int]
+
+
+def _crc32(chunk: memoryview) -> int:
+    """zlib's CRC-32 of ``chunk``, computed without releasing the GIL."""
+    crc = 0
+    for start in range(0, len(chunk), _CRC_PIECE):
+        crc = zlib.crc32(chunk[start : start + _CRC_PIECE], crc)
+    return crc
+
+
+def _raw_size(ihdr: bytes) -> int:
+    """Bytes a PNG's image data inflate to, from its 13-byte ``IHDR`` data."""
+    width, height, depth, colour, compression, filtering, interlace = struct.unpack(
+        ">IIBBBBB", ihdr
+    )
+    if colour not in _CHANNELS or depth not in _DEPTHS[colour]:
+        raise ValueError(f"PNG header is invalid: colour type {colour} at bit depth {depth}")
+    if compression or filtering or interlace > 1:
+        raise ValueError(
+            f"PNG header is invalid: compression {compression}, filter {filtering}, "
+            f"interlace {interlace}"
+        )
+    bits = _CHANNELS[colour] * depth  # per pixel
+    passes = _ADAM7 if interlace else ((0, 0, 1, 1),)
+    total = 0
+    for x0, y0, dx, dy in passes:
+        cols, rows = -(-(width - x0) // dx), -(-(height - y0) // dy)
+        if cols > 0 and rows > 0:  # an empty pass has no rows, not even filter bytes
+            total += rows * (1 + (cols * bits + 7) // 8)
+    return total
+
+
+def png_layout(data: bytes) -> PngLayout:
+    """The layout of a PNG, after checking every chunk's CRC up to ``IEND``.
+
+    Raises:
+        ValueError: a chunk cut short or failing its CRC, no ``IHDR`` first, an invalid
+            header, or no image data (the message says which).
+    """
+    view = memoryview(data)  # slices without copies
+    pos = len(PNG_SIGNATURE)
+    ihdr: bytes | None = None
+    idat: list[tuple[int, int]] = []
+    after = 0
+    while True:
+        if pos + 8 > len(data):
+            raise ValueError("PNG is cut short (no IEND chunk)")
+        length, raw_kind = struct.unpack_from(">I4s", data, pos)
+        kind = raw_kind.decode("latin-1")
+        end = pos + 8 + length + 4
+        if end > len(data):
+            raise ValueError(f"PNG is cut short inside its {kind!r} chunk")
+        (crc,) = struct.unpack_from(">I", data, end - 4)
+        if _crc32(view[pos + 4 : end - 4]) != crc:
+            raise ValueError(f"PNG {kind!r} chunk fails its CRC (damaged file)")
+        if ihdr is None:
+            if kind != "IHDR" or length != 13:
+                raise ValueError("PNG does not start with an IHDR chunk")
+            ihdr = data[pos + 8 : pos + 21]
+        if kind == "IDAT":
+            idat.append((pos + 8, pos + 8 + length))
+            after = end
+        if kind == "IEND":
+            break
+        pos = end
+    if not idat:
+        raise ValueError("PNG has no image data (no IDAT chunk)")
+    width, height = struct.unpack_from(">II", ihdr)
+    return PngLayout(width, height, _raw_size(ihdr), tuple(idat), (idat[0][0] - 8, after))
+
+
+def checked_png(data: bytes, layout: PngLayout) -> bytearray:
+    """``data`` with its image data inflated, checked and stored (module docstring).
+
+    Raises:
+        ValueError: the zlib stream is damaged, ends early or not at all, or inflates to
+            more or fewer bytes than the header's size needs (the message says which).
+    """
+    from isal import isal_zlib  # here, not at the top: reading a log's index decodes nothing
+
+    need = layout.raw_size
+    view = memoryview(data)
+    stream = b"".join(view[start:end] for start, end in layout.idat)  # one inflate call
+    inflater = isal_zlib.decompressobj()
+    try:
+        raw = inflater.decompress(stream, need + 1)  # no more than a byte past the need
+    except cast(type[Exception], isal_zlib.error) as exc:  # its stubs call it an instance
+        why = re.sub(r"^Error -?\d+:?\s*", "", str(exc)) or type(exc).__name__
+        raise ValueError(f"PNG image data are damaged (zlib: {why})") from exc
+    del stream
+    size = f"{layout.width}x{layout.height}"
+    if len(raw) > need:
+        raise ValueError(f"PNG image data are longer than its {size} header needs")
+    if not inflater.eof:
+        raise ValueError("PNG image data are cut short (their zlib stream does not end)")
+    if len(raw) < need:
+        raise ValueError(
+            f"PNG image data are shorter than its {size} header needs ({len(raw)} of {need} bytes)"
+        )
+    return _stored_png(view, layout, raw)
+
+
+def _stored_png(view: memoryview, layout: PngLayout, raw: bytes) -> bytearray:
+    """The PNG of ``view`` with one IDAT chunk holding ``raw`` in stored deflate blocks
+    (RFC 1950/1951): a zlib header, blocks of at most 65535 bytes, raw's Adler-32."""
+    from isal import isal_zlib
+
+    head, tail = layout.ends
+    blocks = max(1, -(-len(raw) // _STORED_BLOCK))
+    body = 4 + 2 + 5 * blocks + len(raw) + 4  # IDAT's kind, then its data
+    out = bytearray(head + 4 + body + 4 + (len(view) - tail))
+    out[:head] = view[:head]
+    struct.pack_into(">I4s", out, head, body - 4, b"IDAT")
+    pos = head + 8
+    out[pos : pos + 2] = b"\x78\x01"  # deflate, 32 kB window, no dictionary
+    pos += 2
+    raw_view = memoryview(raw)
+    for k in range(blocks):
+        piece = raw_view[k * _STORED_BLOCK : (k + 1) * _STORED_BLOCK]
+        struct.pack_into("<BHH", out, pos, k == blocks - 1, len(piece), len(piece) ^ 0xFFFF)
+        out[pos + 5 : pos + 5 + len(piece)] = piece
+        pos += 5 + len(piece)
+    struct.pack_into(">I", out, pos, isal_zlib.adler32(raw))
+    pos += 4
+    struct.pack_into(">I", out, pos, isal_zlib.crc32(memoryview(out)[head + 4 : pos]))
+    out[pos + 4 :] = view[tail:]
+    return out
