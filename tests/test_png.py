@@ -211,3 +211,16 @@ def test_a_png_forged_with_valid_crcs_stops_a_run_in_one_line(tmp_path: Path) ->
     assert "libpng" not in proc.stderr
     assert not (tmp_path / "r").exists()
     assert path.read_bytes() == forged
+
+
+def test_image_data_too_long_for_one_chunk_go_to_opencv_as_they_came(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import vo_eval.io.png as png_module
+
+    data = _frame()
+    monkeypatch.setattr(png_module, "_MAX_STORED", 100)
+    assert bytes(checked_png(data, png_layout(data))) == data  # checked, not stored
+    forged = _with_stream(data, _stream(data)[:-4] + bytes(4))
+    with pytest.raises(ValueError, match="damaged"):
+        checked_png(forged, png_layout(forged))

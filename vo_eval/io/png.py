@@ -41,6 +41,9 @@ _DEPTHS = {0: (1, 2, 4, 8, 16), 2: (8, 16), 3: (1, 2, 4, 8), 4: (8, 16), 6: (8, 
 _ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4),
           (1, 0, 2, 2), (0, 1, 1, 2))  # fmt: skip
 _STORED_BLOCK = 0xFFFF  # the most bytes one stored deflate block holds
+# A chunk holds at most 2^31 − 1 bytes: image data longer than this (a 16-bit RGBA image
+# of over 268 Mpx, with input.max_image_pixels raised) go to OpenCV as they came, checked.
+_MAX_STORED = (1 << 31) - (1 << 20)
 
 
 @dataclass(frozen=True)
@@ -159,6 +162,8 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
         raise ValueError(
             f"PNG image data are shorter than its {size} header needs ({len(raw)} of {need} bytes)"
         )
+    if len(raw) > _MAX_STORED:
+        return bytearray(data)
     return _stored_png(view, layout, raw)
 
 
