@@ -244,6 +244,12 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("an interlaced PNG's size taken as one pass", "vo_eval/io/png.py",
              "passes = _ADAM7 if interlace else", "passes = () if interlace else",
              ("tests/test_png.py",)),
+    Mutation("a failed row beside its trial's own rows passes the gate", "vo_eval/report/check.py",
+             "if not in_base or any(t == trial for t, _ in rows):", "if not in_base:",
+             ("tests/test_check.py",)),
+    Mutation("a baseline's repeated key read as its last value", "vo_eval/report/check.py",
+             "doc = json.load(fh, object_pairs_hook=_unique_keys)", "doc = json.load(fh)",
+             ("tests/test_check.py",)),
     # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
     Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
              "crc = zlib.crc32(data) if chunk.uncompressed_crc else 0",

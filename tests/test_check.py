@@ -303,6 +303,35 @@ def test_a_failed_trial_fails_the_gate_and_no_baseline_is_written_from_it(
         "written from results where every trial ran" in result.output
 
 
+def test_a_failed_row_beside_the_trials_own_rows_fails_the_gate(
+    setup: tuple[Path, Path],
+) -> None:
+    """Every baseline row present, plus a failed row for the same trial (an edited or
+    merged summary): the gate passed it."""
+    from vo_eval.schema import failed_row
+
+    root, baseline = setup
+    rows = summary_rows(read_summary_csv(root / "summary.csv"))
+    rows.append({**dict.fromkeys(rows[0]), **failed_row("trial_01", "boom")})
+    write_summary_csv(root / "summary.csv", rows)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 1, result.output
+    assert "trial_01" in result.output and "the trial failed (boom)" in result.output
+
+
+def test_a_baseline_naming_a_key_twice_is_refused(setup: tuple[Path, Path]) -> None:
+    """json.load keeps the last of two equal keys: one pasted line could loosen the gate."""
+    root, baseline = setup
+    text = baseline.read_text()
+    key = '"ate_rmse_m": '
+    at = text.index(key)
+    end = text.index(",", at)
+    baseline.write_text(text[:end] + ', "ate_rmse_m": 1000' + text[end:])
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 2, result.output
+    assert "baseline is ambiguous: key 'ate_rmse_m' appears twice" in result.output
+
+
 def test_a_baseline_without_rows_or_with_huge_numbers_is_refused(
     setup: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -215,6 +215,21 @@ class Baseline:
     rows: dict[tuple[str, str], dict[str, float]]
 
 
+class _DuplicateKey(Exception):
+    """A JSON object naming one key twice (its text is the key, quoted)."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json``'s object hook that refuses a key given twice, which ``json.load`` would
+    read as its last value (a baseline loosened by a pasted line)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(repr(key[:80]))
+        out[key] = value
+    return out
+
+
 def read_baseline(path: Path) -> Baseline:
     """Read and validate a baseline JSON file (module docstring).
 
@@ -224,7 +239,10 @@ def read_baseline(path: Path) -> Baseline:
     path = Path(path)
     try:
         with open_input(path, "r", encoding="utf-8", error=ReportError) as fh:
-            doc = json.load(fh)
+            doc = json.load(fh, object_pairs_hook=_unique_keys)
+    except _DuplicateKey as exc:
+        raise ReportError(f"{path}: baseline is ambiguous: key {exc} appears twice in one "
+                          "object (JSON readers keep either)") from None  # fmt: skip
     except FileNotFoundError as exc:
         raise ReportError(f"{path}: baseline not found (write one: --update-baseline)") from exc
     except (OSError, UnicodeDecodeError) as exc:
@@ -405,7 +423,10 @@ def check_results(results: Path, baseline: Path, tolerances: Path | None = None)
     cases: list[Case] = []
     nan = math.nan
     for trial, why in failed.items():
-        if not any(t == trial for t, _ in base.rows):  # said below for the baseline's
+        # A failed trial the baseline has, with no rows in the results, is said below for
+        # each of its rows; one with rows beside its failure would not be.
+        in_base = any(t == trial for t, _ in base.rows)
+        if not in_base or any(t == trial for t, _ in rows):
             cases.append(Case(trial, FAILED, base.metrics[0], nan, nan, nan, Status.MISSING,
                               f"the trial failed ({why})"))  # fmt: skip
     for key in dict.fromkeys([*base.rows, *rows]):
