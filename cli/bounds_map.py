@@ -40,6 +40,7 @@ _DEFAULT = BoundsMapParams()
               help="Nearest depth, m.")
 @click.option("--z-max", type=float, default=_DEFAULT.z_max_m, show_default=True,
               help="Farthest depth, m.")
+@click.option("--force", is_flag=True, help="Replace OUT if it exists.")
 @handle_errors
 def bounds_map(
     out: Path,
@@ -54,6 +55,7 @@ def bounds_map(
     image_width: float,
     z_min: float,
     z_max: float,
+    force: bool,
 ) -> None:
     """Figure 9: the predicted per-match errors over the field of view.
 
@@ -64,7 +66,7 @@ def bounds_map(
     """
     check_io(
         [*(("--config", p) for p in configs), *([("--sensor", sensor)] if sensor else [])],
-        [Output("--out", out)],
+        [Output("--out", out, replace=force)],
     )
     cfg = load_config(configs, sensor=sensor)
     params = BoundsMapParams(

@@ -23,6 +23,9 @@ EXIT_WORSE = 1
               help="Write JUnit XML: one test case per trial × method × metric.")
 @click.option("--summary", type=click.Path(path_type=Path),
               help="Write a Markdown summary (also appended to $GITHUB_STEP_SUMMARY when set).")
+@click.option("--force", is_flag=True,
+              help="Replace --junit/--summary files that exist, and a --baseline to update "
+              "that is not one.")
 @handle_errors
 def check(
     results: Path,
@@ -31,6 +34,7 @@ def check(
     update_baseline: bool,
     junit: Path | None,
     summary: Path | None,
+    force: bool,
 ) -> None:
     """Check RESULTS/summary.csv against a baseline; exit 1 when a metric got worse.
 
@@ -46,7 +50,7 @@ def check(
         write_reports,
     )
 
-    check_command_io(results, baseline, tolerances, junit, summary, update_baseline)
+    check_command_io(results, baseline, tolerances, junit, summary, update_baseline, force)
     if update_baseline:
         path = write_baseline(results, baseline)
         click.echo(f"baseline written: {path}")

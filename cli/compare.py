@@ -14,8 +14,9 @@ from ._common import handle_errors
 @click.argument("b", type=click.Path(path_type=Path))
 @click.option("--out", "-o", type=click.Path(path_type=Path),
               help="Also write the comparison: .csv or .md by the file's suffix.")
+@click.option("--force", is_flag=True, help="Replace OUT if it exists.")
 @handle_errors
-def compare(a: Path, b: Path, out: Path | None) -> None:
+def compare(a: Path, b: Path, out: Path | None, force: bool) -> None:
     """Compare results folders A and B: each metric's B − A and which run is better.
 
     Better means a smaller |percent error| (distance, heading, drift) and a lower
@@ -24,7 +25,7 @@ def compare(a: Path, b: Path, out: Path | None) -> None:
     from vo_eval.report.compare import compare_runs, render_comparison, write_comparison
 
     cmp = compare_runs(a, b)
-    written = write_comparison(cmp, out) if out is not None else None
+    written = write_comparison(cmp, out, force) if out is not None else None
     click.echo(render_comparison(cmp))
     if written is not None:
         click.echo(f"wrote {written}")

@@ -63,6 +63,12 @@ def test_compare_cli_table_and_outputs(runs: tuple[Path, Path], tmp_path: Path) 
     assert {r["better"] for r in rows} >= {"A", "B", "=", "n/a", "only A"}
     md = write_comparison(compare_runs(a, b), tmp_path / "cmp.md").read_text()
     assert md.count("\n| trial_01 | unweighted |") == len(METRICS)
+    before = out_csv.read_bytes()  # written once: replaced only with --force
+    again = CliRunner().invoke(main, ["compare", str(a), str(b), "--out", str(out_csv)])
+    assert again.exit_code == 2 and "cmp.csv: exists; pass --force" in again.stderr
+    out_csv.write_text("kept")
+    forced = ["compare", str(a), str(b), "--out", str(out_csv), "--force"]
+    assert CliRunner().invoke(main, forced).exit_code == 0 and out_csv.read_bytes() == before
 
 
 def test_compare_errors(runs: tuple[Path, Path], tmp_path: Path) -> None:

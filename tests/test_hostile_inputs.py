@@ -271,6 +271,21 @@ CASES = [
     Case("compare-out-is-a-summary", "compare {c}/R {c}/R --out {c}/R/summary.csv", 2, OVERLAP),
     Case("bounds-map-out-is-its-config", "bounds-map -c {c}/f.png --out {c}/f.png", 2, OVERLAP,
          _write("f.png", "")),
+    # files already there, replaced only with --force (bounds-map, compare and check
+    # overwrote them: a frame of the dataset, notes, a file that was not a baseline)
+    Case("bounds-map-out-exists", "bounds-map --out {c}/ds/rgb/a.png", 2,
+         "a.png: exists; pass --force", _write("ds/rgb/a.png", "frame")),
+    Case("bounds-map-out-is-a-link", "bounds-map --out {c}/link.png", 2, "exists; pass --force",
+         lambda c: (c / "link.png").symlink_to(c / "ds/groundtruth.txt")),
+    Case("compare-out-exists", "compare {c}/R {c}/R --out {c}/keep.csv", 2,
+         "keep.csv: exists; pass --force", _write("keep.csv", "keep")),
+    Case("check-junit-exists", "check {c}/R --baseline {c}/R.json --junit {c}/keep.xml", 2,
+         "keep.xml: exists; pass --force", _write("keep.xml", "keep")),
+    Case("check-summary-exists", "check {c}/R --baseline {c}/R.json --summary {c}/keep.md", 2,
+         "keep.md: exists; pass --force", _write("keep.md", "keep")),
+    Case("check-update-baseline-onto-notes", "check {c}/R --baseline {c}/notes.txt "
+         "--update-baseline", 2, "notes.txt: exists and is not a baseline to update "
+         "(baseline is not valid JSON", _write("notes.txt", "my notes")),
     # 12. outputs that cannot be written, found before the first frame
     Case("run-out-root", "run {c}/ds --out / --force", 2, "is the root folder"),
     Case("run-out-dangling-link", "run {c}/ds --out {c}/gone", 2, "dangling symbolic link",

@@ -239,9 +239,15 @@ def test_bounds_map_cli(tmp_path: Path) -> None:
     )
     assert result.exit_code == 0, result.output
     assert out.read_bytes().startswith(PNG_MAGIC)
+    out.write_bytes(b"kept")  # a file already there is replaced only with --force
+    again = CliRunner().invoke(main, ["bounds-map", "--out", str(out)])
+    assert again.exit_code == 2 and "exists; pass --force" in again.stderr
+    assert out.read_bytes() == b"kept"
+    assert CliRunner().invoke(main, ["bounds-map", "--out", str(out), "--force"]).exit_code == 0
+    assert out.read_bytes().startswith(PNG_MAGIC)
     bad = CliRunner().invoke(main, ["bounds-map", "--out", str(tmp_path / "fig9.jpg")])
     assert bad.exit_code == 2 and "figure format 'jpg' unknown" in bad.output
-    bad = CliRunner().invoke(main, ["bounds-map", "--out", str(out), "--z-min", "0"])
+    bad = CliRunner().invoke(main, ["bounds-map", "--out", str(out), "--z-min", "0", "--force"])
     assert bad.exit_code == 2 and "z_min = 0.0 is out of range (0, 100] m" in bad.output
     # Values no camera or frame has: refused with their range, before any computation
     # (1e308 m overflowed with numpy warnings; a 1e9 px image collapsed the axes).

@@ -118,6 +118,8 @@ class Output:
         folder: a folder the command replaces as a whole (else a file).
         parent_must_exist: the writer does not create missing parent folders.
         suffix: the name's required suffix (``.mcap``: a reader tells the file by it), or "".
+        replace: a file already there may be replaced (the command's ``--force``, or a
+            file the command owns); else it is refused, not overwritten.
     """
 
     role: str
@@ -125,6 +127,7 @@ class Output:
     folder: bool = False
     parent_must_exist: bool = False
     suffix: str = ""
+    replace: bool = True
 
 
 def parse_float(text: str) -> float:
@@ -250,6 +253,8 @@ def check_io(inputs: Iterable[tuple[str, Path]], outputs: Iterable[Output]) -> N
                 f"{out.role} {out.path}: must be named *{out.suffix} (readers tell the file "
                 "by it)"
             )
+        if not out.folder and not out.replace and os.path.lexists(out.path):
+            raise InputError(f"{out.role} {out.path}: exists; pass --force to replace it")
 
 
 __all__ = ["Output", "check_input", "check_io", "file_problem", "open_input", "real_path"]

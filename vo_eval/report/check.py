@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from vo_eval.errors import ReportError
+from vo_eval.errors import InputError, ReportError
 from vo_eval.io.files import atomic_write_text
 from vo_eval.io.summary import RUN_JSON, SUMMARY_CSV, read_run_json
 from vo_eval.paths import Output, check_io, open_input
@@ -351,16 +351,19 @@ def check_command_io(
     junit: Path | None = None,
     summary: Path | None = None,
     update_baseline: bool = False,
+    force: bool = False,
 ) -> None:
     """Refuse, before anything is read, a report or baseline that would overwrite what the
-    check reads (:func:`vo_eval.paths.check_io`).
+    check reads (:func:`vo_eval.paths.check_io`), or, without ``force``, a file already
+    there: a report, or a baseline to update that is not a vo-eval baseline.
 
     Raises:
-        InputError: an output that is, holds or lies inside an input, or an unusable input.
+        InputError: an output that is, holds or lies inside an input, a file ``force``
+            would replace, or an unusable input.
     """
     inputs = _summary_inputs(results)
-    outputs = [Output(role, Path(p)) for role, p in (("--junit", junit), ("--summary", summary))
-               if p is not None]  # fmt: skip
+    outputs = [Output(role, Path(p), replace=force)
+               for role, p in (("--junit", junit), ("--summary", summary)) if p is not None]
     if update_baseline:
         outputs.append(Output("--baseline", Path(baseline)))
     elif os.path.lexists(baseline):  # a missing one: read_baseline says how to write one
@@ -371,6 +374,15 @@ def check_command_io(
     if step:  # appended to (write_reports): never one of the inputs
         outputs.append(Output("$GITHUB_STEP_SUMMARY", Path(step)))
     check_io(inputs, outputs)
+    if update_baseline and not force and os.path.lexists(baseline):
+        try:  # updating one is what the flag is for; replacing another file is not
+            read_baseline(Path(baseline))
+        except ReportError as exc:
+            why = str(exc).removeprefix(f"{baseline}: ")
+            raise InputError(
+                f"--baseline {baseline}: exists and is not a baseline to update ({why}); "
+                "pass --force to replace it"
+            ) from None
 
 
 def write_baseline(results: Path, baseline: Path) -> Path:

@@ -143,16 +143,18 @@ def comparison_markdown(cmp: Comparison) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_comparison(cmp: Comparison, out: Path) -> Path:
-    """Write the comparison as CSV (``.csv``) or Markdown (``.md``), chosen by suffix.
+def write_comparison(cmp: Comparison, out: Path, force: bool = False) -> Path:
+    """Write the comparison as CSV (``.csv``) or Markdown (``.md``), chosen by suffix;
+    an existing ``out`` only with ``force``.
 
     Raises:
         ReportError: another suffix, or the file cannot be written.
+        InputError: ``out`` exists (without ``force``) or is an input.
     """
     out = Path(out)
     check_io(
         [("A", Path(cmp.a) / SUMMARY_CSV), ("B", Path(cmp.b) / SUMMARY_CSV)],
-        [Output("--out", out)],
+        [Output("--out", out, replace=force)],
     )
     suffix = out.suffix.lower()
     if suffix == ".csv":
