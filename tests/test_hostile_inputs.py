@@ -119,6 +119,22 @@ def _write(rel: str, text: str) -> Callable[[Path], None]:
     return setup
 
 
+def _link(rel: str, target: str) -> Callable[[Path], None]:
+    """``rel`` replaced by a symbolic link to ``target`` (``{c}`` for the case folder)."""
+
+    def setup(c: Path) -> None:
+        (c / rel).unlink(missing_ok=True)
+        (c / rel).symlink_to(target.format(c=c))
+
+    return setup
+
+
+def _nul_in_image_list(c: Path) -> None:
+    lines = (c / "ds/rgb.txt").read_text().splitlines()
+    lines = [ln + "\0" if ln and ln[0] != "#" else ln for ln in lines]
+    (c / "ds/rgb.txt").write_text("\n".join(lines) + "\n")
+
+
 def _copy(src: str, dst: str) -> Callable[[Path], None]:
     def setup(c: Path) -> None:
         (c / dst).parent.mkdir(parents=True, exist_ok=True)
@@ -286,6 +302,25 @@ CASES = [
     Case("check-update-baseline-onto-notes", "check {c}/R --baseline {c}/notes.txt "
          "--update-baseline", 2, "notes.txt: exists and is not a baseline to update "
          "(baseline is not valid JSON", _write("notes.txt", "my notes")),
+    # an optional file of the folder behind a broken link: refused, not skipped (the run
+    # went on with the built-in config, or without the wheel-odometry row)
+    Case("dangling-dataset-config", "run {c}/ds --out {c}/out", 2,
+         "vo-eval.toml: dangling symbolic link to '/nonexistent/cfg.toml'",
+         _link("ds/vo-eval.toml", "/nonexistent/cfg.toml")),
+    Case("looping-dataset-config", "run {c}/ds --out {c}/out", 2,
+         "vo-eval.toml: cannot be read: Too many levels of symbolic links",
+         _link("ds/vo-eval.toml", "vo-eval.toml")),
+    Case("dangling-odometry", "run {c}/ds --out {c}/out --no-figures", 0,
+         "odometry.txt: dangling symbolic link",
+         _link("ds/odometry.txt", "{c}/nowhere.txt")),
+    Case("looping-groundtruth", "run {c}/ds --out {c}/out", 2,
+         "groundtruth.txt: cannot be read: Too many levels of symbolic links",
+         _link("ds/groundtruth.txt", "groundtruth.txt")),
+    # a NUL byte in a listed name or a manifest's path (a traceback from os.stat)
+    Case("nul-in-listed-image", "run {c}/ds --out {c}/out", 2,
+         "holds a NUL byte in its name", _nul_in_image_list),
+    Case("nul-in-manifest-path", "run {c}/m.toml --out {c}/out", 2,
+         "trial[0].path = 'ds\\x00x'", _write("m.toml", '[[trial]]\npath = "ds\\u0000x"\n')),
     # 12. outputs that cannot be written, found before the first frame
     Case("run-out-root", "run {c}/ds --out / --force", 2, "is the root folder"),
     Case("run-out-dangling-link", "run {c}/ds --out {c}/gone", 2, "dangling symbolic link",

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from vo_eval.errors import ConfigError
-from vo_eval.paths import open_input
+from vo_eval.paths import open_input, present
 
 
 class Detector(enum.StrEnum):
@@ -622,7 +622,7 @@ def config_layers(
     ``origins[i]``, where given, names ``overrides[i]`` in messages (a manifest's
     ``trial[0].set[1] = '…'``); the others are named ``--set TEXT``."""
     files: list[Path] = []
-    if dataset_dir is not None and (dataset_dir / DATASET_CONFIG).exists():
+    if dataset_dir is not None and present(dataset_dir / DATASET_CONFIG):
         files.append(dataset_dir / DATASET_CONFIG)  # a FIFO or folder there is refused
     files.extend(paths)
     tables = [_file_layer(p) for p in files]

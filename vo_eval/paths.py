@@ -65,6 +65,8 @@ def check_input(path: Path, role: str = "", error: type[VoEvalError] = InputErro
         why = "no such file or folder"
         if os.path.islink(path):
             why = f"dangling symbolic link to {os.readlink(path)!r}"
+    except ValueError:  # os.stat's "embedded null byte"
+        return _refuse_nul(path, role, error)
     except OSError as exc:
         why = f"cannot read: {exc.strerror or exc}"
     else:
@@ -74,15 +76,37 @@ def check_input(path: Path, role: str = "", error: type[VoEvalError] = InputErro
         raise error(f"{path}: {why}" + (f" ({role})" if role else ""))
 
 
+def _refuse_nul(path: Path, role: str, error: type[VoEvalError]) -> None:
+    raise error(f"{str(path)!r}: {_NUL}" + (f" ({role})" if role else ""))
+
+
+_NUL = "holds a NUL byte in its name, which no file name can"
+
+
 def file_problem(path: Path) -> str:
     """Why ``path`` cannot be read as a data file: "" for a regular file, "missing" when
-    nothing is there, else e.g. "not a regular file (a FIFO)" or "is a folder, not a file"."""
+    nothing is there, else e.g. "not a regular file (a FIFO)", "is a folder, not a file"
+    or "dangling symbolic link to '…'" (a link is not missing: its target is)."""
     try:
         return _not_regular(os.stat(path).st_mode)
     except FileNotFoundError:
+        if os.path.islink(path):
+            return f"dangling symbolic link to {os.readlink(path)!r}"
         return "missing"
+    except ValueError:  # os.stat's "embedded null byte"
+        return _NUL
     except OSError as exc:
         return f"cannot be read: {exc.strerror or exc}"
+
+
+def present(path: Path) -> bool:
+    """Whether anything is at ``path``, a dangling or looping symbolic link included
+    (``Path.exists`` says False for those, so an optional file behind one would be
+    skipped without a word; reading it says what is wrong)."""
+    try:
+        return os.path.lexists(path)
+    except ValueError:  # a NUL byte in the name: something to refuse, not to skip
+        return True
 
 
 def open_input(
@@ -257,4 +281,6 @@ def check_io(inputs: Iterable[tuple[str, Path]], outputs: Iterable[Output]) -> N
             raise InputError(f"{out.role} {out.path}: exists; pass --force to replace it")
 
 
-__all__ = ["Output", "check_input", "check_io", "file_problem", "open_input", "real_path"]
+__all__ = [
+    "Output", "check_input", "check_io", "file_problem", "open_input", "present", "real_path",
+]

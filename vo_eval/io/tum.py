@@ -27,7 +27,7 @@ from vo_eval.errors import InputError, ReportError
 from vo_eval.frames import FrameLoader, RGBDFrame, load_each
 from vo_eval.io.files import atomic_file
 from vo_eval.io.images import ImageLimit, decode_image
-from vo_eval.paths import file_problem, open_input, parse_float
+from vo_eval.paths import file_problem, open_input, parse_float, present
 from vo_eval.trajectory import Trajectory3D
 
 _STAMP = re.compile(r"^[+]?(\d+)(?:\.(\d*))?$")
@@ -278,7 +278,7 @@ def _load_frame(
 
 def is_tum_folder(path: Path) -> bool:
     """A folder with an ``rgb.txt``."""
-    return path.is_dir() and (path / "rgb.txt").exists()
+    return path.is_dir() and present(path / "rgb.txt")
 
 
 class NameList:
@@ -379,12 +379,12 @@ class TumSource:
     def ground_truth(self) -> Trajectory3D | None:
         """``groundtruth.txt`` if present (an empty or malformed one is an error)."""
         path = self.path / "groundtruth.txt"
-        return read_tum_trajectory(path) if path.exists() else None
+        return read_tum_trajectory(path) if present(path) else None
 
     def odometry(self) -> Trajectory3D | None:
         """``odometry.txt`` (wheel odometry, TUM format) if present."""
         path = self.path / "odometry.txt"
-        return read_tum_trajectory(path) if path.exists() else None
+        return read_tum_trajectory(path) if present(path) else None
 
     def accelerometer(self) -> NDArray[np.float64] | None:
         """``accelerometer.txt`` as (n, 4) ``t_s, fx, fy, fz``: the specific force (points
@@ -394,7 +394,7 @@ class TumSource:
         that map the force, rotated by TUM's ground truth, is constant in the world.
         """
         path = self.path / "accelerometer.txt"
-        if not path.exists():
+        if not present(path):
             return None
         acc = read_accelerometer(path)
         mapped: NDArray[np.float64] = acc * np.array([1.0, -1.0, -1.0, 1.0])
