@@ -39,6 +39,16 @@ def test_non_finite_number_is_refused_naming_the_key() -> None:
     ({"groundtruth": {"time_offset_s": 1e300}}, "groundtruth.time_offset_s"),
     ({"depth_noise": {"depth_max_m": 1e300}}, "depth_noise.depth_max_m"),
     ({"vo": {"d_fx_px": -600.0}}, "leaves the VO a focal length of"),
+    # hung, filled the machine's memory (24 GB, then the OOM killer) or wrote zero depth
+    ({"image_noise": {"blur_sigma_px": 1e12}}, "image_noise.blur_sigma_px"),
+    ({"trajectory": {"duration_s": 1e12}}, "trajectory.duration_s"),  # 218 TiB MemoryError
+    ({"simulation": {"lead_in_s": 1e12}}, "simulation.lead_in_s"),
+    ({"simulation": {"trials": 100_000_000}}, "simulation.trials"),
+    ({"room": {"size_x_m": 1e12}}, "room.size_x_m"),
+    ({"room": {"texel_m": 1e-12}}, "room.texel_m"),
+    ({"room": {"texel_m": 1e-4}}, "makes a 8 m surface 80000 texels wide"),
+    ({"room": {"tiles_per_surface_kind": 1_000_000_000}}, "room.tiles_per_surface_kind"),
+    ({"depth_noise": {"fluctuation_raw_steps": 1e300}}, "depth_noise.fluctuation_raw_steps"),
 ])  # fmt: skip
 def test_values_no_device_has_are_refused_before_anything_is_made(
     table: dict[str, dict[str, float]], said: str

@@ -305,7 +305,9 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "camera.cx": (0, 1e5, False),
     "camera.cy": (0, 1e5, False),
     "camera.distortion": (-1e4, 1e4, False),
-    "camera.depth_scale": (0, 1e6, True),  # raw units per m
+    # raw units per m; below 1e-3 a uint16 reading is beyond 6.5e7 m (and float32 0 at
+    # 1e-300, every depth inf)
+    "camera.depth_scale": (1e-3, 1e6, False),
     "camera.extrinsic.pitch_rad": (-math.pi, math.pi, False),
     "camera.extrinsic.roll_rad": (-math.pi, math.pi, False),
     "camera.extrinsic.offset_m": (-100, 100, False),

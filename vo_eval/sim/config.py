@@ -285,7 +285,25 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "groundtruth.rate_hz": (1.0, 10_000.0, False),
     "groundtruth.time_offset_s": (-86_400.0, 86_400.0, False),
     "depth_noise.depth_max_m": (0.0, 1000.0, True),
+    # Sizes no room, trial or noise has, which hung the simulator, filled the machine's
+    # memory or overflowed to all-zero depth without a word (2026-12-25).
+    "simulation.trials": (0, 10_000, True),
+    "simulation.lead_in_s": (0.0, 3_600.0, False),
+    "simulation.lead_out_s": (0.0, 3_600.0, False),
+    "trajectory.duration_s": (0.0, 86_400.0, False),
+    "trajectory.length_m": (0.0, 100_000.0, True),
+    "trajectory.substeps": (0, 1_000, True),
+    "room.size_x_m": (0.0, 1_000.0, True),
+    "room.size_y_m": (0.0, 1_000.0, True),
+    "room.height_m": (0.0, 100.0, True),
+    "room.texel_m": (1e-4, 1.0, False),
+    "room.tile_px": (0, 4_096, True),
+    "room.tiles_per_surface_kind": (0, 1_000, True),
+    "depth_noise.fluctuation_raw_steps": (0.0, 1_000.0, False),
+    "image_noise.blur_sigma_px": (0.0, 100.0, False),
 }
+# A surface's texture is (its size / room.texel_m) texels on a side, at most this many.
+_MAX_TEXELS = 16_384
 
 
 def _resolve_path(text: str, base: Path | None, key: str, origin: str, is_dir: bool) -> str:
@@ -340,6 +358,12 @@ def sim_config_from_table(
                 f"{origin}: vo.d_f{axis}_px = {error!r} leaves the VO a focal length of "
                 f"{focal + error:g} px (camera.f{axis} = {focal:g}): it must stay >= 1 px"
             )
+    span = max(room.size_x_m, room.size_y_m, room.height_m)
+    if span / room.texel_m > _MAX_TEXELS:
+        raise ConfigError(
+            f"{origin}: room.texel_m = {room.texel_m!r} makes a {span:g} m surface "
+            f"{span / room.texel_m:.0f} texels wide (at most {_MAX_TEXELS}): use a coarser texel"
+        )
     if cam.height_m >= room.height_m:
         raise ConfigError(f"{origin}: camera.height_m = {cam.height_m!r} is not below the ceiling")
     if tr.kind is TrajectoryKind.OVAL and 2 * tr.oval_straight_m >= tr.length_m:
