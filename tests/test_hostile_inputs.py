@@ -129,6 +129,14 @@ def _link(rel: str, target: str) -> Callable[[Path], None]:
     return setup
 
 
+def _list_one_image_twice(c: Path, listing: str) -> None:
+    lines = (c / "ds" / listing).read_text().splitlines()
+    data = [i for i, ln in enumerate(lines) if ln and ln[0] != "#"]
+    stamp = lines[data[4]].split()[0]
+    lines[data[4]] = f"{stamp} ./{lines[data[3]].split()[1]}"  # the same file, spelt otherwise
+    (c / "ds" / listing).write_text("\n".join(lines) + "\n")
+
+
 def _nul_in_image_list(c: Path) -> None:
     lines = (c / "ds/rgb.txt").read_text().splitlines()
     lines = [ln + "\0" if ln and ln[0] != "#" else ln for ln in lines]
@@ -316,6 +324,11 @@ CASES = [
     Case("looping-groundtruth", "run {c}/ds --out {c}/out", 2,
          "groundtruth.txt: cannot be read: Too many levels of symbolic links",
          _link("ds/groundtruth.txt", "groundtruth.txt")),
+    # one image listed for two frames: no motion between them, and a silently wrong number
+    Case("image-listed-twice", "run {c}/ds --out {c}/out", 2, "is listed twice (also line",
+         lambda c: _list_one_image_twice(c, "rgb.txt")),
+    Case("depth-listed-twice", "run {c}/ds --out {c}/out", 2, "is listed twice (also line",
+         lambda c: _list_one_image_twice(c, "depth.txt")),
     # a NUL byte in a listed name or a manifest's path (a traceback from os.stat)
     Case("nul-in-listed-image", "run {c}/ds --out {c}/out", 2,
          "holds a NUL byte in its name", _nul_in_image_list),

@@ -83,6 +83,7 @@ def read_image_list(
     """
     stamps = array("q")  # compact: no Python int kept per line
     files: list[str] = []
+    first_line: dict[str, int] = {}  # each image once: two frames of one image are no motion
     for lineno, parts in _data_lines(path):
         if len(parts) < 2:
             raise InputError(f"{path}:{lineno}: expected 'timestamp path', got {' '.join(parts)!r}")
@@ -95,7 +96,11 @@ def read_image_list(
                 f"{path}:{lineno}: image path {rel!r} is outside the dataset folder "
                 "(set input.allow_paths_outside = true to read it)"
             )
+        seen = first_line.setdefault(os.path.normpath(rel), lineno)
+        if seen != lineno:
+            raise InputError(f"{path}:{lineno}: image {rel!r} is listed twice (also line {seen})")
         files.append(rel)
+    del first_line
     if not stamps:
         raise InputError(f"{path}: no entries")
     arr = np.frombuffer(stamps, dtype=np.int64)
