@@ -137,6 +137,13 @@ def _list_one_image_twice(c: Path, listing: str) -> None:
     (c / "ds" / listing).write_text("\n".join(lines) + "\n")
 
 
+def _depth_as_colour(c: Path) -> None:
+    colour = _first_image(c)
+    depth = next(ln.split()[1] for ln in (c / "ds/depth.txt").read_text().splitlines()
+                 if ln and ln[0] != "#")  # fmt: skip
+    shutil.copy(c / "ds" / depth, colour)
+
+
 def _nul_in_image_list(c: Path) -> None:
     lines = (c / "ds/rgb.txt").read_text().splitlines()
     lines = [ln + "\0" if ln and ln[0] != "#" else ln for ln in lines]
@@ -329,6 +336,9 @@ CASES = [
          lambda c: _list_one_image_twice(c, "rgb.txt")),
     Case("depth-listed-twice", "run {c}/ds --out {c}/out", 2, "is listed twice (also line",
          lambda c: _list_one_image_twice(c, "depth.txt")),
+    # a depth image listed as colour: OpenCV scaled it to 8 bits and the run went on
+    Case("depth-png-as-colour", "run {c}/ds --out {c}/out", 2,
+         "a 16-bit PNG where a colour image is expected", _depth_as_colour),
     # a NUL byte in a listed name or a manifest's path (a traceback from os.stat)
     Case("nul-in-listed-image", "run {c}/ds --out {c}/out", 2,
          "holds a NUL byte in its name", _nul_in_image_list),

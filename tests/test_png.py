@@ -107,6 +107,11 @@ def test_the_stored_png_decodes_to_the_originals_pixels(name: str, flags: int) -
     data = _layouts()[name]
     expected = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     assert expected is not None
+    if flags == cv2.IMREAD_COLOR and "16" in name:  # OpenCV scales it to 8 bits silently
+        with pytest.raises(InputError, match="a 16-bit PNG where a colour image is expected"):
+            decode_image(data, flags, "f.png", LIMIT)
+        flags = cv2.IMREAD_UNCHANGED
+        expected = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     stored = _stream(bytes(checked_png(data, png_layout(data))))
     # a zlib header, then a stored block (BTYPE 00): the data are not deflated again
     assert stored[:2] == b"\x78\x01" and stored[2] & 0b110 == 0

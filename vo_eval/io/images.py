@@ -166,7 +166,16 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
 
 def _decode_png(data: bytes, layout: PngLayout, flags: int, where: str) -> NDArray[Any]:
     """A PNG decoded by OpenCV once its image data passed their zlib check
-    (``vo_eval.io.png``)."""
+    (``vo_eval.io.png``). A 16-bit one is refused as colour: OpenCV would scale it to
+    8 bits without a word, and it is a depth image listed as colour far more often than
+    a colour camera's."""
+    import cv2
+
+    if flags == cv2.IMREAD_COLOR and layout.bit_depth == 16:
+        raise InputError(
+            f"{where}: a 16-bit PNG where a colour image is expected (8-bit PNG or JPEG): "
+            "a depth image listed as colour?"
+        )
     try:
         stored = checked_png(data, layout)
     except ValueError as exc:

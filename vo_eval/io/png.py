@@ -53,6 +53,7 @@ class PngLayout:
     Attributes:
         width, height: from ``IHDR``, pixels.
         raw_size: bytes the image data inflate to (each row's filter byte included).
+        bit_depth: bits per channel (1, 2, 4, 8 or 16).
         idat: ``(start, end)`` of every IDAT chunk's data in the file, in order.
         ends: ``(end of the first IDAT chunk before its data, start of what follows the
             last IDAT chunk)``: the file is ``data[:a]`` + the image data + ``data[b:]``.
@@ -63,6 +64,7 @@ class PngLayout:
     raw_size: int
     idat: tuple[tuple[int, int], ...]
     ends: tuple[int, int]
+    bit_depth: int = 8
 
 
 def _crc32(chunk: memoryview) -> int:
@@ -130,8 +132,8 @@ def png_layout(data: bytes) -> PngLayout:
         pos = end
     if not idat:
         raise ValueError("PNG has no image data (no IDAT chunk)")
-    width, height = struct.unpack_from(">II", ihdr)
-    return PngLayout(width, height, _raw_size(ihdr), tuple(idat), (idat[0][0] - 8, after))
+    width, height, depth = struct.unpack_from(">IIB", ihdr)
+    return PngLayout(width, height, _raw_size(ihdr), tuple(idat), (idat[0][0] - 8, after), depth)
 
 
 def checked_png(data: bytes, layout: PngLayout) -> bytearray:
