@@ -151,6 +151,8 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     inflater = isal_zlib.decompressobj()
     try:
         raw = inflater.decompress(stream, need + 1)  # no more than a byte past the need
+        # the stream's Adler-32, checked by the inflater: the stored stream's too
+        checksum = stream[len(stream) - len(inflater.unused_data) - 4 :][:4]
     except cast(type[Exception], isal_zlib.error) as exc:  # its stubs call it an instance
         why = re.sub(r"^Error -?\d+:?\s*", "", str(exc)) or type(exc).__name__
         raise ValueError(f"PNG image data are damaged (zlib: {why})") from exc
@@ -166,14 +168,15 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
         )
     if len(raw) > _MAX_STORED:
         return bytearray(data)
-    return _stored_png(view, layout, raw)
+    return _stored_png(view, layout, raw, checksum)
 
 
-def _stored_png(view: memoryview, layout: PngLayout, raw: bytes) -> bytearray:
+def _stored_png(view: memoryview, layout: PngLayout, raw: bytes, checksum: bytes) -> bytearray:
     """The PNG of ``view`` with one IDAT chunk holding ``raw`` in stored deflate blocks
-    (RFC 1950/1951): a zlib header, blocks of at most 65535 bytes, raw's Adler-32."""
-    from isal import isal_zlib
-
+    (RFC 1950/1951): a zlib header, blocks of at most 65535 bytes, raw's Adler-32
+    (``checksum``, as the original stream ends). Built holding the GIL (the chunk's CRC
+    in :data:`_CRC_PIECE` pieces too): a decode thread that let it go would wait for it
+    back behind the VO's thread each time, up to the switch interval."""
     head, tail = layout.ends
     blocks = max(1, -(-len(raw) // _STORED_BLOCK))
     body = 4 + 2 + 5 * blocks + len(raw) + 4  # IDAT's kind, then its data
@@ -189,8 +192,8 @@ def _stored_png(view: memoryview, layout: PngLayout, raw: bytes) -> bytearray:
         struct.pack_into("<BHH", out, pos, k == blocks - 1, len(piece), len(piece) ^ 0xFFFF)
         out[pos + 5 : pos + 5 + len(piece)] = piece
         pos += 5 + len(piece)
-    struct.pack_into(">I", out, pos, isal_zlib.adler32(raw))
+    out[pos : pos + 4] = checksum
     pos += 4
-    struct.pack_into(">I", out, pos, isal_zlib.crc32(memoryview(out)[head + 4 : pos]))
+    struct.pack_into(">I", out, pos, _crc32(memoryview(out)[head + 4 : pos]))
     out[pos + 4 :] = view[tail:]
     return out
