@@ -144,6 +144,12 @@ def _depth_as_colour(c: Path) -> None:
     shutil.copy(c / "ds" / depth, colour)
 
 
+def _ground_truth_in_mm(c: Path) -> None:
+    rows = [ln.split() for ln in _lines(c / "ds/groundtruth.txt")]
+    (c / "mm.csv").write_text("time,x,y,z,qx,qy,qz,qw\n" + "".join(
+        ",".join([r[0], *(str(float(x) * 1000) for x in r[1:4]), *r[4:8]]) + "\n" for r in rows))
+
+
 def _nul_in_image_list(c: Path) -> None:
     lines = (c / "ds/rgb.txt").read_text().splitlines()
     lines = [ln + "\0" if ln and ln[0] != "#" else ln for ln in lines]
@@ -339,6 +345,12 @@ CASES = [
     # a depth image listed as colour: OpenCV scaled it to 8 bits and the run went on
     Case("depth-png-as-colour", "run {c}/ds --out {c}/out", 2,
          "a 16-bit PNG where a colour image is expected", _depth_as_colour),
+    # a ground truth in millimetres read as metres: percentages of nothing, said in a note
+    Case("gt-file-in-millimetres", "run {c}/ds --gt-file {c}/mm.csv --out {c}/out "
+         "--no-figures", 0, "m/s between two samples", _ground_truth_in_mm),
+    Case("gt-file-column-twice", "run {c}/ds --gt-file {c}/t.csv --out {c}/out", 2,
+         "columns ['time'] appear twice in the header",
+         _write("t.csv", "time,x,y,z,qx,qy,qz,qw,time\n1,0,0,0,0,0,0,1,0\n")),
     # a NUL byte in a listed name or a manifest's path (a traceback from os.stat)
     Case("nul-in-listed-image", "run {c}/ds --out {c}/out", 2,
          "holds a NUL byte in its name", _nul_in_image_list),

@@ -79,6 +79,9 @@ HEAD = "time,x,y,z,qx,qy,qz,qw\n"
         ("time,x,y,z,qx,qy,qz,qw\n9223372036.854775808,0,0,0,0,0,0,1\n", "out of range"),
         ("time,x,y,z,qx,qy,qz,qw\n" + "9" * 5000 + ",0,0,0,0,0,0,1\n", "out of range"),
         ("time,x,y,z,qx,qy,qz,qw\n1,1e300,0,0,0,0,0,1\n", "is beyond 1e\\+08 m"),
+        # which 'time' is the pose's? (the first was read; summary.csv refuses the same)
+        ("time,x,y,z,qx,qy,qz,qw,time\n1,0,0,0,0,0,0,1,0\n",
+         r"mocap\.csv:1: columns \['time'\] appear twice in the header"),
     ],
 )
 def test_generic_csv_errors_name_file_and_line(tmp_path: Path, text: str, match: str) -> None:

@@ -161,6 +161,31 @@ class Window:
     row_notes: tuple[str, ...] = ()
 
 
+# No indoor robot or handheld camera moves faster (m/s): a ground truth that does between
+# two samples holds a mocap glitch (a swapped marker set), or positions not in metres.
+MAX_PLAUSIBLE_SPEED_M_S = 10.0
+
+
+def _implausible_speed(raw: Trajectory3D, first_ns: int, last_ns: int) -> tuple[str, ...]:
+    """A row note when the ground truth between the frames ``first_ns``..``last_ns``
+    moves faster than :data:`MAX_PLAUSIBLE_SPEED_M_S` between two of its samples."""
+    lo = max(int(np.searchsorted(raw.stamp_ns, first_ns, side="right")) - 1, 0)
+    hi = int(np.searchsorted(raw.stamp_ns, last_ns, side="left")) + 1
+    t_s = (raw.stamp_ns[lo:hi] - raw.stamp_ns[lo]) * 1e-9
+    if t_s.shape[0] < 2:
+        return ()
+    speed = np.linalg.norm(np.diff(raw.position_m[lo:hi], axis=0), axis=1) / np.diff(t_s)
+    fast = np.flatnonzero(speed > MAX_PLAUSIBLE_SPEED_M_S)
+    if fast.size == 0:
+        return ()
+    return (
+        f"the ground truth moves at up to {float(speed.max()):.3g} m/s between two samples "
+        f"({fast.size} of {speed.size} steps faster than {MAX_PLAUSIBLE_SPEED_M_S:g} m/s, the "
+        f"first {t_s[fast[0]]:.3f} s after the first frame): a mocap glitch, or positions "
+        "not in metres? Its percentages are not to be trusted",
+    )
+
+
 def evaluation_window(
     name: str, gt: GroundTruth, stamps_ns: NDArray[np.int64], ev: EvaluationConfig
 ) -> Window:
@@ -197,11 +222,12 @@ def evaluation_window(
     if not planar_ok:
         notes.append(planar_text)
     back = backward_share(evaluated.xy_m, evaluated.yaw_rad)
-    row_notes = (
+    row_notes: tuple[str, ...] = (
         (f"the ground truth moves backward over {100 * back:.0f} % of its path: S_vo = ΣL "
          "is signed while S_gt is a path length, so every step back reads as distance short",)
         if back > BACKWARD_NOTE_SHARE else ()
     )  # fmt: skip
+    row_notes += _implausible_speed(gt.raw, int(stamps_ns[idx[0]]), int(stamps_ns[idx[-1]]))
     return Window(
         at, Reference(valid, evaluated, noise), plan, planar_ok, planar_text,
         tuple(notes) + row_notes, row_notes,

@@ -152,6 +152,9 @@ def read_pose_csv(
     if not numbered:
         raise InputError(f"{path}: empty file")
     head_line, head = numbered[0]
+    twice = sorted({names[f] for f in FIELDS if head.count(names[f]) > 1})
+    if twice:  # which of the two is the pose's? (summary.csv refuses the same)
+        raise InputError(f"{path}:{head_line}: columns {twice!r} appear twice in the header")
     missing = [names[f] for f in FIELDS if names[f] not in head]
     if missing:
         raise InputError(f"{path}:{head_line}: columns {missing!r} not in header {head!r}")
