@@ -250,6 +250,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("a baseline's repeated key read as its last value", "vo_eval/report/check.py",
              "doc = json.load(fh, object_pairs_hook=_unique_keys)", "doc = json.load(fh)",
              ("tests/test_check.py",)),
+    Mutation("rows of a log cut short pass the gate", "vo_eval/io/summary.py",
+             "truncated.add(key)", "pass", ("tests/test_check.py",)),
     # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
     Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
              "crc = zlib.crc32(data) if chunk.uncompressed_crc else 0",

@@ -319,6 +319,21 @@ def test_a_failed_row_beside_the_trials_own_rows_fails_the_gate(
     assert "trial_01" in result.output and "the trial failed (boom)" in result.output
 
 
+def test_rows_of_a_log_cut_short_fail_the_gate_and_write_no_baseline(
+    setup: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """Numbers over the part of a log that was read passed the gate without a word."""
+    root, baseline = setup
+    _edit(root, "trial_01", "unweighted", truncated=True)
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 1, result.output
+    assert "the trial's log was cut short (truncated)" in result.output
+    written = tmp_path / "from_cut.json"
+    result = _run(str(root), "--baseline", str(written), "--update-baseline")
+    assert result.exit_code == 2 and not written.exists()
+    assert "comes from a log cut short (truncated)" in result.output
+
+
 def test_a_baseline_naming_a_key_twice_is_refused(setup: tuple[Path, Path]) -> None:
     """json.load keeps the last of two equal keys: one pasted line could loosen the gate."""
     root, baseline = setup

@@ -234,10 +234,13 @@ class SummaryNumbers:
         rows: each (trial, method) that ran → its values of the columns asked for, NaN
             where a cell is empty or the column absent.
         failed: each trial that failed (its ``failed`` placeholder row) → its error.
+        truncated: the (trial, method) rows of a log cut short (``truncated`` true):
+            their numbers cover only the part that was read.
     """
 
     rows: dict[tuple[str, str], dict[str, float]]
     failed: dict[str, str]
+    truncated: frozenset[tuple[str, str]] = frozenset()
 
 
 def read_numbers(path: Path, columns: Sequence[str]) -> SummaryNumbers:
@@ -249,6 +252,7 @@ def read_numbers(path: Path, columns: Sequence[str]) -> SummaryNumbers:
     df = read_summary_csv(path)
     rows: dict[tuple[str, str], dict[str, float]] = {}
     failed: dict[str, str] = {}
+    truncated: set[tuple[str, str]] = set()
     for rec in df.to_dict("records"):
         key = (str(rec["trial"]), str(rec["method"]))
         if key[1] == FAILED:
@@ -258,7 +262,9 @@ def read_numbers(path: Path, columns: Sequence[str]) -> SummaryNumbers:
         rows[key] = {
             c: (math.nan if c not in rec or pd.isna(rec[c]) else float(rec[c])) for c in columns
         }
-    return SummaryNumbers(rows, failed)
+        if rec.get("truncated") is True or rec.get("truncated") is np.True_:
+            truncated.add(key)
+    return SummaryNumbers(rows, failed, frozenset(truncated))
 
 
 def _native(value: object) -> object:

@@ -309,6 +309,12 @@ def baseline_document(results: Path, metrics: Sequence[Metric] = METRICS) -> dic
             f"{results / SUMMARY_CSV}: trial {trial!r} failed ({why}): a baseline is written "
             "from results where every trial ran"
         )
+    if got.truncated:
+        trial, method = min(got.truncated)
+        raise ReportError(
+            f"{results / SUMMARY_CSV}: trial {trial!r} ({method}) comes from a log cut short "
+            "(truncated): a baseline is written from results of whole recordings"
+        )
     if not rows:
         raise ReportError(f"{results / SUMMARY_CSV}: no trial × method ran: nothing to write")
     run = read_run_json(results)
@@ -441,6 +447,10 @@ def check_results(results: Path, baseline: Path, tolerances: Path | None = None)
         if not in_base or any(t == trial for t, _ in rows):
             cases.append(Case(trial, FAILED, base.metrics[0], nan, nan, nan, Status.MISSING,
                               f"the trial failed ({why})"))  # fmt: skip
+    for trial, method in sorted(got.truncated):  # numbers of part of a log, passing or not
+        cases.append(Case(trial, method, base.metrics[0], nan, nan, nan, Status.MISSING,
+                          "the trial's log was cut short (truncated): its numbers cover only "
+                          "the part that was read"))  # fmt: skip
     for key in dict.fromkeys([*base.rows, *rows]):
         trial, method = key
         for metric in base.metrics:
