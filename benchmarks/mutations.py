@@ -252,6 +252,9 @@ MUTATIONS: tuple[Mutation, ...] = (
              ("tests/test_check.py",)),
     Mutation("rows of a log cut short pass the gate", "vo_eval/io/summary.py",
              "truncated.add(key)", "pass", ("tests/test_check.py",)),
+    Mutation("report draws a trial's cut series.csv", "vo_eval/report/trial_tables.py",
+             "if len(paper) and len(table) != int(paper.iloc[0]):", "if False:",
+             ("tests/test_hostile_inputs.py",)),
     # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
     Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
              "crc = zlib.crc32(data) if chunk.uncompressed_crc else 0",

@@ -150,6 +150,19 @@ def _ground_truth_in_mm(c: Path) -> None:
         ",".join([r[0], *(str(float(x) * 1000) for x in r[1:4]), *r[4:8]]) + "\n" for r in rows))
 
 
+def _edit_series(c: Path, edit: Callable[[list[str]], list[str]]) -> None:
+    """``R``'s one trial's ``series.csv`` with its lines (header first) edited."""
+    (path,) = (c / "R" / "trials").glob("*/series.csv")
+    path.write_text("\n".join(edit(path.read_text().splitlines())) + "\n")
+
+
+def _set_cell(rows: list[str], column: int, text: str) -> list[str]:
+    """The second data row's cell ``column`` set to ``text``."""
+    cells = rows[2].split(",")
+    cells[column] = text
+    return [*rows[:2], ",".join(cells), *rows[3:]]
+
+
 def _nul_in_image_list(c: Path) -> None:
     lines = (c / "ds/rgb.txt").read_text().splitlines()
     lines = [ln + "\0" if ln and ln[0] != "#" else ln for ln in lines]
@@ -351,6 +364,13 @@ CASES = [
     Case("gt-file-column-twice", "run {c}/ds --gt-file {c}/t.csv --out {c}/out", 2,
          "columns ['time'] appear twice in the header",
          _write("t.csv", "time,x,y,z,qx,qy,qz,qw,time\n1,0,0,0,0,0,0,1,0\n")),
+    # a trial's table cut or edited: the figures were drawn from it without a word
+    Case("report-series-cut", "report {c}/R", 2, "series.csv: 3 rows, but summary.csv counts",
+         lambda c: _edit_series(c, lambda rows: rows[:4])),
+    Case("report-series-text-cell", "report {c}/R", 2, "column 't_s': not a number ('abc')",
+         lambda c: _edit_series(c, lambda rows: _set_cell(rows, 1, "abc"))),
+    Case("report-series-inf-cell", "report {c}/R", 2, "not finite ('inf')",
+         lambda c: _edit_series(c, lambda rows: _set_cell(rows, -1, "inf"))),
     # a NUL byte in a listed name or a manifest's path (a traceback from os.stat)
     Case("nul-in-listed-image", "run {c}/ds --out {c}/out", 2,
          "holds a NUL byte in its name", _nul_in_image_list),

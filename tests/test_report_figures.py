@@ -33,10 +33,10 @@ from vo_eval.report.figures import (
     plot_matches,
     plot_percent_errors,
     plot_trajectory,
-    read_trial_csv,
     save_figure,
     write_figures,
 )
+from vo_eval.report.trial_tables import read_trial_csv
 from vo_eval.schema import SUMMARY_COLUMNS
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

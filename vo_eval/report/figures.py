@@ -36,9 +36,9 @@ from matplotlib.lines import Line2D
 from vo_eval.errors import ReportError
 from vo_eval.eval.evaluation import zero_intercept_fit
 from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
-from vo_eval.paths import open_input
 from vo_eval.report.figure_output import DPI, figure_bytes, new_figure, save_figure, suptitle_y
 from vo_eval.report.formats import FORMATS
+from vo_eval.report.trial_tables import read_trial_tables
 from vo_eval.schema import FAILED, OTHER_SOURCES, method_column, methods_with, ordered_methods
 
 # Paper-like defaults: serif-free, legible at the written size (~10 cm wide per panel).
@@ -135,34 +135,6 @@ def figure_style() -> Iterator[None]:
 def series_methods(series_df: pd.DataFrame) -> list[str]:
     """Methods with a cumulative VO distance column ``S_vo_m_<m>`` in ``series.csv``."""
     return ordered_methods(methods_with(map(str, series_df.columns), "S_vo_m"))
-
-
-def read_trial_csv(path: Path, required: Sequence[str]) -> pd.DataFrame:
-    """A per-trial CSV (``frames.csv``, ``series.csv``) with its required columns.
-
-    Raises:
-        ReportError: missing, unreadable or lacking a required column.
-    """
-    try:
-        with open_input(path, "rb", error=ReportError) as fh:
-            df = pd.read_csv(fh)
-    except FileNotFoundError as exc:
-        raise ReportError(f"{path}: file not found") from exc
-    except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
-        raise ReportError(f"{path}: cannot read: {' '.join(str(exc).split())}") from exc
-    except pd.errors.EmptyDataError as exc:
-        raise ReportError(f"{path}: empty file (no header)") from exc
-    missing = [c for c in required if c not in df.columns]
-    if missing:
-        raise ReportError(f"{path}: missing column(s) {', '.join(map(repr, missing))}")
-    # Stamps are int64 ns: read as float (a decimal point, an exponent, a blank) they would
-    # round epoch times (≈1.3e18 ns) by up to 128 ns.
-    if "stamp_ns" in df.columns and len(df) and df["stamp_ns"].dtype != np.int64:
-        raise ReportError(
-            f"{path}: column 'stamp_ns' must hold integer ns, read as {df['stamp_ns'].dtype} "
-            f"(first value {df['stamp_ns'].iloc[0]!r})"
-        )
-    return df
 
 
 def _as_bool(values: pd.Series[Any]) -> np.ndarray[Any, np.dtype[np.bool_]]:
@@ -588,8 +560,6 @@ def _stem(trial: str) -> str:
     return _UNSAFE.sub("_", trial).strip("_") or "trial"
 
 
-_SERIES_REQUIRED = ("S_gt_m", "Psi_gt_rad", "Theta_gt_rad", "gt_x_m", "gt_y_m")
-_FRAMES_REQUIRED = ("n_matches",)
 
 
 def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
@@ -615,9 +585,8 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
         # A trial that failed has only a placeholder row and no trial folder.
         for trial in dict.fromkeys(str(t) for t in summary["trial"][summary["method"] != FAILED]):
             trial_dir = results_dir / "trials" / trial
-            series = read_trial_csv(trial_dir / "series.csv", _SERIES_REQUIRED)
-            frames = read_trial_csv(trial_dir / "frames.csv", _FRAMES_REQUIRED)
             rows = summary[summary["trial"] == trial]
+            series, frames = read_trial_tables(trial_dir, rows)
             for stem, fig in trial_figures(trial, series, frames, rows):
                 written.append(save_figure(fig, out_dir / f"{stem}.{fmt}", fmt))
         for stem, fig in run_figures(summary):
