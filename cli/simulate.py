@@ -28,7 +28,7 @@ from ._common import handle_errors
 )
 @click.option(
     "--trials",
-    type=click.IntRange(min=1),
+    type=click.IntRange(min=1, max=10_000),  # simulation.trials's range (sim/config.py)
     help="Number of trials [default: simulation.trials of the config].",
 )
 @click.option(

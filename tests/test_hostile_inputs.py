@@ -371,6 +371,10 @@ CASES = [
          lambda c: _edit_series(c, lambda rows: _set_cell(rows, 1, "abc"))),
     Case("report-series-inf-cell", "report {c}/R", 2, "not finite ('inf')",
          lambda c: _edit_series(c, lambda rows: _set_cell(rows, -1, "inf"))),
+    # 10^8 trials from the command line hung before the first frame (the config's own
+    # simulation.trials is bounded the same)
+    Case("simulate-trials-1e8", "simulate {c}/Q/sim.toml --out {c}/out --trials 100000000", 2,
+         "100000000 is not in the range 1<=x<=10000", _write("Q/sim.toml", SIM)),
     # a NUL byte in a listed name or a manifest's path (a traceback from os.stat)
     Case("nul-in-listed-image", "run {c}/ds --out {c}/out", 2,
          "holds a NUL byte in its name", _nul_in_image_list),
