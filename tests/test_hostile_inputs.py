@@ -371,6 +371,9 @@ CASES = [
          lambda c: _edit_series(c, lambda rows: _set_cell(rows, 1, "abc"))),
     Case("report-series-inf-cell", "report {c}/R", 2, "not finite ('inf')",
          lambda c: _edit_series(c, lambda rows: _set_cell(rows, -1, "inf"))),
+    Case("report-summary-without-rows", "report {c}/R", 2, "summary.csv: no rows",
+         lambda c: (c / "R/summary.csv").write_text(
+             (c / "R/summary.csv").read_text().splitlines()[0] + "\n")),
     # 10^8 trials from the command line hung before the first frame (the config's own
     # simulation.trials is bounded the same)
     Case("simulate-trials-1e8", "simulate {c}/Q/sim.toml --out {c}/out --trials 100000000", 2,

@@ -17,6 +17,7 @@ from vo_eval.io.summary import (
     SUMMARY_JSON,
     SUMMARY_MD,
     SUMMARY_TEX,
+    read_summary_csv,
 )
 from vo_eval.paths import Output, check_io
 from vo_eval.report.figures import FORMATS, write_figures
@@ -50,6 +51,8 @@ def render_results(results_dir: Path, fmt: str = "png", figures: bool = True) ->
         [Output("RESULTS_DIR", results_dir / n) for n in (SUMMARY_MD, SUMMARY_JSON, SUMMARY_TEX)]
         + ([Output("RESULTS_DIR", figures_dir, folder=True)] if figures else []),
     )
+    if read_summary_csv(results_dir / SUMMARY_CSV).empty:  # empty tables, presented as a run
+        raise ReportError(f"{results_dir / SUMMARY_CSV}: no rows: no trial to report")
     # A run replacing the folder holds its claim: refused naming it, and none starts now.
     with ResultsFolder(results_dir, force=True, role="RESULTS_DIR").claimed():
         written = write_derived_tables(results_dir)
