@@ -334,6 +334,16 @@ def test_rows_of_a_log_cut_short_fail_the_gate_and_write_no_baseline(
     assert "comes from a log cut short (truncated)" in result.output
 
 
+def test_a_huge_integer_in_a_baseline_is_named_in_a_short_line(setup: tuple[Path, Path]) -> None:
+    root, baseline = setup
+    text = baseline.read_text()
+    at = text.index('"ate_rmse_m": ') + len('"ate_rmse_m": ')
+    baseline.write_text(text[:at] + "9" * 400 + text[text.index(",", at):])
+    result = _run(str(root), "--baseline", str(baseline))
+    assert result.exit_code == 2, result.output
+    assert "got an integer of about 400 digits" in result.output and len(result.output) < 300
+
+
 def test_a_baseline_naming_a_key_twice_is_refused(setup: tuple[Path, Path]) -> None:
     """json.load keeps the last of two equal keys: one pasted line could loosen the gate."""
     root, baseline = setup

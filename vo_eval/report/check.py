@@ -137,6 +137,17 @@ def _finite(value: int | float) -> bool:
         return False
 
 
+def _shown(value: Any) -> str:
+    """``repr(value)``, its middle cut when long (a 400-digit integer is one line still)."""
+    if isinstance(value, int) and abs(value) >= 10**60:
+        try:
+            return f"an integer of {len(str(abs(value)))} digits"
+        except ValueError:  # beyond Python's 4300 digits for int → str
+            return "an integer of more than 4300 digits"
+    text = repr(value)
+    return text if len(text) <= 80 else f"{text[:40]}…{text[-20:]}"
+
+
 def _number(value: Any, metric: Metric, where: str) -> float:
     """A baseline value under the finite-value policy: a finite number, or null (NaN)
     where the summary schema lets the metric be n/a."""
@@ -147,7 +158,7 @@ def _number(value: Any, metric: Metric, where: str) -> float:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         kind = "a finite number or null" if nullable else "a finite number"
-        raise ReportError(f"{where} must be {kind}, got {value!r}")
+        raise ReportError(f"{where} must be {kind}, got {_shown(value)}")
     if value < 0 and COLUMNS[metric.name].non_negative:
         raise ReportError(f"{where} must be >= 0, got {value!r}")
     return float(value)
