@@ -341,7 +341,7 @@ def test_a_huge_integer_in_a_baseline_is_named_in_a_short_line(setup: tuple[Path
     baseline.write_text(text[:at] + "9" * 400 + text[text.index(",", at):])
     result = _run(str(root), "--baseline", str(baseline))
     assert result.exit_code == 2, result.output
-    assert "got an integer of about 400 digits" in result.output and len(result.output) < 300
+    assert "got an integer of 400 digits" in result.output and len(result.output) < 300
 
 
 def test_a_baseline_naming_a_key_twice_is_refused(setup: tuple[Path, Path]) -> None:
