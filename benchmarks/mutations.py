@@ -255,6 +255,9 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("report draws a trial's cut series.csv", "vo_eval/report/trial_tables.py",
              "if len(paper) and len(table) != int(paper.iloc[0]):", "if False:",
              ("tests/test_hostile_inputs.py",)),
+    Mutation("a bound claimed on a ground truth faster than any robot", EV,
+             "    if ref.implausible and (", "    if False and (",
+             ("tests/test_hostile_inputs.py",)),
     # --- what a log holds, checked as a folder's is (a silently wrong number otherwise)
     Mutation("MCAP chunk CRC not checked", "vo_eval/io/ros/mcap_log.py",
              "crc = zlib.crc32(data) if chunk.uncompressed_crc else 0",

@@ -361,6 +361,9 @@ CASES = [
     # a ground truth in millimetres read as metres: percentages of nothing, said in a note
     Case("gt-file-in-millimetres", "run {c}/ds --gt-file {c}/mm.csv --out {c}/out "
          "--no-figures", 0, "m/s between two samples", _ground_truth_in_mm),
+    Case("gt-file-in-millimetres-claims-no-bound", "run {c}/ds --gt-file {c}/mm.csv --out "
+         "{c}/out --no-figures", 0, "moves faster than 10 m/s: within-bound not claimed",
+         _ground_truth_in_mm),
     Case("gt-file-column-twice", "run {c}/ds --gt-file {c}/t.csv --out {c}/out", 2,
          "columns ['time'] appear twice in the header",
          _write("t.csv", "time,x,y,z,qx,qy,qz,qw,time\n1,0,0,0,0,0,0,1,0\n")),

@@ -426,11 +426,14 @@ class Reference:
         valid: (N,) frames with ground truth within ``max_gap_s`` (at least 2).
         track: the ground truth at the n valid frames.
         noise: the trial's mocap noise (percentages near it are not reported).
+        implausible: why the ground truth cannot be trusted to judge a bound (it moves
+            faster than any robot between two samples), "" when it can.
     """
 
     valid: NDArray[np.bool_]
     track: PlanarTrack
     noise: GroundTruthNoise
+    implausible: str = ""
 
     @property
     def index(self) -> NDArray[np.intp]:
@@ -483,6 +486,10 @@ def fallback_bound_share(d_k: NDArray[np.float64], fallback: NDArray[np.bool_]) 
 def _claimable(errs: TrialErrors, est: Estimate, ref: Reference) -> tuple[TrialErrors, list[str]]:
     """``errs`` without the within flags whose bound rests on the prior box, or on steps
     that may rest on wrong matches, and why."""
+    if ref.implausible and (errs.within_distance_bound is not None
+                            or errs.within_heading_bound is not None):  # fmt: skip
+        errs = dataclasses.replace(errs, within_distance_bound=None, within_heading_bound=None)
+        return errs, [f"{ref.implausible}: within-bound not claimed"]
     if est.fallback is None or est.d_L_m is None or est.d_theta12_rad is None:
         return errs, []
     idx = ref.index

@@ -164,6 +164,7 @@ class Window:
 # No indoor robot or handheld camera moves faster (m/s): a ground truth that does between
 # two samples holds a mocap glitch (a swapped marker set), or positions not in metres.
 MAX_PLAUSIBLE_SPEED_M_S = 10.0
+_TOO_FAST = f"the ground truth moves faster than {MAX_PLAUSIBLE_SPEED_M_S:g} m/s"
 
 
 def _implausible_speed(raw: Trajectory3D, first_ns: int, last_ns: int) -> tuple[str, ...]:
@@ -227,8 +228,9 @@ def evaluation_window(
          "is signed while S_gt is a path length, so every step back reads as distance short",)
         if back > BACKWARD_NOTE_SHARE else ()
     )  # fmt: skip
-    row_notes += _implausible_speed(gt.raw, int(stamps_ns[idx[0]]), int(stamps_ns[idx[-1]]))
+    fast = _implausible_speed(gt.raw, int(stamps_ns[idx[0]]), int(stamps_ns[idx[-1]]))
+    row_notes += fast
     return Window(
-        at, Reference(valid, evaluated, noise), plan, planar_ok, planar_text,
-        tuple(notes) + row_notes, row_notes,
+        at, Reference(valid, evaluated, noise, _TOO_FAST if fast else ""),
+        plan, planar_ok, planar_text, tuple(notes) + row_notes, row_notes,
     )  # fmt: skip
