@@ -49,6 +49,9 @@ def _not_regular(mode: int) -> str:
     return f"not a regular file ({kind})"
 
 
+_NUL = "holds a NUL byte in its name, which no file name can"
+
+
 def check_input(path: Path, role: str = "", error: type[VoEvalError] = InputError) -> None:
     """``path`` exists and is a regular file or a folder.
 
@@ -66,21 +69,15 @@ def check_input(path: Path, role: str = "", error: type[VoEvalError] = InputErro
         if os.path.islink(path):
             why = f"dangling symbolic link to {os.readlink(path)!r}"
     except ValueError:  # os.stat's "embedded null byte"
-        return _refuse_nul(path, role, error)
+        why = _NUL
     except OSError as exc:
         why = f"cannot read: {exc.strerror or exc}"
     else:
         if not stat.S_ISDIR(mode):
             why = _not_regular(mode)
     if why:
-        raise error(f"{path}: {why}" + (f" ({role})" if role else ""))
-
-
-def _refuse_nul(path: Path, role: str, error: type[VoEvalError]) -> None:
-    raise error(f"{str(path)!r}: {_NUL}" + (f" ({role})" if role else ""))
-
-
-_NUL = "holds a NUL byte in its name, which no file name can"
+        shown = repr(str(path)) if "\0" in str(path) else path  # a NUL byte printed is none
+        raise error(f"{shown}: {why}" + (f" ({role})" if role else ""))
 
 
 def file_problem(path: Path) -> str:

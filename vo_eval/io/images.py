@@ -128,11 +128,17 @@ def image_size(data: bytes) -> tuple[str, int, int]:
     Raises:
         ValueError: another format, or a damaged or cut header (the message says which).
     """
+    fmt, width, height, _ = _header(data)
+    return fmt, width, height
+
+
+def _header(data: bytes) -> tuple[str, int, int, PngLayout | None]:
+    """:func:`image_size`, with a PNG's layout (None for a JPEG)."""
     if data.startswith(PNG_SIGNATURE):
         layout = png_layout(data)
-        return ("PNG", layout.width, layout.height)
+        return ("PNG", layout.width, layout.height, layout)
     if data.startswith(_JPEG_SOI):
-        return ("JPEG", *_jpeg_size(data))
+        return ("JPEG", *_jpeg_size(data), None)
     raise ValueError(f"not a PNG or JPEG image (starts with {data[:8]!r})")
 
 
@@ -150,8 +156,7 @@ def decode_image(data: bytes, flags: int, where: str, limit: ImageLimit) -> NDAr
     if not data:
         raise InputError(f"{where}: empty image data")
     try:
-        layout = png_layout(data) if data.startswith(PNG_SIGNATURE) else None
-        fmt, width, height = ("PNG", layout.width, layout.height) if layout else image_size(data)
+        fmt, width, height, layout = _header(data)
     except ValueError as exc:
         raise InputError(f"{where}: corrupt or unsupported image: {exc}") from exc
     why = limit.problem(width, height)
