@@ -14,9 +14,9 @@ interval to ``DECODE_SWITCH_INTERVAL_S`` while its pool decodes.
 3. Where a decode thread waits: each step of loading a frame, ms a frame, on its own and
    beside the busy thread at the pool's interval. A step that lets the GIL go (a file
    read, an OpenCV call, a numpy operation on a whole image) waits for it back each
-   time; one that lets it go many times a frame shows it most. "(whole chunks)": the
-   header check as it was before commit f086de5, each chunk's CRC in one call, which
-   CPython's zlib makes without the GIL for more than 5 kB.
+   time; one that lets it go many times a frame shows it most. "(zlib's CRC)": the
+   header check with CPython's zlib CRC in 5 kB pieces, as before ISA-L's (zlib's lets
+   the GIL go for a longer buffer; before commit f086de5 each chunk was one call).
 
     python benchmarks/gil_convoy.py [TUM_FOLDER] [--frames 200] [--repeat 3]
 """
@@ -30,6 +30,7 @@ import sys
 import tempfile
 import threading
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +97,15 @@ def pool_seconds(trial: Path, interval_s: float, beside_busy: bool) -> float:
     return wall
 
 
+def zlib_crc32(chunk: memoryview) -> int:
+    """The CRC-32 as vo_eval.io.png computed it before ISA-L's: CPython's zlib, in 5 kB
+    pieces (it lets the GIL go for a longer buffer)."""
+    crc = 0
+    for start in range(0, len(chunk), 5 * 1024):
+        crc = zlib.crc32(chunk[start : start + 5 * 1024], crc)
+    return crc
+
+
 def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str, float]:
     """Seconds a frame spends in each step of its loading, on this thread, per frame."""
     cfg = load_config([CONFIG], dataset_dir=pairs[0][0].parent.parent)
@@ -107,7 +117,7 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
     if beside_busy:
         hog.start()
     spent: dict[str, float] = {}
-    piece = png_module._CRC_PIECE
+    isal_crc = png_module._crc32
 
     def timed(step: str, fn: Any, *args: Any) -> Any:
         start = time.perf_counter()
@@ -125,10 +135,10 @@ def step_seconds(pairs: list[tuple[Path, Path]], beside_busy: bool) -> dict[str,
         depth_b = timed("read the bytes", depth.read_bytes)
         timed("header and CRCs", image_size, rgb_b)
         timed("header and CRCs", image_size, depth_b)
-        png_module._CRC_PIECE = 1 << 30  # each chunk's CRC in one zlib.crc32 call, as before
-        timed("  (whole chunks)", image_size, rgb_b)
-        timed("  (whole chunks)", image_size, depth_b)
-        png_module._CRC_PIECE = piece
+        png_module._crc32 = zlib_crc32  # zlib's CRC in 5 kB pieces, as before
+        timed("  (zlib's CRC)", image_size, rgb_b)
+        timed("  (zlib's CRC)", image_size, depth_b)
+        png_module._crc32 = isal_crc
         rgb_s = timed("inflate, check, store", checked_png, rgb_b, png_layout(rgb_b))
         depth_s = timed("inflate, check, store", checked_png, depth_b, png_layout(depth_b))
         bgr = timed("decode colour", decoded, rgb_s, cv2.IMREAD_COLOR)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import importlib
+import os
 import sys
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -22,6 +23,15 @@ from ._common import DEBUG_ENV, set_debug
 
 if TYPE_CHECKING:
     from click.shell_completion import CompletionItem
+
+# OpenBLAS (numpy's, scipy's and OpenCV's) starts a thread per core when it loads and keeps
+# each spinning after a call; the VO's matrices are a few hundred rows by 3 to 36 columns,
+# too small to share, so those threads only took CPU from the decode threads (a 200-frame
+# run: 8.2 s of CPU against 7.7 s with one, alternated runs in `python
+# benchmarks/end_to_end.py`). Set before numpy loads (it is read then, by every library's
+# copy, and inherited by worker processes); a value the user set is kept.
+BLAS_THREADS_ENV = "OPENBLAS_NUM_THREADS"
+os.environ.setdefault(BLAS_THREADS_ENV, "1")
 
 
 class LazyCommand(NamedTuple):

@@ -250,3 +250,29 @@ def test_a_finished_command_leaves_its_objects_to_the_exit(
     result = CliRunner().invoke(main, ["check", "--help"])
     assert result.exit_code == 0
     assert frozen == [True]
+
+
+_BLAS_PROBE = """
+import os, sys
+import vo_eval.cli
+import numpy, scipy.spatial, cv2  # each loads its own OpenBLAS
+print(os.environ["OPENBLAS_NUM_THREADS"], len(os.listdir("/proc/self/task")))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads in /proc")
+def test_the_command_line_keeps_openblas_to_one_thread_unless_the_user_set_it() -> None:
+    """Loading the command line before numpy sets ``OPENBLAS_NUM_THREADS=1``: numpy's,
+    scipy's and OpenCV's OpenBLAS then start no threads (one a core otherwise, each
+    spinning beside the decode threads). A value the user set stays."""
+    from vo_eval.cli import BLAS_THREADS_ENV
+
+    clean = {k: v for k, v in os.environ.items() if k != BLAS_THREADS_ENV}
+
+    def probe(**extra: str) -> list[str]:
+        proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True,
+                              text=True, timeout=120, env={**clean, **extra}, check=True)
+        return proc.stdout.split()
+
+    assert probe() == ["1", "1"]  # the main thread alone
+    assert probe(**{BLAS_THREADS_ENV: "2"})[0] == "2"

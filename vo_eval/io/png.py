@@ -22,18 +22,13 @@ from __future__ import annotations
 
 import re
 import struct
-import zlib
 from dataclasses import dataclass
 from typing import cast
 
+from isal import isal_zlib
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
-# CPython's zlib.crc32 lets the GIL go for any buffer over 5 kB and a PNG's IDAT chunks
-# are 8 kB, about 80 a frame; coming back from each, a decode thread waits for the GIL
-# behind the VO's thread (up to the switch interval). Pieces of at most 5 kB keep it: the
-# whole header check takes about 0.4 ms a frame, 0.9 ms beside a busy Python thread
-# against 7 ms in whole chunks (python benchmarks/gil_convoy.py, "header and CRCs").
-_CRC_PIECE = 5 * 1024
 # Channels per colour type, and the bit depths each allows (PNG spec, 11.2.2 IHDR).
 _CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
 _DEPTHS = {0: (1, 2, 4, 8, 16), 2: (8, 16), 3: (1, 2, 4, 8), 4: (8, 16), 6: (8, 16)}
@@ -68,11 +63,15 @@ class PngLayout:
 
 
 def _crc32(chunk: memoryview) -> int:
-    """zlib's CRC-32 of ``chunk``, computed without releasing the GIL."""
-    crc = 0
-    for start in range(0, len(chunk), _CRC_PIECE):
-        crc = zlib.crc32(chunk[start : start + _CRC_PIECE], crc)
-    return crc
+    """The CRC-32 of ``chunk`` (PNG's, zlib's), by ISA-L, which holds the GIL.
+
+    CPython's ``zlib.crc32`` lets the GIL go for any buffer over 5 kB, and coming back
+    from each call a decode thread waits for it behind the VO's thread (up to the switch
+    interval); in pieces of 5 kB, which keep it, zlib's took about 0.9 ms of the GIL a
+    frame (a 640 × 480 colour and depth PNG: their chunks, then the stored chunk built
+    here). ISA-L's folding CRC is about 12 times faster, 0.1 ms a frame in whole chunks
+    (``python benchmarks/gil_convoy.py``, "header and CRCs", "inflate, check, store")."""
+    return int(isal_zlib.crc32(chunk))
 
 
 def _raw_size(ihdr: bytes) -> int:
@@ -143,8 +142,6 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
         ValueError: the zlib stream is damaged, ends early or not at all, or inflates to
             more or fewer bytes than the header's size needs (the message says which).
     """
-    from isal import isal_zlib  # here, not at the top: reading a log's index decodes nothing
-
     need = layout.raw_size
     view = memoryview(data)
     stream = b"".join(view[start:end] for start, end in layout.idat)  # one inflate call
@@ -175,7 +172,7 @@ def _stored_png(view: memoryview, layout: PngLayout, raw: bytes, checksum: bytes
     """The PNG of ``view`` with one IDAT chunk holding ``raw`` in stored deflate blocks
     (RFC 1950/1951): a zlib header, blocks of at most 65535 bytes, raw's Adler-32
     (``checksum``, as the original stream ends). Built holding the GIL (the chunk's CRC
-    in :data:`_CRC_PIECE` pieces too): a decode thread that let it go would wait for it
+    too, :func:`_crc32`): a decode thread that let it go would wait for it
     back behind the VO's thread each time, up to the switch interval."""
     head, tail = layout.ends
     blocks = max(1, -(-len(raw) // _STORED_BLOCK))
