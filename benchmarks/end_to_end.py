@@ -4,9 +4,10 @@ Decode = reading and decoding every associated colour and depth PNG on one threa
 any tool must do); run = the command as a user types it, in a fresh interpreter (start-up
 and imports, reading, features, matching, bounds, every weighting, evaluation, every
 results file and the figures), its wall time from outside. Both in this script,
-alternated ``--repeat`` times; the medians and their ratio are reported (target: run ≤
-1.5× decode; 1.2× is the decode-bound limit on 2 cores), with the stages the run
-recorded in ``run.json`` ``timing_s`` (medians too).
+alternated ``--repeat`` times (the variants in turn, each going first in one repeat of
+so many); the medians and their ratio are reported (target: run ≤ 1.5× decode; 1.2× is
+the decode-bound limit on 2 cores), with the stages the run recorded in ``run.json``
+``timing_s`` (medians too).
 
 1. A real recording, its first ``--frames`` colour frames, with ``--config``; also with
    one decode thread (``--set input.decode_threads=1``, the background thread before the
@@ -20,7 +21,7 @@ written (``PYTHONDONTWRITEBYTECODE``, as on our CI machines).
 
     python benchmarks/end_to_end.py [TUM_FOLDER] [--frames 200 | --frames 0 (skip)]
         [--repeat 3] [--oval-frames 120 | --oval-frames 0 (skip)] [--no-compile]
-        [--other OTHER_VENV/bin/vo-eval ...]
+        [--figures-only] [--other OTHER_VENV/bin/vo-eval ...]
 """
 
 from __future__ import annotations
@@ -126,8 +127,9 @@ def compare(label: str, pairs: Sequence[tuple[Path, Path]], variants: dict[str, 
         wall, cpu = decode(pairs)
         decodes.append(wall)
         decode_cpus.append(cpu)
-        for name, args in variants.items():
-            wall, cpu, timing = run_command(args, out / f"{name}{k}")
+        names = list(variants)
+        for name in names[k % len(names):] + names[: k % len(names)]:  # each first in turn
+            wall, cpu, timing = run_command(variants[name], out / f"{name}{k}")
             walls[name].append(wall)
             cpus[name].append(cpu)
             timings[name].append(timing)
@@ -163,6 +165,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--no-compile", action="store_true",
                         help="leave vo-eval's bytecode as it is (see above)")
+    parser.add_argument("--figures-only", action="store_true",
+                        help="of the recording, only the run with figures (and --other's)")
     parser.add_argument("--other", type=Path, action="append", default=[],
                         help="another installation's vo-eval executable (e.g. a venv with "
                         "other library versions): its run with figures, alternated too")
@@ -179,11 +183,10 @@ def main() -> None:
             trial = first_frames(args.trial, tmp / args.trial.name, args.frames)
             pairs = frame_files(trial, [args.config])
             common = [str(trial), "--config", str(args.config)]
-            variants = {
-                "figures": common,
-                "one decode thread": [*common, "--set", "input.decode_threads=1"],
-                "no figures": [*common, "--no-figures"],
-            }
+            variants = {"figures": common}
+            if not args.figures_only:
+                variants["one decode thread"] = [*common, "--set", "input.decode_threads=1"]
+                variants["no figures"] = [*common, "--no-figures"]
             for k, exe in enumerate(args.other):
                 variants[f"figures, other {k + 1}"] = [f"@{exe}", *common]
                 print(f"other {k + 1}: {exe}: " + subprocess.run(

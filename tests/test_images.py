@@ -133,12 +133,13 @@ def test_a_flipped_byte_anywhere_in_a_large_chunk_fails_its_crc(
         decode_image(damaged, cv2.IMREAD_COLOR, "f.png", ImageLimit(1 << 24))
 
 
-def test_the_header_check_takes_each_chunks_crc_once_as_zlib_computes_it(
+def test_the_header_check_takes_each_chunks_crc_as_zlib_computes_it_keeping_the_gil(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """Every chunk's CRC is taken once, whole (ISA-L's CRC holds the GIL, so a decode
-    thread never waits for it back; CPython's zlib.crc32 lets it go above 5 kB), and it
-    is zlib's CRC-32 at every length, a multi-megabyte chunk included."""
+    """Every chunk's CRC is taken once, in pieces of at most 5 kB: ISA-L's crc32, like
+    CPython's zlib.crc32, lets the GIL go above that, and a decode thread coming back
+    from it waits behind the VO's thread. It is zlib's CRC-32 at every length, a
+    multi-megabyte chunk included."""
     import zlib
 
     from isal import isal_zlib
@@ -148,22 +149,20 @@ def test_the_header_check_takes_each_chunks_crc_once_as_zlib_computes_it(
     sizes: list[int] = []
 
     class Recording:
-        error = isal_zlib.error
-        decompressobj = staticmethod(isal_zlib.decompressobj)
-
         @staticmethod
         def crc32(data: Any, value: int = 0) -> int:
             sizes.append(len(data))
             return int(isal_zlib.crc32(data, value))
 
     rng = np.random.default_rng(7)
-    for n in (0, 1, 5 * 1024 + 1, 3 << 20):
+    for n in (0, 1, 5 * 1024, 5 * 1024 + 1, 3 << 20):
         piece = memoryview(rng.integers(0, 256, n, dtype=np.uint8).tobytes())
         assert png_module._crc32(piece) == zlib.crc32(piece), n
     monkeypatch.setattr(png_module, "isal_zlib", Recording)
     data = png(_noise(640, 480))
     assert image_size(data) == ("PNG", 640, 480)
-    assert sorted(sizes) == sorted([17, 4] + [length + 4 for _, length in _idat_chunks(data)])
+    assert sizes and max(sizes) <= 5 * 1024
+    assert sum(sizes) == sum(length + 4 for _, length in _idat_chunks(data)) + 17 + 4
 
 
 def test_cut_jpeg_is_refused(no_decoder: None) -> None:

@@ -25,7 +25,7 @@ import struct
 from dataclasses import dataclass
 from typing import cast
 
-from isal import isal_zlib
+from isal import igzip_lib, isal_zlib
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -35,6 +35,9 @@ _DEPTHS = {0: (1, 2, 4, 8, 16), 2: (8, 16), 3: (1, 2, 4, 8), 4: (8, 16), 6: (8, 
 # Adam7's passes: (first column, first row, column step, row step).
 _ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4),
           (1, 0, 2, 2), (0, 1, 1, 2))  # fmt: skip
+# ISA-L's crc32 computes a buffer of at most this many bytes holding the GIL (as
+# CPython's zlib.crc32 does): :func:`_crc32`.
+_CRC_PIECE = 5 * 1024
 _STORED_BLOCK = 0xFFFF  # the most bytes one stored deflate block holds
 # A chunk holds at most 2^31 − 1 bytes: image data longer than this (a 16-bit RGBA image
 # of over 268 Mpx, with input.max_image_pixels raised) go to OpenCV as they came, checked.
@@ -63,15 +66,18 @@ class PngLayout:
 
 
 def _crc32(chunk: memoryview) -> int:
-    """The CRC-32 of ``chunk`` (PNG's, zlib's), by ISA-L, which holds the GIL.
+    """The CRC-32 of ``chunk`` (PNG's, zlib's), by ISA-L, in pieces that keep the GIL.
 
-    CPython's ``zlib.crc32`` lets the GIL go for any buffer over 5 kB, and coming back
-    from each call a decode thread waits for it behind the VO's thread (up to the switch
-    interval); in pieces of 5 kB, which keep it, zlib's took about 0.9 ms of the GIL a
-    frame (a 640 × 480 colour and depth PNG: their chunks, then the stored chunk built
-    here). ISA-L's folding CRC is about 12 times faster, 0.1 ms a frame in whole chunks
-    (``python benchmarks/gil_convoy.py``, "header and CRCs", "inflate, check, store")."""
-    return int(isal_zlib.crc32(chunk))
+    ISA-L's ``crc32``, like CPython's zlib's, lets the GIL go for a buffer over 5 kB
+    (:data:`_CRC_PIECE`); coming back from each call a decode thread then waits for it
+    behind the VO's thread, up to the switch interval, and a PNG's IDAT chunks are 8 kB,
+    about 80 a frame. In 5 kB pieces it keeps it, and ISA-L's folding CRC is about 4 times
+    faster than zlib's in such pieces (12 times on whole buffers; ``python
+    benchmarks/gil_convoy.py``, "header and CRCs")."""
+    crc = 0
+    for start in range(0, len(chunk), _CRC_PIECE):
+        crc = isal_zlib.crc32(chunk[start : start + _CRC_PIECE], crc)
+    return int(crc)
 
 
 def _raw_size(ihdr: bytes) -> int:
@@ -145,12 +151,16 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     need = layout.raw_size
     view = memoryview(data)
     stream = b"".join(view[start:end] for start, end in layout.idat)  # one inflate call
-    inflater = isal_zlib.decompressobj()
+    # Given max_length, ISA-L's decompressor starts with an output buffer that size: one
+    # inflate call, one release of the GIL (zlib's decompressobj, and ISA-L's, grow theirs
+    # from 16 kB, about 7 calls for a 640 x 480 image, and each time a decode thread comes
+    # back it waits for the GIL behind the VO's thread: benchmarks/gil_convoy.py).
+    inflater = igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB)
     try:
         raw = inflater.decompress(stream, need + 1)  # no more than a byte past the need
         # the stream's Adler-32, checked by the inflater: the stored stream's too
         checksum = stream[len(stream) - len(inflater.unused_data) - 4 :][:4]
-    except cast(type[Exception], isal_zlib.error) as exc:  # its stubs call it an instance
+    except cast(type[Exception], igzip_lib.IsalError) as exc:  # its stubs: an instance
         why = re.sub(r"^Error -?\d+:?\s*", "", str(exc)) or type(exc).__name__
         raise ValueError(f"PNG image data are damaged (zlib: {why})") from exc
     del stream
