@@ -105,6 +105,10 @@ def render_inspection(result: LogInspection) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     right = {2, 3, 4}
     lines = [f"{result.path}  ({'indexed' if result.indexed else 'no index: scanned'})"]
+    if result.read_back is not None:
+        lines.append(f"checked: all {result.read_back} messages read back, undamaged")
+    elif result.indexed:
+        lines.append("counts from the index, not every message read (--check reads them all)")
     if result.end_ns:
         duration = (result.end_ns - result.start_ns) / 1e9
         lines.append(
@@ -170,11 +174,17 @@ def _estimate_lines(result: LogInspection) -> list[str]:
 @click.command("inspect")
 @click.argument("log", type=click.Path(path_type=Path))
 @topic_options
+@click.option(
+    "--check",
+    is_flag=True,
+    help="Read every message back, as `vo-eval run` reads them (each chunk decompressed "
+    "and checked against its CRC where the log has one); damage is an error (exit 2).",
+)
 @handle_errors
-def inspect(log: Path, **kwargs: Any) -> None:
+def inspect(log: Path, check: bool, **kwargs: Any) -> None:
     """List the topics of the log LOG (an .mcap file, a ROS 1 .bag or a rosbag2 folder:
     types, counts, rates, time span), the topics `vo-eval run` would use with the same
     topic options, and the pose topics and TF transforms an --estimate could name."""
     from vo_eval.io.source import inspect as inspect_log
 
-    click.echo(render_inspection(inspect_log(log, topics_from_options(kwargs))))
+    click.echo(render_inspection(inspect_log(log, topics_from_options(kwargs), check)))

@@ -49,15 +49,15 @@ class Reader:
             nothing (what the input holds is checked when it is opened).
         open: ``(path, cfg, topics)`` → the frame source, not yet opened (a context
             manager that validates the input on entry).
-        inspect: ``(path, topics)`` → what ``vo-eval inspect`` shows; None for an input
-            that has no topics.
+        inspect: ``(path, topics, check)`` → what ``vo-eval inspect`` shows (``check``:
+            every message read back too); None for an input that has no topics.
     """
 
     name: str
     what: str
     recognises: Callable[[Path], bool]
     open: Callable[[Path, Config, TopicOptions | None], FrameSource]
-    inspect: Callable[[Path, TopicOptions | None], LogInspection] | None = None
+    inspect: Callable[[Path, TopicOptions | None, bool], LogInspection] | None = None
 
 
 def _open_mcap(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSource:
@@ -66,10 +66,10 @@ def _open_mcap(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSou
     return McapSource(path, cfg, topics)
 
 
-def _inspect_mcap(path: Path, topics: TopicOptions | None) -> LogInspection:
+def _inspect_mcap(path: Path, topics: TopicOptions | None, check: bool) -> LogInspection:
     from vo_eval.io.ros.mcap_log import inspect_mcap
 
-    return inspect_mcap(path, topics)
+    return inspect_mcap(path, topics, check)
 
 
 def _open_bag(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSource:
@@ -78,10 +78,10 @@ def _open_bag(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSour
     return BagSource(path, cfg, topics)
 
 
-def _inspect_bag(path: Path, topics: TopicOptions | None) -> LogInspection:
+def _inspect_bag(path: Path, topics: TopicOptions | None, check: bool) -> LogInspection:
     from vo_eval.io.ros.rosbags_log import inspect_bag
 
-    return inspect_bag(path, topics)
+    return inspect_bag(path, topics, check)
 
 
 def _open_tum(path: Path, cfg: Config, topics: TopicOptions | None) -> FrameSource:
@@ -176,15 +176,17 @@ def open_source(
     return reader.open(Path(path), cfg, topics)
 
 
-def inspect(path: Path, topics: TopicOptions | None = None) -> LogInspection:
-    """What is in the log ``path`` and which topics ``run`` would use.
+def inspect(path: Path, topics: TopicOptions | None = None, check: bool = False) -> LogInspection:
+    """What is in the log ``path`` and which topics ``run`` would use (``check``: with
+    every message read back, as ``run`` reads them).
 
     Raises:
-        InputError: ``path`` is missing, is not a log, or cannot be read.
+        InputError: ``path`` is missing, is not a log, or cannot be read (with ``check``:
+            any of its messages).
     """
     reader = reader_for(path)
     if reader is None or reader.inspect is None:
         check_input(path)
         logs = _either([r.what for r in READERS if r.inspect is not None])
         raise InputError(f"{path}: not a log vo-eval can inspect (expected {logs})")
-    return reader.inspect(Path(path), topics)
+    return reader.inspect(Path(path), topics, check)

@@ -27,6 +27,8 @@ class LogInspection:
             (depth, parent, child, kind — static, constant or moving —, count).
         gt_chain: the TF chain the ground truth composes, with each transform's kind
             ("" when the ground truth is not a TF frame; "not usable: ..." why not).
+        read_back: with ``check``, the messages read back, every one (None: the counts
+            are the index's, the message data unread).
     """
 
     path: Path
@@ -38,6 +40,7 @@ class LogInspection:
     notes: tuple[str, ...]
     tf: tuple[tuple[int, str, str, str, int], ...] = ()
     gt_chain: str = ""
+    read_back: int | None = None
 
 
 def _tf_tree(
@@ -78,15 +81,38 @@ def _tf_tree(
     return rows, chain
 
 
+def _read_back(log: LogContainer, stats: tuple[TopicStats, ...], path: Path) -> int:
+    """Every message of the log read (each chunk decompressed and, where the log has
+    CRCs, checked, as ``run`` reads them): how many, which must be what the counts say.
+
+    Raises:
+        InputError: a damaged chunk or record (the reader's message), or fewer or more
+            messages than the index counts.
+    """
+    claimed = sum(s.count for s in stats)
+    read = sum(1 for _ in log.messages([s.topic for s in stats if s.count]))
+    if read != claimed:
+        raise InputError(
+            f"{path}: {read} messages read back, its index counts {claimed}: the log is "
+            "damaged or its index does not describe it"
+        )
+    return read
+
+
 def inspect_log(
-    container: Callable[[Path], LogContainer], path: Path, topics: tp.TopicOptions | None = None
+    container: Callable[[Path], LogContainer],
+    path: Path,
+    topics: tp.TopicOptions | None = None,
+    check: bool = False,
 ) -> LogInspection:
     """Summarise a log, decoding only its TF messages (for the tree); never fails on
-    ambiguous topics or an unreadable TF topic (a note says so)."""
+    ambiguous topics or an unreadable TF topic (a note says so). With ``check``, every
+    message is read back first (:func:`_read_back`), and damage is an error."""
     log = container(Path(path))
     try:
         stats = tuple(log.stats())
         used = [s for s in stats if s.count]
+        read_back = _read_back(log, stats, Path(path)) if check else None
         options = topics or tp.TopicOptions()
         selection = tp.select_topics(log.types(), options, str(path))
         notes = list(log.notes)
@@ -101,6 +127,7 @@ def inspect_log(
             notes=tuple(notes),
             tf=tf,
             gt_chain=gt_chain,
+            read_back=read_back,
         )
     finally:
         log.close()

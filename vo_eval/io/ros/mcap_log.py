@@ -556,7 +556,9 @@ class McapSource(RosLogSource):
         super().__init__(path, cfg, topics, McapLog)
 
 
-def inspect_mcap(path: Path, topics: tp.TopicOptions | None = None) -> LogInspection:
+def inspect_mcap(
+    path: Path, topics: tp.TopicOptions | None = None, check: bool = False
+) -> LogInspection:
     """:func:`~vo_eval.io.ros.inspect.inspect_log` of an MCAP file."""
-    return inspect_log(McapLog, path, topics)
+    return inspect_log(McapLog, path, topics, check)
 

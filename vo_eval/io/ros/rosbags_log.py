@@ -305,6 +305,8 @@ class BagSource(RosLogSource):
         super().__init__(path, cfg, topics, RosbagsLog)
 
 
-def inspect_bag(path: Path, topics: tp.TopicOptions | None = None) -> LogInspection:
+def inspect_bag(
+    path: Path, topics: tp.TopicOptions | None = None, check: bool = False
+) -> LogInspection:
     """:func:`~vo_eval.io.ros.inspect.inspect_log` of a ROS 1 bag or a rosbag2 folder."""
-    return inspect_log(RosbagsLog, path, topics)
+    return inspect_log(RosbagsLog, path, topics, check)
