@@ -305,3 +305,14 @@ def test_a_frame_of_another_size_stops_the_trial_by_name(sample_copy: Path) -> N
     assert f"{names[6].name}: frame at " in result.stderr
     assert "is 320x240, the first frame (" in result.stderr and ") 640x480" in result.stderr
     assert not out.exists()
+
+
+def test_a_list_splits_its_fields_at_ascii_spaces_only(tmp_path: Path) -> None:
+    """An image name may hold a Unicode space (a no-break space, a thin space): it is
+    one field, not a name cut at it (str.split() cut "rgb/a\\u00a0b.png" to "rgb/a")."""
+    path = tmp_path / "rgb.txt"
+    path.write_text("# timestamp filename\n1.0 rgb/a\u00a0b.png\n2.0\trgb/c\u2009d.png \n",
+                    encoding="utf-8")  # fmt: skip
+    stamps, files = read_image_list(path)
+    assert files == ["rgb/a\u00a0b.png", "rgb/c\u2009d.png"]
+    assert stamps.tolist() == [1_000_000_000, 2_000_000_000]

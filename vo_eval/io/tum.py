@@ -56,13 +56,19 @@ def format_stamp(stamp_ns: int) -> str:
     return f"{us // 1_000_000}.{us % 1_000_000:06d}"
 
 
+# TUM's lists separate their fields by spaces (or tabs): str.split() would also split at
+# Unicode spaces (a no-break space, U+2009 ...), which an image's name may hold.
+_ASCII_SPACE = " \t\r\n\f\v"
+_FIELD = re.compile(f"[^{_ASCII_SPACE}]+")
+
+
 def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
     try:
         with open_input(path, "r", encoding="utf-8-sig") as fh:  # a BOM is no data
             for lineno, line in enumerate(fh, start=1):
-                text = line.strip()
+                text = line.strip(_ASCII_SPACE)
                 if text and not text.startswith("#"):
-                    yield lineno, text.split()
+                    yield lineno, _FIELD.findall(text)
     except FileNotFoundError as exc:
         raise InputError(f"{path}: file not found") from exc
     except UnicodeDecodeError as exc:
