@@ -4,6 +4,7 @@ stored form handed to OpenCV decodes to the original's pixels, for every PNG lay
 from __future__ import annotations
 
 import io
+import re
 import struct
 import subprocess
 import sys
@@ -229,3 +230,97 @@ def test_image_data_too_long_for_one_chunk_go_to_opencv_as_they_came(
     forged = _with_stream(data, _stream(data)[:-4] + bytes(4))
     with pytest.raises(ValueError, match="damaged"):
         checked_png(forged, png_layout(forged))
+
+
+def _chunks(data: bytes) -> list[bytes]:
+    """A PNG's chunks, whole (length, kind, data, CRC), after its signature."""
+    out, pos = [], 8
+    while pos < len(data):
+        (length,) = struct.unpack_from(">I", data, pos)
+        out.append(data[pos : pos + 12 + length])
+        pos += 12 + length
+    return out
+
+
+def _raw_rows(h: int, w: int, channels: int, filters: list[int]) -> bytes:
+    """``h`` rows of 8-bit pixels, each after its filter byte (``filters``, cycled)."""
+    pixels = np.arange(h * w * channels, dtype=np.uint32).astype(np.uint8).reshape(h, -1)
+    return b"".join(bytes([filters[k % len(filters)]]) + pixels[k].tobytes() for k in range(h))
+
+
+@pytest.mark.parametrize("kind", [5, 255])
+def test_a_row_with_an_undefined_filter_type_is_refused_by_row(kind: int) -> None:
+    """libpng fails on a filter type above 4 after our checks passed, printing its own
+    "libpng error" line: refused here first, by row, in both layouts."""
+    ihdr = _chunk(b"IHDR", struct.pack(">IIBBBBB", 4, 3, 8, 2, 0, 0, 0))
+    good = b"\x89PNG\r\n\x1a\n" + ihdr + _chunk(
+        b"IDAT", zlib.compress(_raw_rows(3, 4, 3, [0, 1, 4]))) + _chunk(b"IEND", b"")
+    assert decode_image(good, cv2.IMREAD_COLOR, "f.png", LIMIT).shape == (3, 4, 3)
+    bad = _with_stream(good, zlib.compress(_raw_rows(3, 4, 3, [0, 1, kind])))
+    with pytest.raises(InputError, match=rf"^f\.png: .*row 3 of 3 has filter type {kind} "):
+        decode_image(bad, cv2.IMREAD_COLOR, "f.png", LIMIT)
+    interlaced = _interlaced(_rng_image((11, 13), np.uint8))
+    raw = bytearray(zlib.decompress(_stream(interlaced)))
+    raw[-(1 + 13) * 5] = kind  # the last pass: 5 rows of 13 pixels; its first row
+    with pytest.raises(InputError, match=rf"row 1 of 5 of its pass has filter type {kind} "):
+        decode_image(_with_stream(interlaced, zlib.compress(bytes(raw))), cv2.IMREAD_UNCHANGED,
+                     "f.png", LIMIT)  # fmt: skip
+
+
+def test_chunks_out_of_the_specs_order_are_refused_before_libpng_sees_them() -> None:
+    """What libpng fails on after our checks passed, each with its own stderr line: a
+    second IHDR, IDAT chunks apart, a palette image without its PLTE first, a PLTE of a
+    length that is no palette, an unknown critical chunk; a zlib header declaring a
+    window over 32 kB (RFC 1950). A PLTE in an RGB image is a suggestion: accepted."""
+    data = _frame()
+    head, *rest = _chunks(data)
+    idat = [c for c in rest if c[4:8] == b"IDAT"]
+    iend = rest[-1]
+    assert len(idat) == 1 and iend[4:8] == b"IEND"
+    stream = _stream(data)
+    two = _chunk(b"IDAT", stream[:100]) + _chunk(b"IDAT", stream[100:])
+    sig = data[:8]
+    text = _chunk(b"tEXt", b"k\x00v")
+    cases = {
+        "a second IHDR chunk": sig + head + head + idat[0] + iend,
+        "IDAT chunks are not consecutive (a 'tEXt' chunk between)":
+            sig + head + two[: 12 + 100] + text + two[12 + 100 :] + iend,
+        "unknown critical chunk 'ABCD'": sig + head + _chunk(b"ABCD", b"") + idat[0] + iend,
+        "a window over 32 kB": sig + head + _chunk(b"IDAT", b"\x88" + stream[1:]) + iend,
+    }
+    grey = _layouts()["palette"]
+    p_head, *p_rest = _chunks(grey)
+    plte = next(c for c in p_rest if c[4:8] == b"PLTE")
+    p_idat = b"".join(c for c in p_rest if c[4:8] == b"IDAT")
+    cases["palette colours has no PLTE chunk before"] = sig + p_head + p_idat + iend
+    cases["palette colours has no PLTE chunk before its image data"] = (
+        sig + p_head + p_idat + plte + iend)
+    cases["PLTE chunk holds 4 bytes"] = sig + p_head + _chunk(b"PLTE", bytes(4)) + p_idat + iend
+    for why, forged in cases.items():
+        pattern = rf"^f\.png: corrupt or unsupported image: .*{re.escape(why)}"
+        with pytest.raises(InputError, match=pattern):
+            decode_image(forged, cv2.IMREAD_UNCHANGED, "f.png", LIMIT)
+    suggested = sig + head + _chunk(b"PLTE", bytes(6)) + idat[0] + iend
+    assert np.array_equal(decode_image(suggested, cv2.IMREAD_COLOR, "f.png", LIMIT),
+                          decode_image(data, cv2.IMREAD_COLOR, "f.png", LIMIT))  # fmt: skip
+
+
+def test_a_flood_of_empty_idat_chunks_costs_no_memory_per_chunk() -> None:
+    """200 000 empty IDAT chunks between two halves of the stream (2.4 MB): the layout
+    keeps 16 bytes a non-empty chunk, and the stream is joined without a slice a chunk
+    (a list of them cost 33 times the file)."""
+    data = _frame()
+    head, *rest = _chunks(data)
+    stream = _stream(data)
+    flood = (_chunk(b"IDAT", stream[:50]) + _chunk(b"IDAT", b"") * 200_000
+             + _chunk(b"IDAT", stream[50:]))  # fmt: skip
+    forged = data[:8] + head + flood + rest[-1]
+    tracemalloc.start()
+    try:
+        got = decode_image(forged, cv2.IMREAD_COLOR, "f.png", LIMIT)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert np.array_equal(got, decode_image(data, cv2.IMREAD_COLOR, "f.png", LIMIT))
+    assert len(png_layout(forged).idat) == 4
+    assert peak < 2 << 20, f"peak {peak / 2**20:.1f} MB"

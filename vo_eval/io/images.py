@@ -185,12 +185,14 @@ def _decode_png(data: bytes, layout: PngLayout, flags: int, where: str) -> NDArr
         stored = checked_png(data, layout)
     except ValueError as exc:
         raise InputError(f"{where}: corrupt or unsupported image: {exc}") from exc
-    return _decode_with_opencv(stored, flags, where, "PNG")
+    return _decode_with_opencv(stored, flags, where, "PNG", len(data))
 
 
 def _decode_with_opencv(
-    data: bytes | bytearray, flags: int, where: str, fmt: str
+    data: bytes | bytearray, flags: int, where: str, fmt: str, size: int = -1
 ) -> NDArray[Any]:
+    """``data`` decoded by OpenCV; ``size``: the file's bytes, for the message (``data``
+    may be the PNG rebuilt with its data stored)."""
     import cv2  # here, not at the top: reading a log's index decodes nothing
 
     if flags == cv2.IMREAD_COLOR:  # the pixels as stored, as a JPEG's (module docstring)
@@ -202,7 +204,10 @@ def _decode_with_opencv(
             f"{where}: corrupt or unsupported image: {' '.join(str(exc).split())}"
         ) from exc
     if img is None:
-        raise InputError(f"{where}: corrupt or unsupported image ({fmt}, {len(data)} bytes)")
+        raise InputError(
+            f"{where}: corrupt or unsupported image ({fmt}, {size if size >= 0 else len(data)} "
+            "bytes)"
+        )
     return np.asarray(img)
 
 

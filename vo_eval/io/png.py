@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import re
 import struct
+from array import array
 from dataclasses import dataclass
 from typing import cast
 
@@ -52,7 +53,10 @@ class PngLayout:
         width, height: from ``IHDR``, pixels.
         raw_size: bytes the image data inflate to (each row's filter byte included).
         bit_depth: bits per channel (1, 2, 4, 8 or 16).
-        idat: ``(start, end)`` of every IDAT chunk's data in the file, in order.
+        idat: ``start, end, start, end, ...`` of every IDAT chunk's data in the file, in
+            order (empty chunks left out; 16 bytes a chunk however many there are).
+        passes: ``(rows, bytes a row with its filter byte)`` of each pass that has rows
+            (one, or Adam7's seven).
         ends: ``(end of the first IDAT chunk before its data, start of what follows the
             last IDAT chunk)``: the file is ``data[:a]`` + the image data + ``data[b:]``.
     """
@@ -60,9 +64,10 @@ class PngLayout:
     width: int
     height: int
     raw_size: int
-    idat: tuple[tuple[int, int], ...]
+    idat: array[int]
     ends: tuple[int, int]
     bit_depth: int = 8
+    passes: tuple[tuple[int, int], ...] = ()
 
 
 def _crc32(chunk: memoryview) -> int:
@@ -80,8 +85,9 @@ def _crc32(chunk: memoryview) -> int:
     return int(crc)
 
 
-def _raw_size(ihdr: bytes) -> int:
-    """Bytes a PNG's image data inflate to, from its 13-byte ``IHDR`` data."""
+def _passes(ihdr: bytes) -> tuple[tuple[int, int], ...]:
+    """``(rows, bytes a row with its filter byte)`` of each pass of a PNG's image data
+    that has rows, from its 13-byte ``IHDR`` data."""
     width, height, depth, colour, compression, filtering, interlace = struct.unpack(
         ">IIBBBBB", ihdr
     )
@@ -93,13 +99,36 @@ def _raw_size(ihdr: bytes) -> int:
             f"interlace {interlace}"
         )
     bits = _CHANNELS[colour] * depth  # per pixel
-    passes = _ADAM7 if interlace else ((0, 0, 1, 1),)
-    total = 0
-    for x0, y0, dx, dy in passes:
+    out = []
+    for x0, y0, dx, dy in _ADAM7 if interlace else ((0, 0, 1, 1),):
         cols, rows = -(-(width - x0) // dx), -(-(height - y0) // dy)
         if cols > 0 and rows > 0:  # an empty pass has no rows, not even filter bytes
-            total += rows * (1 + (cols * bits + 7) // 8)
-    return total
+            out.append((rows, 1 + (cols * bits + 7) // 8))
+    return tuple(out)
+
+
+# The critical chunks a decoder knows (PNG spec, 4.3); any other is an error to libpng.
+_CRITICAL = ("IHDR", "PLTE", "IDAT", "IEND")
+
+
+def _chunk_order(kind: str, length: int, ihdr: bytes, seen: set[str], last: str) -> None:
+    """Refuse a chunk out of the order the PNG spec gives it (5.6), or one libpng fails
+    on after our checks passed, printing its own "libpng error" line: a second IHDR,
+    IDAT chunks apart, a palette after the image data or of a length that is not one,
+    an unknown critical chunk. ``seen``: the kinds so far, ``last`` the one before."""
+    if kind == "IHDR":
+        raise ValueError("PNG has a second IHDR chunk")
+    if kind == "IDAT" and "IDAT" in seen and last != "IDAT":
+        raise ValueError(f"PNG's IDAT chunks are not consecutive (a {last!r} chunk between)")
+    if kind == "PLTE" and ihdr[9] == 3:  # a palette image's: other images may suggest one
+        if "IDAT" in seen or "PLTE" in seen:
+            raise ValueError("PNG has a PLTE chunk after its image data or a second one")
+        if length == 0 or length % 3 or length > 3 * 256:
+            raise ValueError(f"PNG's PLTE chunk holds {length} bytes, not 1 to 256 colours")
+    if kind == "IDAT" and ihdr[9] == 3 and "PLTE" not in seen:
+        raise ValueError("PNG of palette colours has no PLTE chunk before its image data")
+    if not ord(kind[0]) & 0x20 and kind not in _CRITICAL:  # upper case first: critical
+        raise ValueError(f"PNG has an unknown critical chunk {kind!r}")
 
 
 def png_layout(data: bytes) -> PngLayout:
@@ -112,8 +141,10 @@ def png_layout(data: bytes) -> PngLayout:
     view = memoryview(data)  # slices without copies
     pos = len(PNG_SIGNATURE)
     ihdr: bytes | None = None
-    idat: list[tuple[int, int]] = []
-    after = 0
+    idat = array("q")
+    seen: set[str] = set()
+    last = ""
+    first, after = 0, 0
     while True:
         if pos + 8 > len(data):
             raise ValueError("PNG is cut short (no IEND chunk)")
@@ -129,16 +160,24 @@ def png_layout(data: bytes) -> PngLayout:
             if kind != "IHDR" or length != 13:
                 raise ValueError("PNG does not start with an IHDR chunk")
             ihdr = data[pos + 8 : pos + 21]
+            passes = _passes(ihdr)  # a valid header first: the order checks read it
+        else:
+            _chunk_order(kind, length, ihdr, seen, last)
+        seen.add(kind)
+        last = kind
         if kind == "IDAT":
-            idat.append((pos + 8, pos + 8 + length))
+            first = first or pos
+            if length:
+                idat.extend((pos + 8, pos + 8 + length))
             after = end
         if kind == "IEND":
             break
         pos = end
-    if not idat:
+    if not first:
         raise ValueError("PNG has no image data (no IDAT chunk)")
     width, height, depth = struct.unpack_from(">IIB", ihdr)
-    return PngLayout(width, height, _raw_size(ihdr), tuple(idat), (idat[0][0] - 8, after), depth)
+    raw_size = sum(rows * stride for rows, stride in passes)
+    return PngLayout(width, height, raw_size, idat, (first, after), depth, passes)
 
 
 def checked_png(data: bytes, layout: PngLayout) -> bytearray:
@@ -150,7 +189,9 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     """
     need = layout.raw_size
     view = memoryview(data)
-    stream = b"".join(view[start:end] for start, end in layout.idat)  # one inflate call
+    stream = _joined(view, layout.idat)  # one inflate call
+    if stream and stream[0] >> 4 > 7:  # RFC 1950: CINFO above 7 is not allowed
+        raise ValueError("PNG image data are damaged (zlib: a window over 32 kB declared)")
     # Given max_length, ISA-L's decompressor starts with an output buffer that size: one
     # inflate call, one release of the GIL (zlib's decompressobj, and ISA-L's, grow theirs
     # from 16 kB, about 7 calls for a 640 x 480 image, and each time a decode thread comes
@@ -159,7 +200,7 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     try:
         raw = inflater.decompress(stream, need + 1)  # no more than a byte past the need
         # the stream's Adler-32, checked by the inflater: the stored stream's too
-        checksum = stream[len(stream) - len(inflater.unused_data) - 4 :][:4]
+        checksum = bytes(stream[len(stream) - len(inflater.unused_data) - 4 :][:4])
     except cast(type[Exception], igzip_lib.IsalError) as exc:  # its stubs: an instance
         why = re.sub(r"^Error -?\d+:?\s*", "", str(exc)) or type(exc).__name__
         raise ValueError(f"PNG image data are damaged (zlib: {why})") from exc
@@ -173,9 +214,43 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
         raise ValueError(
             f"PNG image data are shorter than its {size} header needs ({len(raw)} of {need} bytes)"
         )
+    # Bytes after the stream's end are ignored, as libpng ignores them (with a warning):
+    # the stored stream handed to it has none.
+    _check_filters(raw, layout.passes)
     if len(raw) > _MAX_STORED:
         return bytearray(data)
     return _stored_png(view, layout, raw, checksum)
+
+
+def _joined(view: memoryview, idat: array[int]) -> bytearray:
+    """The IDAT chunks' data, one after the other (copied piece by piece: no list of a
+    slice a chunk, however many chunks there are)."""
+    out = bytearray(sum(idat[1::2]) - sum(idat[0::2]))
+    pos = 0
+    for k in range(0, len(idat), 2):
+        n = idat[k + 1] - idat[k]
+        out[pos : pos + n] = view[idat[k] : idat[k + 1]]
+        pos += n
+    return out
+
+
+def _check_filters(raw: bytes, passes: tuple[tuple[int, int], ...]) -> None:
+    """Every row's filter type is one PNG defines (0–4; spec 9.2); libpng fails on any
+    other, printing its own "libpng error" line."""
+    import numpy as np
+
+    rows = np.frombuffer(raw, np.uint8)
+    start = 0
+    for n, stride in passes:
+        types = rows[start : start + n * stride : stride]
+        if types.size and int(types.max()) > 4:
+            k = int(np.argmax(types > 4))
+            raise ValueError(
+                f"PNG image data are damaged: row {k + 1} of {n}"
+                + (" of its pass" if len(passes) > 1 else "")
+                + f" has filter type {int(types[k])} (0 to 4 are defined)"
+            )
+        start += n * stride
 
 
 def _stored_png(view: memoryview, layout: PngLayout, raw: bytes, checksum: bytes) -> bytearray:
