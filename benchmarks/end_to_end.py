@@ -49,8 +49,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "datasets" / "tum_fr1_xyz"
 VO_EVAL = str(Path(sys.executable).with_name("vo-eval"))
 RUN_STAGES = ("import", "plan", "trials", "writing", "figures", "total")
-TRIAL_STAGES = ("open", "prepare", "decode_cpu", "decode_wait", "vo", "evaluation", "import",
-                "figures")
+TRIAL_STAGES = ("open", "prepare", "decode_cpu", "decode_wait", "vo", "vo_cpu", "evaluation",
+                "import", "figures")
 
 
 _VERSIONS = ("import numpy, scipy, cv2, matplotlib; print(f'numpy {numpy.__version__}, scipy "

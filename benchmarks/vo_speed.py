@@ -13,16 +13,23 @@ On the same real 640×480 frames, in one process, one core (CPU time, best of
 - of that, the per-frame work ``detect_frame`` does alone (grey image, keypoints and,
   when tracking, the smoothed image and the depth resolution), which ``vo-eval run``
   does on the decode threads, and the rest, which it does on the main thread;
-- ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) on the same decoded frame pairs.
+- ``cv2.Odometry`` RGB_DEPTH and DEPTH (OpenCV 5) on the same decoded frame pairs;
+- with ``--beside-decoding``: each VO stage again while another process decodes the
+  folder's PNGs on the other core (as the decode pool does in ``vo-eval run``), the two
+  alternated: what sharing the machine's caches and memory costs the VO's thread.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import itertools
 import os
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -57,6 +64,8 @@ def main() -> None:
     parser.add_argument(
         "--repeat", type=int, default=3, help="passes over the frames; the best is kept"
     )
+    parser.add_argument("--beside-decoding", action="store_true",
+                        help="each VO stage also beside a process decoding PNGs")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     cfg = load_config(args.config, args.overrides, dataset_dir=args.folder)
@@ -142,8 +151,41 @@ def main() -> None:
         )
     for mode, (sec, _) in modes.items():
         print(f"VO stage {mode.value:<9} / decode       {sec / decode_s:8.2f}")
+    if args.beside_decoding:
+        for mode in Correspondence:
+            alone, beside = [], []
+            for _ in range(args.repeat):
+                alone.append(vo_pass(mode)[0])
+                with _decoding(args.folder):
+                    beside.append(vo_pass(mode)[0])
+            print(f"VO stage {mode.value:<9} alone {min(alone) * 1e3:6.2f} ms/frame, beside "
+                  f"a decoding process {min(beside) * 1e3:6.2f} ms/frame "
+                  f"({min(beside) / min(alone):.2f}x)")
     for mode, sec in detect_s.items():
         print(f"detect_frame {mode.value:<9} / decode   {sec / decode_s:8.2f}")
+
+
+_DECODE_LOOP = """
+import sys, cv2
+from pathlib import Path
+cv2.setNumThreads(1)
+files = sorted(Path(sys.argv[1]).rglob("*.png"))
+while True:
+    for f in files:
+        cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+"""
+
+
+@contextlib.contextmanager
+def _decoding(folder: Path) -> Iterator[None]:
+    """Another process decoding ``folder``'s PNGs in a loop while the block runs."""
+    proc = subprocess.Popen([sys.executable, "-c", _DECODE_LOOP, str(folder)])
+    try:
+        time.sleep(1.0)  # past its imports: decoding
+        yield
+    finally:
+        proc.kill()
+        proc.wait()
 
 
 if __name__ == "__main__":

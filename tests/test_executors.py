@@ -169,10 +169,11 @@ def test_run_json_has_the_timing_of_every_stage_and_summary_json_does_not(
     out = run([trial], tmp_path / "R", figures=False, argv=["test"])
     timing = json.loads((tmp_path / "R" / "run.json").read_text())["timing_s"]
     assert set(timing["trials"]["t"]) == {
-        "open", "prepare", "decode_cpu", "decode_wait", "vo", "evaluation"
+        "open", "prepare", "decode_cpu", "decode_wait", "vo", "vo_cpu", "evaluation"
     }
     assert all(v >= 0.0 for v in timing["trials"]["t"].values())
     assert timing["trials"]["t"]["decode_cpu"] > 0.0
+    assert 0.0 < timing["trials"]["t"]["vo_cpu"]
     assert {"plan", "trials", "writing", "total"} <= set(timing["run"])
     assert "figures" not in timing["run"]  # --no-figures
     assert timing["run"] == out.timing_s

@@ -148,7 +148,8 @@ def run_trial(
 ) -> TrialResult:
     """Open, run and evaluate one trial (frames decoded as :func:`decoded_frames` says);
     its ``timing_s``: ``open``, ``prepare``, ``vo`` (the frame loop less ``decode_wait``,
-    the time it waited for frames), ``decode_cpu`` (CPU time of the decoding and of the
+    the time it waited for frames), ``vo_cpu`` (the CPU time of the trial's thread over
+    the frame loop), ``decode_cpu`` (CPU time of the decoding and of the
     features' per-frame detection, :func:`detecting`, on whichever threads) and
     ``evaluation``. ``decoding`` is called as soon as the frames are decoding, before
     the ground truth is prepared (:func:`run_and_draw`: the imports)."""
@@ -183,6 +184,7 @@ def run_trial(
         "decode_cpu": timing.decode_cpu_s,
         "decode_wait": timing.wait_s,
         "vo": t["frames"] - (timing.wait_s - first_wait_s),
+        "vo_cpu": t["vo_cpu"],
         "evaluation": t["evaluation"],
     }
     return dataclasses.replace(res, timing_s=stages, notes=[*spec.notes, *res.notes])
@@ -534,7 +536,8 @@ def _write_run_figures(tmp: Path, rows: list[dict[str, Any]], laps: Laps) -> Non
 
 def timing_lines(outcome: RunOutcome) -> list[str]:
     """``run --timing``: the run's stages, then each trial's (wall s; ``decode_cpu`` is
-    CPU s on the decode threads, ``decode_wait`` the part of it the VO waited for)."""
+    CPU s on the decode threads, ``decode_wait`` the part of it the VO waited for,
+    ``vo_cpu`` CPU s of the trial's thread over its frames)."""
 
     def stages(timing: Mapping[str, float]) -> str:
         return ", ".join(f"{k} {v:.2f}" for k, v in timing.items())
