@@ -64,6 +64,23 @@ def test_inspect_check_reads_every_message_back_and_refuses_a_damaged_chunk(
     assert _digest(bad) == before
 
 
+def test_inspect_check_refuses_a_log_cut_short_that_plain_inspect_lists_with_a_note(
+    tmp_path: Path,
+) -> None:
+    """A cut MCAP is read by scanning up to the cut: every message there reads back, but
+    the log is not whole, so --check does not call it undamaged."""
+    log = rgbd_log(tmp_path / "log.mcap", n=8, chunk_size=2048)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    plain = CliRunner().invoke(main, ["inspect", str(cut)])
+    assert plain.exit_code == 0 and "no index: scanned" in plain.output and "note:" in plain.output
+    out = CliRunner().invoke(main, ["inspect", "--check", str(cut)])
+    assert out.exit_code == 2, out.output
+    lines = out.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"vo-eval: error: {cut}: ")
+    assert "truncated" in lines[0] and "undamaged" not in out.output
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_inspect_check_reads_a_bag_back(tmp_path: Path, kind: str) -> None:
     bag = small_bag(tmp_path, kind)
@@ -76,6 +93,8 @@ def test_inspect_check_reads_a_bag_back(tmp_path: Path, kind: str) -> None:
 
 class _Log:
     """A log whose index counts more messages than its data hold."""
+
+    truncation = ""
 
     def __init__(self, held: int) -> None:
         self.held = held

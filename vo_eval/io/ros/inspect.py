@@ -86,9 +86,12 @@ def _read_back(log: LogContainer, stats: tuple[TopicStats, ...], path: Path) -> 
     CRCs, checked, as ``run`` reads them): how many, which must be what the counts say.
 
     Raises:
-        InputError: a damaged chunk or record (the reader's message), or fewer or more
-            messages than the index counts.
+        InputError: a damaged chunk or record (the reader's message), a log cut short
+            (read by scanning up to the cut: its note), or fewer or more messages than the
+            index counts.
     """
+    if log.truncation:  # what scanning read is all there is, but the log is not whole
+        raise InputError(log.truncation)
     claimed = sum(s.count for s in stats)
     read = sum(1 for _ in log.messages([s.topic for s in stats if s.count]))
     if read != claimed:
