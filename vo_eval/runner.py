@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -484,11 +483,8 @@ def evaluate_trial(
     opencv = OpenCvOdometry(cfg.camera, cfg.sensor) if cfg.baselines.opencv_rgbd else None
     if opencv is not None:
         frames = opencv.tee(frames)
-    vo_cpu_s = time.thread_time()
     odo = run_vo(name, frames, cfg, prior, extrinsic, progress, cut=truncation)
     laps.lap("frames")
-    # this thread's CPU over the frame loop: the VO's, without the pool's decoding
-    laps.seconds["vo_cpu"] = time.thread_time() - vo_cpu_s
     doubtful = doubtful_steps(odo, cfg.prior.min_matches)
     vo = {m: vo_estimate(odo, m, doubtful) for m in cfg.methods}
     # The clock offset from the first configured method in the enum's order, not the
@@ -540,7 +536,7 @@ def evaluate_trial(
         notes=notes,
         info=info,
         others=other_rows,
-        timing_s=laps.seconds,
+        timing_s={**laps.seconds, "vo_cpu": laps.thread_cpu["frames"]},  # the VO's own
     )
 
 
