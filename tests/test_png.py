@@ -324,3 +324,63 @@ def test_a_flood_of_empty_idat_chunks_costs_no_memory_per_chunk() -> None:
     assert np.array_equal(got, decode_image(data, cv2.IMREAD_COLOR, "f.png", LIMIT))
     assert len(png_layout(forged).idat) == 4
     assert peak < 2 << 20, f"peak {peak / 2**20:.1f} MB"
+
+
+_QUIET_PROBE = """
+import sys, cv2, numpy as np
+from vo_eval.io.images import ImageLimit, decode_image
+data = open(sys.argv[1], "rb").read()
+for k, flags in enumerate((cv2.IMREAD_COLOR, cv2.IMREAD_UNCHANGED)):
+    np.save(f"{sys.argv[2]}{k}.npy", decode_image(data, flags, "f.png", ImageLimit(1 << 24)))
+"""
+
+
+@pytest.mark.parametrize(
+    ("name", "chunk", "colour"),
+    [
+        ("a damaged iCCP profile", _chunk(b"iCCP", b"p\x00\x00" + zlib.compress(b"x" * 40)), 2),
+        ("an sRGB intent of 9", _chunk(b"sRGB", b"\x09"), 2),
+        ("a zTXt of damaged zlib", _chunk(b"zTXt", b"k\x00\x00" + b"\xff" * 20), 2),
+        ("a tRNS of the wrong length", _chunk(b"tRNS", bytes(4)), 2),
+        ("a PLTE in a grey image", _chunk(b"PLTE", bytes(6)), 0),
+        ("a gAMA of 0.1 and an sBIT of 3", _chunk(b"gAMA", struct.pack(">I", 10000))
+         + _chunk(b"sBIT", b"\x03\x03\x03"), 2),
+    ],
+)
+def test_an_ancillary_chunk_libpng_would_warn_about_is_not_handed_on(
+    tmp_path: Path, name: str, chunk: bytes, colour: int
+) -> None:
+    """The stored PNG keeps only the chunks OpenCV's decoding reads (the critical ones, a
+    valid tRNS, APNG's): a malformed other one made libpng print a warning for every
+    frame. Nothing is printed now, and the pixels are the ones OpenCV gives for the
+    original."""
+    image = _rng_image((12, 16, 3), np.uint8) if colour == 2 else _rng_image((12, 16), np.uint8)
+    head, *rest = _chunks(bytes(cv2.imencode(".png", image)[1]))
+    path = tmp_path / "f.png"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + head + chunk + b"".join(rest))
+    proc = subprocess.run([sys.executable, "-c", _QUIET_PROBE, str(path), str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", (name, proc.stderr)
+    data = np.frombuffer(path.read_bytes(), np.uint8)
+    for k, flags in enumerate((cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION,
+                               cv2.IMREAD_UNCHANGED)):  # fmt: skip
+        theirs = cv2.imdecode(data, flags)
+        ours = np.load(tmp_path / f"o{k}.npy")
+        assert ours.shape == theirs.shape and np.array_equal(ours, theirs), name
+
+
+def test_a_valid_trns_is_handed_on_for_opencvs_alpha() -> None:
+    """tRNS is the one ancillary chunk OpenCV reads: with IMREAD_UNCHANGED a palette or
+    RGB image with one decodes to BGRA, as OpenCV gives it for the original."""
+    palette = Image.fromarray(_rng_image((10, 14), np.uint8)).convert("P")
+    palette.info["transparency"] = bytes(range(0, 256, 4))
+    rgb = Image.fromarray(_rng_image((10, 14, 3), np.uint8))
+    rgb.info["transparency"] = (1, 2, 3)
+    for img in (palette, rgb):
+        buffer = io.BytesIO()
+        img.save(buffer, format="PNG", transparency=img.info["transparency"])
+        data = buffer.getvalue()
+        assert b"tRNS" in data
+        theirs = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        ours = decode_image(data, cv2.IMREAD_UNCHANGED, "f.png", LIMIT)
+        assert theirs.shape == (10, 14, 4) and np.array_equal(ours, theirs)

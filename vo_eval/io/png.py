@@ -14,7 +14,10 @@ Two checks, both before libpng sees a byte:
 Inflating twice would cost a frame twice the inflation. Instead, what is inflated here is
 handed to OpenCV as the same PNG with its image data in stored (uncompressed) deflate
 blocks: libpng copies them instead of inflating, and undoes the row filters as before,
-so the pixels are the same. Inflating with ISA-L (``isal``), that costs less than
+so the pixels are the same. Of its other chunks it keeps those OpenCV's decoding reads
+(:data:`_HANDED_ON`), so a malformed text or colour-profile chunk makes libpng print
+nothing; and what libpng would fail on after these checks (:func:`_chunk_order`, an
+undefined row filter) is refused here first, so no "libpng error" line is printed. Inflating with ISA-L (``isal``), that costs less than
 OpenCV's own decoding of the original (``benchmarks/png_decode.py``).
 """
 
@@ -57,15 +60,18 @@ class PngLayout:
             order (empty chunks left out; 16 bytes a chunk however many there are).
         passes: ``(rows, bytes a row with its filter byte)`` of each pass that has rows
             (one, or Adam7's seven).
-        ends: ``(end of the first IDAT chunk before its data, start of what follows the
-            last IDAT chunk)``: the file is ``data[:a]`` + the image data + ``data[b:]``.
+        kept: ``start, end, ...`` of what the stored PNG keeps of the file, in order: the
+            signature and IHDR, then each chunk OpenCV's decoding reads
+            (:data:`_HANDED_ON`); ``kept_before`` of those ranges come before the image
+            data.
     """
 
     width: int
     height: int
     raw_size: int
     idat: array[int]
-    ends: tuple[int, int]
+    kept: array[int]
+    kept_before: int
     bit_depth: int = 8
     passes: tuple[tuple[int, int], ...] = ()
 
@@ -109,6 +115,13 @@ def _passes(ihdr: bytes) -> tuple[tuple[int, int], ...]:
 
 # The critical chunks a decoder knows (PNG spec, 4.3); any other is an error to libpng.
 _CRITICAL = ("IHDR", "PLTE", "IDAT", "IEND")
+# The chunks the stored PNG hands on besides its image data: the critical ones, tRNS
+# (OpenCV reads it for IMREAD_UNCHANGED's alpha) and APNG's. The others (gAMA, sRGB,
+# iCCP, cHRM, sBIT, bKGD, pHYs, text, eXIf ...) leave OpenCV's pixels as they are with
+# IMREAD_UNCHANGED and with IMREAD_COLOR | IMREAD_IGNORE_ORIENTATION, the two ways frames
+# are read (checked on OpenCV 5.1: tests/test_png.py), and a malformed one would make
+# libpng print a warning for every frame ("iCCP: known incorrect sRGB profile").
+_HANDED_ON = frozenset(("PLTE", "tRNS", "acTL", "fcTL", "fdAT", "IEND"))
 
 
 def _chunk_order(kind: str, length: int, ihdr: bytes, seen: set[str], last: str) -> None:
@@ -131,6 +144,23 @@ def _chunk_order(kind: str, length: int, ihdr: bytes, seen: set[str], last: str)
         raise ValueError(f"PNG has an unknown critical chunk {kind!r}")
 
 
+def _read_by_libpng(kind: str, length: int, ihdr: bytes, seen: set[str]) -> bool:
+    """Whether libpng uses this chunk rather than warning and ignoring it: a PLTE in a
+    non-palette image (a suggestion, or not allowed in grey), a tRNS out of place or of
+    the wrong length for the colour type (PNG spec 11.3.2.1). Those are not handed on,
+    so the pixels are the same and libpng prints nothing. ``seen``: the kinds before."""
+    colour = ihdr[9]
+    if kind == "PLTE":
+        return colour == 3
+    if kind == "tRNS":
+        if "IDAT" in seen or "tRNS" in seen:
+            return False
+        if colour == 3:
+            return "PLTE" in seen and 0 < length
+        return {0: 2, 2: 6}.get(colour) == length
+    return True
+
+
 def png_layout(data: bytes) -> PngLayout:
     """The layout of a PNG, after checking every chunk's CRC up to ``IEND``.
 
@@ -141,10 +171,10 @@ def png_layout(data: bytes) -> PngLayout:
     view = memoryview(data)  # slices without copies
     pos = len(PNG_SIGNATURE)
     ihdr: bytes | None = None
-    idat = array("q")
+    idat, kept = array("q"), array("q")
     seen: set[str] = set()
     last = ""
-    first, after = 0, 0
+    first, before = 0, 0
     while True:
         if pos + 8 > len(data):
             raise ValueError("PNG is cut short (no IEND chunk)")
@@ -161,15 +191,18 @@ def png_layout(data: bytes) -> PngLayout:
                 raise ValueError("PNG does not start with an IHDR chunk")
             ihdr = data[pos + 8 : pos + 21]
             passes = _passes(ihdr)  # a valid header first: the order checks read it
+            kept.extend((0, end))  # with the signature
         else:
             _chunk_order(kind, length, ihdr, seen, last)
-        seen.add(kind)
-        last = kind
         if kind == "IDAT":
-            first = first or pos
+            if not first:
+                first, before = pos, len(kept) // 2
             if length:
                 idat.extend((pos + 8, pos + 8 + length))
-            after = end
+        elif kind in _HANDED_ON and _read_by_libpng(kind, length, ihdr, seen):
+            kept.extend((pos, end))
+        seen.add(kind)
+        last = kind
         if kind == "IEND":
             break
         pos = end
@@ -177,7 +210,7 @@ def png_layout(data: bytes) -> PngLayout:
         raise ValueError("PNG has no image data (no IDAT chunk)")
     width, height, depth = struct.unpack_from(">IIB", ihdr)
     raw_size = sum(rows * stride for rows, stride in passes)
-    return PngLayout(width, height, raw_size, idat, (first, after), depth, passes)
+    return PngLayout(width, height, raw_size, idat, kept, before, depth, passes)
 
 
 def checked_png(data: bytes, layout: PngLayout) -> bytearray:
@@ -222,14 +255,14 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     return _stored_png(view, layout, raw, checksum)
 
 
-def _joined(view: memoryview, idat: array[int]) -> bytearray:
-    """The IDAT chunks' data, one after the other (copied piece by piece: no list of a
-    slice a chunk, however many chunks there are)."""
-    out = bytearray(sum(idat[1::2]) - sum(idat[0::2]))
+def _joined(view: memoryview, ranges: array[int]) -> bytearray:
+    """The bytes of ``ranges`` (``start, end, ...``), one after the other (copied piece by
+    piece: no list of a slice a range, however many there are)."""
+    out = bytearray(sum(ranges[1::2]) - sum(ranges[0::2]))
     pos = 0
-    for k in range(0, len(idat), 2):
-        n = idat[k + 1] - idat[k]
-        out[pos : pos + n] = view[idat[k] : idat[k + 1]]
+    for k in range(0, len(ranges), 2):
+        n = ranges[k + 1] - ranges[k]
+        out[pos : pos + n] = view[ranges[k] : ranges[k + 1]]
         pos += n
     return out
 
@@ -254,16 +287,18 @@ def _check_filters(raw: bytes, passes: tuple[tuple[int, int], ...]) -> None:
 
 
 def _stored_png(view: memoryview, layout: PngLayout, raw: bytes, checksum: bytes) -> bytearray:
-    """The PNG of ``view`` with one IDAT chunk holding ``raw`` in stored deflate blocks
-    (RFC 1950/1951): a zlib header, blocks of at most 65535 bytes, raw's Adler-32
-    (``checksum``, as the original stream ends). Built holding the GIL (the chunk's CRC
-    too, :func:`_crc32`): a decode thread that let it go would wait for it
-    back behind the VO's thread each time, up to the switch interval."""
-    head, tail = layout.ends
+    """The PNG of ``view``, the chunks it keeps (``layout.kept``), with one IDAT chunk
+    holding ``raw`` in stored deflate blocks (RFC 1950/1951): a zlib header, blocks of at
+    most 65535 bytes, raw's Adler-32 (``checksum``, as the original stream ends). Built
+    holding the GIL (the chunk's CRC too, :func:`_crc32`): a decode thread that let it go
+    would wait for it back behind the VO's thread each time, up to the switch interval."""
+    split = 2 * layout.kept_before
+    prefix, suffix = _joined(view, layout.kept[:split]), _joined(view, layout.kept[split:])
+    head = len(prefix)
     blocks = max(1, -(-len(raw) // _STORED_BLOCK))
     body = 4 + 2 + 5 * blocks + len(raw) + 4  # IDAT's kind, then its data
-    out = bytearray(head + 4 + body + 4 + (len(view) - tail))
-    out[:head] = view[:head]
+    out = bytearray(head + 4 + body + 4 + len(suffix))
+    out[:head] = prefix
     struct.pack_into(">I4s", out, head, body - 4, b"IDAT")
     pos = head + 8
     out[pos : pos + 2] = b"\x78\x01"  # deflate, 32 kB window, no dictionary
@@ -277,5 +312,5 @@ def _stored_png(view: memoryview, layout: PngLayout, raw: bytes, checksum: bytes
     out[pos : pos + 4] = checksum
     pos += 4
     struct.pack_into(">I", out, pos, _crc32(memoryview(out)[head + 4 : pos]))
-    out[pos + 4 :] = view[tail:]
+    out[pos + 4 :] = suffix
     return out
