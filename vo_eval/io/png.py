@@ -17,8 +17,9 @@ blocks: libpng copies them instead of inflating, and undoes the row filters as b
 so the pixels are the same. Of its other chunks it keeps those OpenCV's decoding reads
 (:data:`_HANDED_ON`), so a malformed text or colour-profile chunk makes libpng print
 nothing; and what libpng would fail on after these checks (:func:`_chunk_order`, an
-undefined row filter) is refused here first, so no "libpng error" line is printed. Inflating with ISA-L (``isal``), that costs less than
-OpenCV's own decoding of the original (``benchmarks/png_decode.py``).
+undefined row filter) is refused here first, so no "libpng error" line is printed.
+Inflating with ISA-L (``isal``), all that costs less than OpenCV's own decoding of the
+original (``benchmarks/png_decode.py``).
 """
 
 from __future__ import annotations
