@@ -28,6 +28,7 @@ from test_mcap_reader import (
 
 from vo_eval.config import Config
 from vo_eval.errors import InputError
+from vo_eval.io import images
 from vo_eval.io.images import ImageLimit, decode_image, image_size
 from vo_eval.io.ros.mcap_log import McapSource
 from vo_eval.io.tum import TumSource
@@ -215,6 +216,9 @@ def test_an_exif_orientation_is_not_applied_to_either_format(fmt: str) -> None:
     assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (40, 20, 3)
     for flags in (cv2.IMREAD_COLOR, cv2.IMREAD_UNCHANGED):
         assert decode_image(data, flags, "f", ImageLimit(1 << 24)).shape == (20, 40, 3)
+        # the file as it came, to OpenCV: the way a JPEG of a sampling TurboJPEG does not
+        # know and a PNG too large to store go (the stored PNG drops its eXIf chunk)
+        assert images._decode_with_opencv(data, flags, "f", fmt).shape == (20, 40, 3)
 
 
 @pytest.mark.parametrize("padding", [b"\x00" * 7, b"\xff" * 16, b"\x00\xff\x00"])
