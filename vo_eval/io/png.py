@@ -163,11 +163,12 @@ def _read_by_libpng(kind: str, length: int, ihdr: bytes, seen: set[str]) -> bool
 
 
 def png_layout(data: bytes) -> PngLayout:
-    """The layout of a PNG, after checking every chunk's CRC up to ``IEND``.
+    """The layout of a PNG, after checking every chunk's CRC up to ``IEND`` and their
+    order (:func:`_chunk_order`).
 
     Raises:
-        ValueError: a chunk cut short or failing its CRC, no ``IHDR`` first, an invalid
-            header, or no image data (the message says which).
+        ValueError: a chunk cut short, failing its CRC or out of order, no ``IHDR`` first,
+            an invalid header, or no image data (the message says which).
     """
     view = memoryview(data)  # slices without copies
     pos = len(PNG_SIGNATURE)
