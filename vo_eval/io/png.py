@@ -30,6 +30,7 @@ from array import array
 from dataclasses import dataclass
 from typing import cast
 
+import numpy as np
 from isal import igzip_lib, isal_zlib
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -55,7 +56,6 @@ class PngLayout:
 
     Attributes:
         width, height: from ``IHDR``, pixels.
-        raw_size: bytes the image data inflate to (each row's filter byte included).
         bit_depth: bits per channel (1, 2, 4, 8 or 16).
         idat: ``start, end, start, end, ...`` of every IDAT chunk's data in the file, in
             order (empty chunks left out; 16 bytes a chunk however many there are).
@@ -69,12 +69,16 @@ class PngLayout:
 
     width: int
     height: int
-    raw_size: int
+    bit_depth: int
+    passes: tuple[tuple[int, int], ...]
     idat: array[int]
     kept: array[int]
     kept_before: int
-    bit_depth: int = 8
-    passes: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def raw_size(self) -> int:
+        """Bytes the image data inflate to (each row's filter byte included)."""
+        return sum(rows * stride for rows, stride in self.passes)
 
 
 def _crc32(chunk: memoryview) -> int:
@@ -176,7 +180,7 @@ def png_layout(data: bytes) -> PngLayout:
     idat, kept = array("q"), array("q")
     seen: set[str] = set()
     last = ""
-    first, before = 0, 0
+    before = 0  # the kept ranges before the image data
     while True:
         if pos + 8 > len(data):
             raise ValueError("PNG is cut short (no IEND chunk)")
@@ -197,8 +201,8 @@ def png_layout(data: bytes) -> PngLayout:
         else:
             _chunk_order(kind, length, ihdr, seen, last)
         if kind == "IDAT":
-            if not first:
-                first, before = pos, len(kept) // 2
+            if "IDAT" not in seen:
+                before = len(kept) // 2
             if length:
                 idat.extend((pos + 8, pos + 8 + length))
         elif kind in _HANDED_ON and _read_by_libpng(kind, length, ihdr, seen):
@@ -208,11 +212,10 @@ def png_layout(data: bytes) -> PngLayout:
         if kind == "IEND":
             break
         pos = end
-    if not first:
+    if "IDAT" not in seen:
         raise ValueError("PNG has no image data (no IDAT chunk)")
     width, height, depth = struct.unpack_from(">IIB", ihdr)
-    raw_size = sum(rows * stride for rows, stride in passes)
-    return PngLayout(width, height, raw_size, idat, kept, before, depth, passes)
+    return PngLayout(width, height, depth, passes, idat, kept, before)
 
 
 def checked_png(data: bytes, layout: PngLayout) -> bytearray:
@@ -272,8 +275,6 @@ def _joined(view: memoryview, ranges: array[int]) -> bytearray:
 def _check_filters(raw: bytes, passes: tuple[tuple[int, int], ...]) -> None:
     """Every row's filter type is one PNG defines (0–4; spec 9.2); libpng fails on any
     other, printing its own "libpng error" line."""
-    import numpy as np
-
     rows = np.frombuffer(raw, np.uint8)
     start = 0
     for n, stride in passes:

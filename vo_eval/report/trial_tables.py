@@ -73,8 +73,11 @@ def _check_against_summary(
                 at = int(np.flatnonzero(bad.to_numpy())[0])
                 raise ReportError(f"{path}: row {at + 2}, column {column!r}: not a number "
                                   f"({values.iloc[at]!r})")  # fmt: skip
-        if column in finite and not np.isfinite(pd.to_numeric(values, errors="coerce")).all():
-            at = int(np.flatnonzero(~np.isfinite(pd.to_numeric(values, errors="coerce")))[0])
+        if column not in finite:
+            continue
+        not_finite = ~np.isfinite(pd.to_numeric(values, errors="coerce").to_numpy(np.float64))
+        if not_finite.any():
+            at = int(np.flatnonzero(not_finite)[0])
             raise ReportError(f"{path}: row {at + 2}, column {column!r}: not finite "
                               f"({str(values.iloc[at])!r})")  # fmt: skip
 
