@@ -305,6 +305,35 @@ def test_chunks_out_of_the_specs_order_are_refused_before_libpng_sees_them() -> 
                           decode_image(data, cv2.IMREAD_COLOR, "f.png", LIMIT))  # fmt: skip
 
 
+def _with_window(stream: bytes, cinfo: int) -> bytes:
+    """``stream`` with its zlib header declaring a ``2 ** (cinfo + 8)``-byte window (its
+    check bits made right), its deflate data unchanged."""
+    cmf, flg = (cinfo << 4) | 8, stream[1] & 0xE0
+    return bytes([cmf, flg | (31 - (cmf * 256 + flg) % 31) % 31]) + stream[2:]
+
+
+def test_a_stream_referring_beyond_its_declared_window_is_refused() -> None:
+    """A zlib header declaring a 512-byte window over deflate data that copy from 2 kB
+    back: libpng inflates with the declared window and fails (OpenCV's imdecode gives
+    nothing), so it is damaged, and refused in one line. The same window declared over
+    data that keep within it decodes as OpenCV decodes it."""
+    image = np.tile(_rng_image((4, 700, 3), np.uint8)[:, :, :1], (12, 1, 3))  # rows repeat
+    data = bytes(cv2.imencode(".png", image)[1])
+    raw = zlib.decompress(_stream(data))
+    far = _with_stream(data, _with_window(zlib.compress(raw, 9), 1))
+    assert cv2.imdecode(np.frombuffer(far, np.uint8), cv2.IMREAD_UNCHANGED) is None
+    with pytest.raises(InputError, match=r"^f\.png: corrupt or unsupported image: PNG image "
+                                         r"data are damaged \(zlib: it refers back beyond the "
+                                         r"512-byte window its header declares\)$"):
+        decode_image(far, cv2.IMREAD_UNCHANGED, "f.png", LIMIT)
+    packer = zlib.compressobj(9, zlib.DEFLATED, 9)  # a 512-byte window, kept to
+    near = _with_stream(data, packer.compress(raw) + packer.flush())
+    assert _stream(near)[0] >> 4 == 1
+    expected = cv2.imdecode(np.frombuffer(near, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(decode_image(near, cv2.IMREAD_UNCHANGED, "f.png", LIMIT), expected)
+    assert np.array_equal(expected, image)
+
+
 def test_a_flood_of_empty_idat_chunks_costs_no_memory_per_chunk() -> None:
     """200 000 empty IDAT chunks between two halves of the stream (2.4 MB): the layout
     keeps 16 bytes a non-empty chunk, and the stream is joined without a slice a chunk

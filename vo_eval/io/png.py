@@ -234,13 +234,18 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     # inflate call, one release of the GIL (zlib's decompressobj, and ISA-L's, grow theirs
     # from 16 kB, about 7 calls for a 640 x 480 image, and each time a decode thread comes
     # back it waits for the GIL behind the VO's thread: benchmarks/gil_convoy.py).
-    inflater = igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB)
+    # The window the header declares (CINFO + 8 bits), as libpng inflates with: a stream
+    # that refers further back than that is damaged, and refused.
+    window_bits = (stream[0] >> 4) + 8 if stream else 15
+    inflater = igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB, hist_bits=window_bits)
     try:
         raw = inflater.decompress(stream, need + 1)  # no more than a byte past the need
         # the stream's Adler-32, checked by the inflater: the stored stream's too
         checksum = bytes(stream[len(stream) - len(inflater.unused_data) - 4 :][:4])
     except cast(type[Exception], igzip_lib.IsalError) as exc:  # its stubs: an instance
         why = re.sub(r"^Error -?\d+:?\s*", "", str(exc)) or type(exc).__name__
+        if window_bits < 15 and _inflates(stream, need + 1):  # ISA-L's message: a bad symbol
+            why = f"it refers back beyond the {1 << window_bits}-byte window its header declares"
         raise ValueError(f"PNG image data are damaged (zlib: {why})") from exc
     del stream
     size = f"{layout.width}x{layout.height}"
@@ -258,6 +263,15 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     if len(raw) > _MAX_STORED:
         return bytearray(data)
     return _stored_png(view, layout, raw, checksum)
+
+
+def _inflates(stream: bytearray, limit: int) -> bool:
+    """Whether ``stream`` inflates with the largest window (32 kB)."""
+    try:
+        igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB).decompress(stream, limit)
+    except cast(type[Exception], igzip_lib.IsalError):
+        return False
+    return True
 
 
 def _joined(view: memoryview, ranges: array[int]) -> bytearray:
