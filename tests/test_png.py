@@ -398,6 +398,28 @@ def test_an_ancillary_chunk_libpng_would_warn_about_is_not_handed_on(
         assert ours.shape == theirs.shape and np.array_equal(ours, theirs), name
 
 
+def test_a_trns_longer_than_the_palette_is_not_handed_on(tmp_path: Path) -> None:
+    """A palette image of 4 colours whose tRNS gives 10 alphas: libpng warns ("tRNS:
+    invalid") and ignores it. Nothing is printed, and the pixels are OpenCV's for the
+    original: no alpha channel."""
+    img = Image.fromarray(_rng_image((10, 14), np.uint8) // 64).convert("P")
+    img.putpalette([0, 0, 0, 80, 80, 80, 160, 160, 160, 240, 240, 240])
+    buffer = io.BytesIO()
+    img.save(buffer, format="PNG", optimize=False)
+    head, *rest = _chunks(buffer.getvalue())
+    plte = next(k for k, c in enumerate(rest) if c[4:8] == b"PLTE")
+    assert struct.unpack(">I", rest[plte][:4])[0] == 12
+    rest.insert(plte + 1, _chunk(b"tRNS", bytes(range(0, 250, 25))))
+    path = tmp_path / "f.png"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + head + b"".join(rest))
+    proc = subprocess.run([sys.executable, "-c", _QUIET_PROBE, str(path), str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    theirs = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
+    ours = np.load(tmp_path / "o1.npy")
+    assert theirs.shape == (10, 14, 3) and np.array_equal(ours, theirs)
+
+
 def test_a_valid_trns_is_handed_on_for_opencvs_alpha() -> None:
     """tRNS is the one ancillary chunk OpenCV reads: with IMREAD_UNCHANGED a palette or
     RGB image with one decodes to BGRA, as OpenCV gives it for the original."""

@@ -149,11 +149,12 @@ def _chunk_order(kind: str, length: int, ihdr: bytes, seen: set[str], last: str)
         raise ValueError(f"PNG has an unknown critical chunk {kind!r}")
 
 
-def _read_by_libpng(kind: str, length: int, ihdr: bytes, seen: set[str]) -> bool:
+def _read_by_libpng(kind: str, length: int, ihdr: bytes, seen: set[str], colours: int) -> bool:
     """Whether libpng uses this chunk rather than warning and ignoring it: a PLTE in a
     non-palette image (a suggestion, or not allowed in grey), a tRNS out of place or of
-    the wrong length for the colour type (PNG spec 11.3.2.1). Those are not handed on,
-    so the pixels are the same and libpng prints nothing. ``seen``: the kinds before."""
+    the wrong length for the colour type, longer than the palette's ``colours`` in a
+    palette image (PNG spec 11.3.2.1). Those are not handed on, so the pixels are the
+    same and libpng prints nothing. ``seen``: the kinds before."""
     colour = ihdr[9]
     if kind == "PLTE":
         return colour == 3
@@ -161,7 +162,7 @@ def _read_by_libpng(kind: str, length: int, ihdr: bytes, seen: set[str]) -> bool
         if "IDAT" in seen or "tRNS" in seen:
             return False
         if colour == 3:
-            return "PLTE" in seen and 0 < length
+            return "PLTE" in seen and 0 < length <= colours
         return {0: 2, 2: 6}.get(colour) == length
     return True
 
@@ -181,6 +182,7 @@ def png_layout(data: bytes) -> PngLayout:
     seen: set[str] = set()
     last = ""
     before = 0  # the kept ranges before the image data
+    colours = 0  # the palette's
     while True:
         if pos + 8 > len(data):
             raise ValueError("PNG is cut short (no IEND chunk)")
@@ -205,8 +207,10 @@ def png_layout(data: bytes) -> PngLayout:
                 before = len(kept) // 2
             if length:
                 idat.extend((pos + 8, pos + 8 + length))
-        elif kind in _HANDED_ON and _read_by_libpng(kind, length, ihdr, seen):
+        elif kind in _HANDED_ON and _read_by_libpng(kind, length, ihdr, seen, colours):
             kept.extend((pos, end))
+            if kind == "PLTE":
+                colours = length // 3
         seen.add(kind)
         last = kind
         if kind == "IEND":
