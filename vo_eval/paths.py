@@ -61,31 +61,20 @@ def check_input(path: Path, role: str = "", error: type[VoEvalError] = InputErro
     Raises:
         error: missing (or a dangling symbolic link), unreadable, or not a regular file.
     """
-    why = ""
-    try:
-        mode = os.stat(path).st_mode
-    except FileNotFoundError:
-        why = "no such file or folder"
-        if os.path.islink(path):
-            why = f"dangling symbolic link to {os.readlink(path)!r}"
-    except ValueError:  # os.stat's "embedded null byte"
-        why = _NUL
-    except OSError as exc:
-        why = f"cannot read: {exc.strerror or exc}"
-    else:
-        if not stat.S_ISDIR(mode):
-            why = _not_regular(mode)
+    why = file_problem(path, folder=True)
     if why:
+        why = "no such file or folder" if why == "missing" else why
         shown = repr(str(path)) if "\0" in str(path) else path  # a NUL byte printed is none
         raise error(f"{shown}: {why}" + (f" ({role})" if role else ""))
 
 
-def file_problem(path: Path) -> str:
-    """Why ``path`` cannot be read as a data file: "" for a regular file, "missing" when
-    nothing is there, else e.g. "not a regular file (a FIFO)", "is a folder, not a file"
-    or "dangling symbolic link to '…'" (a link is not missing: its target is)."""
+def file_problem(path: Path, folder: bool = False) -> str:
+    """Why ``path`` cannot be read as a data file (``folder``: or as a folder): "" for a
+    regular file, "missing" when nothing is there, else e.g. "not a regular file (a
+    FIFO)", "is a folder, not a file" or "dangling symbolic link to '…'" (a link is not
+    missing: its target is)."""
     try:
-        return _not_regular(os.stat(path).st_mode)
+        mode = os.stat(path).st_mode
     except FileNotFoundError:
         if os.path.islink(path):
             return f"dangling symbolic link to {os.readlink(path)!r}"
@@ -94,6 +83,7 @@ def file_problem(path: Path) -> str:
         return _NUL
     except OSError as exc:
         return f"cannot be read: {exc.strerror or exc}"
+    return "" if folder and stat.S_ISDIR(mode) else _not_regular(mode)
 
 
 def present(path: Path) -> bool:
