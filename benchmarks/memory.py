@@ -5,9 +5,9 @@ only the per-frame results the tables and figures need (odometry columns, error 
 the 90 Hz ground truth; about 1 KB a frame), not the images.
 
 The trials are cheap synthetic TUM folders: a handful of small textured colour PNGs
-and flat depth PNGs listed over and over (one image file serves many frames), a
-straight 30 Hz ground truth. Each length runs in a fresh subprocess; its peak RSS
-(``ru_maxrss``) is reported.
+and flat depth PNGs, each frame a link of its own to one of them (a folder listing
+one image for two frames is refused), a straight 30 Hz ground truth. Each length runs
+in a fresh subprocess; its peak RSS (``ru_maxrss``) is reported.
 
     python benchmarks/memory.py [--frames 1000 5000 20000] [--size 160x120]
 """
@@ -36,15 +36,18 @@ def synthetic_trial(folder: Path, frames: int, width: int = 160, height: int = 1
     (folder / "depth").mkdir()
     for k in range(DISTINCT_IMAGES):
         noise = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
-        cv2.imwrite(str(folder / "rgb" / f"{k}.png"), cv2.GaussianBlur(noise, (5, 5), 1.5))
+        cv2.imwrite(str(folder / "rgb" / f"image{k}.png"), cv2.GaussianBlur(noise, (5, 5), 1.5))
         depth = np.full((height, width), 2.0 * 5000, np.uint16)  # a wall 2 m away
-        cv2.imwrite(str(folder / "depth" / f"{k}.png"), depth)
+        cv2.imwrite(str(folder / "depth" / f"image{k}.png"), depth)
     t0 = 1_000_000.0
     rgb, dep, gt = ["# rgb"], ["# depth"], ["# t tx ty tz qx qy qz qw"]
     for i in range(frames):
         t = t0 + i / RATE_HZ
-        rgb.append(f"{t:.6f} rgb/{i % DISTINCT_IMAGES}.png")
-        dep.append(f"{t + 0.001:.6f} depth/{i % DISTINCT_IMAGES}.png")
+        # A file of its own a frame (a link): a folder listing one image twice is refused.
+        for kind in ("rgb", "depth"):
+            (folder / kind / f"{i}.png").symlink_to(f"image{i % DISTINCT_IMAGES}.png")
+        rgb.append(f"{t:.6f} rgb/{i}.png")
+        dep.append(f"{t + 0.001:.6f} depth/{i}.png")
     for i in range(frames * 3 + 3):  # mocap at 90 Hz over the whole trial
         t = t0 + i / (3 * RATE_HZ) - 1 / (3 * RATE_HZ)
         gt.append(f"{t:.6f} 0 0 {0.01 * RATE_HZ * (t - t0):.6f} 0 0 0 1")
