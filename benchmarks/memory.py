@@ -77,7 +77,10 @@ def measure(trial: Path, out: Path, overrides: list[str]) -> dict[str, float]:
     """Run one trial in a fresh interpreter (``--set`` ``overrides``); its wall time and
     peak RSS."""
     done = subprocess.run([sys.executable, "-c", _CHILD, str(trial), str(out), *overrides],
-                          check=True, capture_output=True, text=True)
+                          capture_output=True, text=True)  # fmt: skip
+    if done.returncode:
+        last = (done.stderr.strip().splitlines() or ["(nothing on stderr)"])[-1]
+        raise SystemExit(f"memory.py: the run on {trial} failed: {last}")
     result: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
 
