@@ -1,7 +1,8 @@
 """Planar regimes against the simulator's exact poses: the default constant-velocity
 prior (the last well-matched frame, ``prior.window_frames = 1``, with the box's search on
-a collapse, ``matching.prior_search_steps = 3``) against the previous default (a 5-frame
-average, no search).
+a collapse, ``matching.prior_search_steps = 3``, and the box recentred on its matches'
+median, ``matching.prior_recentre_steps = 3``) against the earlier default (a 5-frame
+average, no search) and against the default without the recentring.
 
 Every ``configs/benchmarks/regimes/*.toml`` (2 trials each, no wheel odometry: other
 cameras, heights, pitch, speeds, frame rates, paths and rooms) plus
@@ -11,7 +12,8 @@ cameras, heights, pitch, speeds, frame rates, paths and rooms) plus
 ``benchmarks/vs_truth.py``'s summed distance and heading against ``truth.txt``. Printed:
 per regime and paper method, the worst trial's error in each setting.
 
-    python benchmarks/regimes.py [--work DIR] [--only NAME ...]
+    python benchmarks/regimes.py [--work DIR] [--only NAME ...] [--settings NAME ...]
+        [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ VO_EVAL = str(Path(sys.executable).with_name("vo-eval"))
 SETTINGS = {
     "default": [],
     "before": ["prior.window_frames=5", "matching.prior_search_steps=0"],
+    "unrecentred": ["matching.prior_recentre_steps=0"],
 }
 
 
@@ -51,25 +54,32 @@ def main() -> None:
     )
     parser.add_argument("--work", type=Path, default=None)
     parser.add_argument("--only", nargs="*", default=[])
+    parser.add_argument("--settings", nargs="*", default=list(SETTINGS), choices=list(SETTINGS),
+                        help="the settings to run (default: all)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="an override for every setting, as run --set "
+                        "(e.g. matching.correspondence=redetect)")
     args = parser.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="regimes_"))
-    heads = [f"{k} {name}" for k in ("dist", "head") for name in SETTINGS]
+    settings = {name: SETTINGS[name] for name in args.settings}
+    heads = [f"{k} {name}" for k in ("dist", "head") for name in settings]
     print(f"{'regime':<18} {'method':<17}" + " ".join(f"{h:>14}" for h in heads))
     for cfg in configs(args.only):
         sims = work / "sims" / cfg.stem
         subprocess.run([VO_EVAL, "simulate", str(cfg), "-o", str(sims), "--jobs", "2",
                         "--force"], check=True, capture_output=True, cwd=ROOT)  # fmt: skip
         scores = {}
-        for name, sets in SETTINGS.items():
+        for name, sets in settings.items():
             res = work / "res" / f"{cfg.stem}_{name}"
             subprocess.run([VO_EVAL, "run", str(sims), "--out", str(res), "--jobs", "2",
                             "--no-figures", "--prior", "constant_velocity",
-                            *(a for kv in sets for a in ("--set", kv)), "--force"],
+                            *(a for kv in [*args.overrides, *sets] for a in ("--set", kv)),
+                            "--force"],
                            check=True, capture_output=True, cwd=ROOT)  # fmt: skip
             scores[name] = errors_vs_truth(res, sims)
-        for method in dict.fromkeys(m for _, m, _, _ in scores["default"]):
+        for method in dict.fromkeys(m for score in scores.values() for _, m, _, _ in score):
             cells = [worst([s[k] for s in scores[name] if s[1] == method])
-                     for k in (2, 3) for name in SETTINGS]  # fmt: skip
+                     for k in (2, 3) for name in settings]  # fmt: skip
             print(f"{cfg.stem:<18} {method:<17}" + " ".join(f"{c:>14}" for c in cells),
                   flush=True)  # fmt: skip
 

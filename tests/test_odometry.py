@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tracemalloc
 
 import numpy as np
@@ -99,6 +100,33 @@ def test_a_collapsed_frame_is_matched_again_with_the_box_slid_along_the_heading(
     odometry_step(prev, cur, (0.01, 0.04), CFG, short := FrameRecord(1, len(pts)),
                   search_below=80)  # fmt: skip
     assert short.n_matches == plain.n_matches and short.prior_theta_rad == 0.04
+
+
+def test_the_box_is_recentred_on_the_matches_median_when_it_lies_outside() -> None:
+    """A dense scene (1500 features) and a prior 40 mm short of the motion, five times
+    the box (δ_max = 8 mm): some true matches fall outside their regions and chance ones
+    come in, the median 1-pt solution lies outside the box, and the frame is matched
+    again around it: every feature matched, the exact motion, the prior used the
+    median. Without the recentring (``prior_recentre_steps = 0``) the motion reads
+    short. A prior 20 mm short keeps its median inside the box: not matched again."""
+    rng = np.random.default_rng(7)
+    pts = _scene(rng, 1500)
+    prev, cur = _features(pts), _features(_move(pts, 0.05, 0.01))
+    rec = FrameRecord(stamp_ns=1, n_features=len(pts))
+    odometry_step(prev, cur, (0.01, 0.01), CFG, rec)
+    assert rec.n_matches == len(pts)
+    assert rec.prior_L_m == pytest.approx(0.05, abs=1e-9)
+    assert rec.L_m[Weighting.ERROR_WEIGHTED] == pytest.approx(0.05, abs=1e-9)
+    still = dataclasses.replace(CFG, matching=dataclasses.replace(CFG.matching,
+                                                                  prior_recentre_steps=0))
+    odometry_step(prev, cur, (0.01, 0.01), still, off := FrameRecord(1, len(pts)))
+    assert off.n_matches < len(pts) and off.prior_L_m == 0.01
+    assert off.L_m[Weighting.ERROR_WEIGHTED] < 0.05 - 1e-4
+    rng = np.random.default_rng(8)
+    pts = _scene(rng, 1500)
+    near = FrameRecord(stamp_ns=1, n_features=len(pts))
+    odometry_step(_features(pts), _features(_move(pts, 0.05, 0.01)), (0.03, 0.01), CFG, near)
+    assert near.prior_L_m == 0.03 and near.n_matches == len(pts)
 
 
 def test_left_turn_is_positive_heading() -> None:

@@ -180,6 +180,11 @@ class MatchingConfig:
     # has half the usual count: the box slides onto a motion the prior missed (a turn's
     # onset at a low frame rate).
     prior_search_steps: int = 3
+    # With re-detection, a frame whose matches' median motion lies outside the box around
+    # its prior is matched again around that median while that gains usable matches, at
+    # most this many times (0: off): the box follows a speed change or turn the prior
+    # missed.
+    prior_recentre_steps: int = 3
 
 
 @dataclass(frozen=True)
@@ -333,6 +338,7 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "matching.delta_max_m": (0, 10, False),
     "matching.alpha_max_rad": (0, math.pi, False),
     "matching.prior_search_steps": (0, 50, False),
+    "matching.prior_recentre_steps": (0, 50, False),
     "prior.seed": (0, 2**31 - 1, False),  # numpy's generators take no negative seed
     "prior.window_frames": (1, 10_000, False),
     "prior.min_matches": (0, 1e6, False),

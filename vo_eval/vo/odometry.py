@@ -330,6 +330,34 @@ def _matched(
     return _Matched(prior, matches, found, sol, bounds, ok)
 
 
+def _recentred(
+    prev: Features, cur: Features, tried: _Matched, cfg: Config, tracker: FeatureExtractor | None
+) -> _Matched:
+    """``tried``, or the frame matched again around its matches' median motion while that
+    lies outside the box around the prior used (the prior missed the motion: a speed
+    change or a turn between two frames) and the new try has more usable matches, at
+    most ``matching.prior_recentre_steps`` times; never from fewer than
+    ``prior.min_matches`` (a lost lock, noted as such). Re-detected matches only: there
+    the box alone decides which features pair up, while Lucas–Kanade follows the motion
+    from the box's centre over its pyramid (tracked, the fast regimes of
+    ``benchmarks/regimes.py`` read the same within 0.03 points with it)."""
+    if cfg.matching.correspondence is not Correspondence.REDETECT:
+        return tried
+    box = np.array([cfg.matching.delta_max_m, cfg.matching.alpha_max_rad])
+    for _ in range(cfg.matching.prior_recentre_steps):
+        if tried.usable < cfg.prior.min_matches:  # lost lock: the median of chance matches
+            break
+        ok = tried.ok
+        median = np.median(np.stack([tried.sol.L_m[ok], tried.sol.theta12[ok]]), axis=1)
+        if np.all(np.abs(median - np.asarray(tried.prior)) <= box):
+            break
+        again = _matched(prev, cur, (float(median[0]), float(median[1])), cfg, tracker)
+        if again.usable <= tried.usable:  # a few chance matches' median leads nowhere
+            break
+        tried = again
+    return tried
+
+
 def odometry_step(
     prev: Features,
     cur: Features,
@@ -359,6 +387,7 @@ def odometry_step(
                 best = again if again.usable > best.usable else best
         # Kept only when clearly found: twice the trigger (half the usual count).
         tried = best if best.usable >= 2 * search_below else tried
+    tried = _recentred(prev, cur, tried, cfg, tracker)
     l_hat, th_hat = tried.prior
     record.prior_L_m, record.prior_theta_rad = l_hat, th_hat
     matches, cur, sol, bounds, ok = tried.matches, tried.cur, tried.sol, tried.bounds, tried.ok
