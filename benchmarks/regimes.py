@@ -1,8 +1,8 @@
 """Planar regimes against the simulator's exact poses: the default constant-velocity
 prior (the last well-matched frame, ``prior.window_frames = 1``, with the box's search on
-a collapse, ``matching.prior_search_steps = 3``, and the box recentred on its matches'
-median, ``matching.prior_recentre_steps = 3``) against the earlier default (a 5-frame
-average, no search) and against the default without the recentring.
+a collapse, ``matching.prior_search_steps = 3``) against the earlier default (a 5-frame
+average, no search) and against the box recentred on its matches' median too
+(``matching.prior_recentre_steps = 3``, off by default).
 
 Every ``configs/benchmarks/regimes/*.toml`` (2 trials each, no wheel odometry: other
 cameras, heights, pitch, speeds, frame rates, paths and rooms) plus
@@ -32,7 +32,7 @@ VO_EVAL = str(Path(sys.executable).with_name("vo-eval"))
 SETTINGS = {
     "default": [],
     "before": ["prior.window_frames=5", "matching.prior_search_steps=0"],
-    "unrecentred": ["matching.prior_recentre_steps=0"],
+    "recentred": ["matching.prior_recentre_steps=3"],
 }
 
 

@@ -107,26 +107,35 @@ def test_the_box_is_recentred_on_the_matches_median_when_it_lies_outside() -> No
     the box (δ_max = 8 mm): some true matches fall outside their regions and chance ones
     come in, the median 1-pt solution lies outside the box, and the frame is matched
     again around it: every feature matched, the exact motion, the prior used the
-    median. Without the recentring (``prior_recentre_steps = 0``) the motion reads
-    short. A prior 20 mm short keeps its median inside the box: not matched again."""
+    median. Without the recentring (``prior_recentre_steps = 0``, the default) the
+    motion reads short. A lost lock's few chance matches are not followed. A prior 20 mm
+    short keeps its median inside the box: not matched again."""
     rng = np.random.default_rng(7)
     pts = _scene(rng, 1500)
     prev, cur = _features(pts), _features(_move(pts, 0.05, 0.01))
     rec = FrameRecord(stamp_ns=1, n_features=len(pts))
-    odometry_step(prev, cur, (0.01, 0.01), CFG, rec)
+    moving = dataclasses.replace(CFG, matching=dataclasses.replace(CFG.matching,
+                                                                   prior_recentre_steps=3))
+    odometry_step(prev, cur, (0.01, 0.01), moving, rec)
     assert rec.n_matches == len(pts)
     assert rec.prior_L_m == pytest.approx(0.05, abs=1e-9)
     assert rec.L_m[Weighting.ERROR_WEIGHTED] == pytest.approx(0.05, abs=1e-9)
-    still = dataclasses.replace(CFG, matching=dataclasses.replace(CFG.matching,
-                                                                  prior_recentre_steps=0))
-    odometry_step(prev, cur, (0.01, 0.01), still, off := FrameRecord(1, len(pts)))
+    odometry_step(prev, cur, (0.01, 0.01), CFG, off := FrameRecord(1, len(pts)))  # the default
     assert off.n_matches < len(pts) and off.prior_L_m == 0.01
     assert off.L_m[Weighting.ERROR_WEIGHTED] < 0.05 - 1e-4
     rng = np.random.default_rng(8)
     pts = _scene(rng, 1500)
     near = FrameRecord(stamp_ns=1, n_features=len(pts))
-    odometry_step(_features(pts), _features(_move(pts, 0.05, 0.01)), (0.03, 0.01), CFG, near)
+    odometry_step(_features(pts), _features(_move(pts, 0.05, 0.01)), (0.03, 0.01), moving,
+                  near)  # fmt: skip
     assert near.prior_L_m == 0.03 and near.n_matches == len(pts)
+    # A lost lock (6 chance matches, under prior.min_matches) is not recentred: their
+    # median would walk the box 17 cm backwards onto 12 other chance matches.
+    rng = np.random.default_rng(7)
+    pts = _scene(rng)
+    lost = FrameRecord(stamp_ns=1, n_features=len(pts))
+    odometry_step(_features(pts), _features(_move(pts, 0.01, 0.15)), (0.01, 0.04), moving, lost)
+    assert lost.n_matches < CFG.prior.min_matches and lost.prior_L_m == 0.01
 
 
 def test_left_turn_is_positive_heading() -> None:

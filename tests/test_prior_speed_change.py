@@ -7,7 +7,8 @@ paper's re-detected matches the constant-velocity prior then matches mostly wron
 features in those frames, and their median still leans towards the prior: the distance
 read 13–14 % long against the exact poses. A frame whose matches' median lies outside the
 box is matched again around it while that gains matches
-(``matching.prior_recentre_steps``). Measured against the simulator's exact poses.
+(``matching.prior_recentre_steps = 3``; off by default). Measured against the
+simulator's exact poses.
 """
 
 from __future__ import annotations
@@ -53,9 +54,10 @@ def _distance_error_pct(trial: Path, *sets: str) -> dict[str, float]:
 
 def test_the_box_follows_a_speed_change_the_prior_missed(trial: Path) -> None:
     """+0.8 … +1.1 % with the box recentred (one frame of a stop within 100 ms, whose
-    wrong matches' median sits inside the box, is most of it), +13.0 … +14.5 % without."""
-    followed = _distance_error_pct(trial)
-    stayed = _distance_error_pct(trial, "matching.prior_recentre_steps=0")
+    wrong matches' median sits inside the box, is most of it), +13.0 … +14.5 % without
+    (the default: in fast turns it follows wrong matches)."""
+    followed = _distance_error_pct(trial, "matching.prior_recentre_steps=3")
+    stayed = _distance_error_pct(trial)
     assert all(abs(e) < 1.5 for e in followed.values()), followed
     assert all(e > 10.0 for e in stayed.values()), stayed
 
@@ -64,7 +66,7 @@ def test_tracked_matches_are_not_recentred(trial: Path) -> None:
     """Lucas–Kanade follows the motion from the box's centre: with tracked matches the
     priors used, the match counts and so every step are the same with and without the
     recentring."""
-    followed, stayed = _run(trial), _run(trial, "matching.prior_recentre_steps=0")
+    followed, stayed = _run(trial, "matching.prior_recentre_steps=3"), _run(trial)
     for name in ("prior_L_m", "prior_theta_rad", "n_matches"):
         assert np.array_equal(followed.odometry.column(name), stayed.odometry.column(name),
                               equal_nan=True)
