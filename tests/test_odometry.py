@@ -108,7 +108,7 @@ def test_the_box_is_recentred_on_the_matches_median_when_it_lies_outside() -> No
     come in, the median 1-pt solution lies outside the box, and the frame is matched
     again around it: every feature matched, the exact motion, the prior used the
     median. Without the recentring (``prior_recentre_steps = 0``, the default) the
-    motion reads short. A lost lock's few chance matches are not followed. A prior 20 mm
+    motion reads short. A lost lock's few chance matches are not followed. A prior 5 mm
     short keeps its median inside the box: not matched again."""
     rng = np.random.default_rng(7)
     pts = _scene(rng, 1500)
@@ -126,9 +126,9 @@ def test_the_box_is_recentred_on_the_matches_median_when_it_lies_outside() -> No
     rng = np.random.default_rng(8)
     pts = _scene(rng, 1500)
     near = FrameRecord(stamp_ns=1, n_features=len(pts))
-    odometry_step(_features(pts), _features(_move(pts, 0.05, 0.01)), (0.03, 0.01), moving,
+    odometry_step(_features(pts), _features(_move(pts, 0.05, 0.01)), (0.045, 0.01), moving,
                   near)  # fmt: skip
-    assert near.prior_L_m == 0.03 and near.n_matches == len(pts)
+    assert near.prior_L_m == 0.045 and near.n_matches == len(pts)
     # A lost lock (6 chance matches, under prior.min_matches) is not recentred: their
     # median would walk the box 17 cm backwards onto 12 other chance matches.
     rng = np.random.default_rng(7)

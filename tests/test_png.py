@@ -332,6 +332,14 @@ def test_a_stream_referring_beyond_its_declared_window_is_refused() -> None:
     expected = cv2.imdecode(np.frombuffer(near, np.uint8), cv2.IMREAD_UNCHANGED)
     assert np.array_equal(decode_image(near, cv2.IMREAD_UNCHANGED, "f.png", LIMIT), expected)
     assert np.array_equal(expected, image)
+    # libpng narrows the window to a small image's data: OpenCV's own PNGs of them
+    windows = set()
+    for shape in ((1, 1, 3), (5, 7, 3), (16, 16, 3), (30, 40), (60, 80, 3)):
+        small = bytes(cv2.imencode(".png", _rng_image(shape, np.uint8))[1])
+        windows.add(_stream(small)[0] >> 4)
+        assert np.array_equal(decode_image(small, cv2.IMREAD_UNCHANGED, "f.png", LIMIT),
+                              cv2.imdecode(np.frombuffer(small, np.uint8), cv2.IMREAD_UNCHANGED))
+    assert min(windows) < 7 and 0 in windows, windows  # 256 bytes: ISA-L's smallest
 
 
 def test_a_flood_of_empty_idat_chunks_costs_no_memory_per_chunk() -> None:

@@ -335,8 +335,9 @@ def _recentred(
 ) -> _Matched:
     """``tried``, or the frame matched again around its matches' median motion while that
     lies outside the box around the prior used (the prior missed the motion: a speed
-    change or a turn between two frames) and the new try has more usable matches, at
-    most ``matching.prior_recentre_steps`` times; never from fewer than
+    change or a turn between two frames) and more of the new try's solutions agree (lie
+    within the box of their median: in a fast turn more matches, wrong ones, came with
+    a wrong centre), at most ``matching.prior_recentre_steps`` times; never from fewer than
     ``prior.min_matches`` (a lost lock, noted as such). Re-detected matches only: there
     the box alone decides which features pair up, while Lucas–Kanade follows the motion
     from the box's centre over its pyramid (tracked, the fast regimes of
@@ -352,10 +353,19 @@ def _recentred(
         if np.all(np.abs(median - np.asarray(tried.prior)) <= box):
             break
         again = _matched(prev, cur, (float(median[0]), float(median[1])), cfg, tracker)
-        if again.usable <= tried.usable:  # a few chance matches' median leads nowhere
+        if _agreeing(again, box) <= _agreeing(tried, box):
             break
         tried = again
     return tried
+
+
+def _agreeing(tried: _Matched, box: NDArray[np.float64]) -> int:
+    """How many of ``tried``'s usable 1-pt solutions lie within the box of their median."""
+    sols = np.stack([tried.sol.L_m[tried.ok], tried.sol.theta12[tried.ok]])
+    if not sols.shape[1]:
+        return 0
+    near = np.abs(sols - np.median(sols, axis=1)[:, None]) <= box[:, None]
+    return int(np.count_nonzero(near.all(axis=0)))
 
 
 def odometry_step(
