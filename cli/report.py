@@ -24,11 +24,10 @@ def report(results_dir: Path, fmt: str, no_figures: bool, quiet: bool) -> None:
     summary.csv is the source of truth and is only read; the tables come out byte
     for byte as `vo-eval run` wrote them.
     """
-    from vo_eval.io.summary import SUMMARY_CSV, read_summary_csv
     from vo_eval.report.render import render_results
     from vo_eval.report.tables import render_console
 
-    written = render_results(results_dir, fmt=fmt, figures=not no_figures)
+    written, summary = render_results(results_dir, fmt=fmt, figures=not no_figures)
     if not quiet:
-        click.echo(render_console(read_summary_csv(results_dir / SUMMARY_CSV)))
+        click.echo(render_console(summary))
     click.echo(f"wrote {len(written)} files under {results_dir}")

@@ -187,6 +187,30 @@ def test_report_reproduces_tables_byte_for_byte(tmp_path: Path) -> None:
     assert after == before
 
 
+def test_report_reads_summary_csv_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The tables, the figures and the printed table come from one reading of
+    ``summary.csv``, taken while the folder is claimed: a file changed between readings
+    could not give tables and figures of two different versions."""
+    import vo_eval.io.summary as summary_io
+    import vo_eval.report.figures as figures_mod
+    import vo_eval.report.render as render_mod
+    import vo_eval.report.tables as tables_mod
+
+    root = make_results(tmp_path / "res")
+    reads: list[Path] = []
+
+    def counted(path: Path) -> pd.DataFrame:
+        reads.append(Path(path))
+        return summary_io.read_summary_csv(path)
+
+    for module in (render_mod, tables_mod, figures_mod):
+        monkeypatch.setattr(module, "read_summary_csv", counted)
+    result = CliRunner().invoke(main, ["report", str(root)])
+    assert result.exit_code == 0, result.output
+    assert reads == [root / "summary.csv"]
+    assert "dist%" in result.output  # the table printed, from that reading
+
+
 def test_report_on_a_non_results_folder_is_one_line(tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert result.exit_code == 2

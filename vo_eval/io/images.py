@@ -189,10 +189,10 @@ def _decode_png(data: bytes, layout: PngLayout, flags: int, where: str) -> NDArr
 
 
 def _decode_with_opencv(
-    data: bytes | bytearray, flags: int, where: str, fmt: str, size: int = -1
+    data: bytes | bytearray, flags: int, where: str, fmt: str, size: int | None = None
 ) -> NDArray[Any]:
-    """``data`` decoded by OpenCV; ``size``: the file's bytes, for the message (``data``
-    may be the PNG rebuilt with its data stored)."""
+    """``data`` decoded by OpenCV; ``size``: the file's bytes (by default ``data``'s), for
+    the message (``data`` may be the PNG rebuilt with its data stored)."""
     import cv2  # here, not at the top: reading a log's index decodes nothing
 
     if flags == cv2.IMREAD_COLOR:  # the pixels as stored, as a JPEG's (module docstring)
@@ -205,8 +205,8 @@ def _decode_with_opencv(
         ) from exc
     if img is None:
         raise InputError(
-            f"{where}: corrupt or unsupported image ({fmt}, {size if size >= 0 else len(data)} "
-            "bytes)"
+            f"{where}: corrupt or unsupported image ({fmt}, "
+            f"{len(data) if size is None else size} bytes)"
         )
     return np.asarray(img)
 

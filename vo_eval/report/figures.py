@@ -562,8 +562,11 @@ def _stem(trial: str) -> str:
 
 
 
-def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
-    """Write every figure of a results folder into ``<results_dir>/figures/``.
+def write_figures(
+    results_dir: Path, fmt: str = "png", summary: pd.DataFrame | None = None
+) -> list[Path]:
+    """Write every figure of a results folder into ``<results_dir>/figures/``
+    (``summary``: its ``summary.csv`` as read already).
 
     Per trial (in ``summary.csv`` order): ``<trial>_cumulative``, ``<trial>_trajectory``
     (both from ``series.csv``, skipped when it has no evaluated frame),
@@ -578,7 +581,8 @@ def write_figures(results_dir: Path, fmt: str = "png") -> list[Path]:
     if fmt not in FORMATS:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
     results_dir = Path(results_dir)
-    summary = read_summary_csv(results_dir / SUMMARY_CSV)
+    if summary is None:
+        summary = read_summary_csv(results_dir / SUMMARY_CSV)
     out_dir = results_dir / "figures"
     written: list[Path] = []
     with figure_style():

@@ -9,6 +9,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import pandas as pd
+
 from vo_eval.errors import ReportError
 from vo_eval.io.files import ResultsFolder
 from vo_eval.io.summary import (
@@ -24,11 +26,14 @@ from vo_eval.report.figures import FORMATS, write_figures
 from vo_eval.report.tables import write_derived_tables
 
 
-def render_results(results_dir: Path, fmt: str = "png", figures: bool = True) -> list[Path]:
-    """Rewrite ``summary.{md,json,tex}`` and (unless ``figures`` is False) ``figures/``.
+def render_results(
+    results_dir: Path, fmt: str = "png", figures: bool = True
+) -> tuple[list[Path], pd.DataFrame]:
+    """Rewrite ``summary.{md,json,tex}`` and (unless ``figures`` is False) ``figures/``,
+    all from one reading of ``summary.csv``, taken while the folder is claimed.
 
     Returns:
-        The files written.
+        The files written, and ``summary.csv`` as read.
 
     Raises:
         ReportError: not a results folder, a malformed file, or an unknown ``fmt``.
@@ -51,11 +56,12 @@ def render_results(results_dir: Path, fmt: str = "png", figures: bool = True) ->
         [Output("RESULTS_DIR", results_dir / n) for n in (SUMMARY_MD, SUMMARY_JSON, SUMMARY_TEX)]
         + ([Output("RESULTS_DIR", figures_dir, folder=True)] if figures else []),
     )
-    if read_summary_csv(results_dir / SUMMARY_CSV).empty:  # empty tables, presented as a run
-        raise ReportError(f"{results_dir / SUMMARY_CSV}: no rows: no trial to report")
     # A run replacing the folder holds its claim: refused naming it, and none starts now.
     with ResultsFolder(results_dir, force=True, role="RESULTS_DIR").claimed():
-        written = write_derived_tables(results_dir)
+        summary = read_summary_csv(results_dir / SUMMARY_CSV)
+        if summary.empty:  # empty tables, presented as a run
+            raise ReportError(f"{results_dir / SUMMARY_CSV}: no rows: no trial to report")
+        written = write_derived_tables(results_dir, summary=summary)
         if figures:
-            written += write_figures(results_dir, fmt)
-    return written
+            written += write_figures(results_dir, fmt, summary)
+    return written, summary

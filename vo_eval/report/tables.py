@@ -484,12 +484,14 @@ def summary_latex(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_derived_tables(results_dir: Path, run: Mapping[str, Any] | None = None) -> list[Path]:
+def write_derived_tables(
+    results_dir: Path, run: Mapping[str, Any] | None = None, summary: pd.DataFrame | None = None
+) -> list[Path]:
     """Write ``summary.md``, ``summary.json`` and ``summary.tex`` from ``summary.csv``.
 
     Each file is written atomically; the output depends only on ``summary.csv``
-    and ``run.json`` (if present; ``run`` is its content when the caller holds it), so
-    rerunning reproduces it byte for byte.
+    and ``run.json`` (if present; ``run`` and ``summary`` are their contents when the
+    caller holds them), so rerunning reproduces it byte for byte.
 
     Returns:
         The paths written, in the order above.
@@ -499,7 +501,7 @@ def write_derived_tables(results_dir: Path, run: Mapping[str, Any] | None = None
             cannot be written.
     """
     results_dir = Path(results_dir)
-    df = read_summary_csv(results_dir / SUMMARY_CSV)
+    df = read_summary_csv(results_dir / SUMMARY_CSV) if summary is None else summary
     run = read_run_json(results_dir) if run is None else run
     outputs = [
         (results_dir / SUMMARY_MD, summary_markdown(df, run)),
