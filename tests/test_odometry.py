@@ -130,8 +130,8 @@ def test_the_box_is_recentred_on_the_matches_median_when_it_lies_outside() -> No
                   near)  # fmt: skip
     assert near.prior_L_m == 0.045 and near.n_matches == len(pts)
     # A lost lock (6 chance matches, under prior.min_matches) is not recentred: their
-    # median would walk the box 17 cm backwards onto 12 other chance matches.
-    rng = np.random.default_rng(7)
+    # median would move the box 34 mm back and 26 mrad right, onto 6 other chance ones.
+    rng = np.random.default_rng(1)
     pts = _scene(rng)
     lost = FrameRecord(stamp_ns=1, n_features=len(pts))
     odometry_step(_features(pts), _features(_move(pts, 0.01, 0.15)), (0.01, 0.04), moving, lost)
