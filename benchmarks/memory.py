@@ -92,7 +92,15 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="a config override, as run --set")
     args = parser.parse_args()
-    width, height = (int(v) for v in args.size.split("x"))
+    if len(set(args.frames)) < 2 or min(args.frames) < 2:
+        parser.error("--frames: at least two different lengths, each of 2 frames or more")
+    try:
+        width, height = (int(v) for v in args.size.split("x"))
+    except ValueError:
+        parser.error(f"--size {args.size!r}: WIDTHxHEIGHT, e.g. 160x120")
+    if min(width, height) < 16:
+        parser.error(f"--size {args.size!r}: at least 16x16")
+    args.frames = sorted(set(args.frames))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.frames:

@@ -36,6 +36,14 @@ SETTINGS = {
 }
 
 
+def vo_eval(*args: str) -> None:
+    """``vo-eval ARGS`` from the repository; its own one-line error if it fails."""
+    done = subprocess.run([VO_EVAL, *args], capture_output=True, text=True, cwd=ROOT)
+    if done.returncode:
+        last = (done.stderr.strip().splitlines() or ["(nothing on stderr)"])[-1]
+        raise SystemExit(f"regimes.py: vo-eval {args[0]} failed: {last}")
+
+
 def configs(only: list[str]) -> list[Path]:
     bench = ROOT / "configs" / "benchmarks"
     found = [*sorted((bench / "regimes").glob("*.toml")), bench / "fast_turns_15fps.toml",
@@ -54,28 +62,28 @@ def main() -> None:
     )
     parser.add_argument("--work", type=Path, default=None)
     parser.add_argument("--only", nargs="*", default=[])
-    parser.add_argument("--settings", nargs="*", default=list(SETTINGS), choices=list(SETTINGS),
+    parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS),
                         help="the settings to run (default: all)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="an override for every setting, as run --set "
-                        "(e.g. matching.correspondence=redetect)")
+                        "(e.g. matching.correspondence=redetect); a setting's own come after")
     args = parser.parse_args()
+    unknown = set(args.only) - {p.stem for p in configs([])}
+    if unknown:
+        parser.error(f"--only: no regime {', '.join(sorted(unknown))}")
     work = args.work or Path(tempfile.mkdtemp(prefix="regimes_"))
     settings = {name: SETTINGS[name] for name in args.settings}
     heads = [f"{k} {name}" for k in ("dist", "head") for name in settings]
     print(f"{'regime':<18} {'method':<17}" + " ".join(f"{h:>14}" for h in heads))
     for cfg in configs(args.only):
         sims = work / "sims" / cfg.stem
-        subprocess.run([VO_EVAL, "simulate", str(cfg), "-o", str(sims), "--jobs", "2",
-                        "--force"], check=True, capture_output=True, cwd=ROOT)  # fmt: skip
+        vo_eval("simulate", str(cfg), "-o", str(sims), "--jobs", "2", "--force")
         scores = {}
         for name, sets in settings.items():
             res = work / "res" / f"{cfg.stem}_{name}"
-            subprocess.run([VO_EVAL, "run", str(sims), "--out", str(res), "--jobs", "2",
-                            "--no-figures", "--prior", "constant_velocity",
-                            *(a for kv in [*args.overrides, *sets] for a in ("--set", kv)),
-                            "--force"],
-                           check=True, capture_output=True, cwd=ROOT)  # fmt: skip
+            vo_eval("run", str(sims), "--out", str(res), "--jobs", "2", "--no-figures",
+                    "--prior", "constant_velocity",
+                    *(a for kv in [*args.overrides, *sets] for a in ("--set", kv)), "--force")
             scores[name] = errors_vs_truth(res, sims)
         for method in dict.fromkeys(m for score in scores.values() for _, m, _, _ in score):
             cells = [worst([s[k] for s in scores[name] if s[1] == method])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import tracemalloc
+import warnings
 
 import numpy as np
 import pytest
@@ -136,6 +137,13 @@ def test_the_box_is_recentred_on_the_matches_median_when_it_lies_outside() -> No
     lost = FrameRecord(stamp_ns=1, n_features=len(pts))
     odometry_step(_features(pts), _features(_move(pts, 0.01, 0.15)), (0.01, 0.04), moving, lost)
     assert lost.n_matches < CFG.prior.min_matches and lost.prior_L_m == 0.01
+    # no match at all, even with prior.min_matches = 0: nothing to take a median of
+    anything = dataclasses.replace(moving, prior=dataclasses.replace(moving.prior, min_matches=0))
+    far = _features(_scene(rng) + [0.0, 0.0, 20.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        odometry_step(_features(pts), far, (0.01, 0.04), anything, none := FrameRecord(1, 150))
+    assert none.fallback and none.prior_L_m == 0.01
 
 
 def test_left_turn_is_positive_heading() -> None:

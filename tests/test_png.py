@@ -312,26 +312,27 @@ def _with_window(stream: bytes, cinfo: int) -> bytes:
     return bytes([cmf, flg | (31 - (cmf * 256 + flg) % 31) % 31]) + stream[2:]
 
 
-def test_a_stream_referring_beyond_its_declared_window_is_refused() -> None:
-    """A zlib header declaring a 512-byte window over deflate data that copy from 2 kB
-    back: libpng inflates with the declared window and fails (OpenCV's imdecode gives
-    nothing), so it is damaged, and refused in one line. The same window declared over
-    data that keep within it decodes as OpenCV decodes it."""
-    image = np.tile(_rng_image((4, 700, 3), np.uint8)[:, :, :1], (12, 1, 3))  # rows repeat
-    data = bytes(cv2.imencode(".png", image)[1])
-    raw = zlib.decompress(_stream(data))
-    far = _with_stream(data, _with_window(zlib.compress(raw, 9), 1))
+def test_a_stream_referring_beyond_its_declared_window_means_its_data() -> None:
+    """A zlib header declaring a 256-byte window over deflate data that copy from further
+    back decodes to the data the stream holds, with the largest window. libpng's verdict
+    depends on how it calls zlib, a row at a time (zlib allows a reference into what the
+    call itself wrote): it refuses rows that copy from the row before (OpenCV's imdecode
+    gives nothing) and decodes rows that copy only within themselves; following the
+    header would refuse both."""
+    rng = np.random.default_rng(1)
+    image = np.stack([np.resize(rng.integers(0, 255, 300, dtype=np.uint8), 640 * 3)
+                      for _ in range(8)]).reshape(8, 640, 3)  # fmt: skip
+    within = bytes(cv2.imencode(".png", image)[1])
+    raw = b"".join(b"\x00" + row.tobytes() for row in image.reshape(8, -1))
+    within = _with_stream(within, _with_window(zlib.compress(raw, 9), 0))
+    theirs = cv2.imdecode(np.frombuffer(within, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(theirs, image[:, :, ::-1])  # the rows as stored: RGB, read BGR
+    assert np.array_equal(decode_image(within, cv2.IMREAD_UNCHANGED, "f.png", LIMIT), theirs)
+    repeated = np.tile(_rng_image((4, 700, 3), np.uint8)[:, :, :1], (12, 1, 3))  # rows repeat
+    data = bytes(cv2.imencode(".png", repeated)[1])
+    far = _with_stream(data, _with_window(zlib.compress(zlib.decompress(_stream(data)), 9), 1))
     assert cv2.imdecode(np.frombuffer(far, np.uint8), cv2.IMREAD_UNCHANGED) is None
-    with pytest.raises(InputError, match=r"^f\.png: corrupt or unsupported image: PNG image "
-                                         r"data are damaged \(zlib: it refers back beyond the "
-                                         r"512-byte window its header declares\)$"):
-        decode_image(far, cv2.IMREAD_UNCHANGED, "f.png", LIMIT)
-    packer = zlib.compressobj(9, zlib.DEFLATED, 9)  # a 512-byte window, kept to
-    near = _with_stream(data, packer.compress(raw) + packer.flush())
-    assert _stream(near)[0] >> 4 == 1
-    expected = cv2.imdecode(np.frombuffer(near, np.uint8), cv2.IMREAD_UNCHANGED)
-    assert np.array_equal(decode_image(near, cv2.IMREAD_UNCHANGED, "f.png", LIMIT), expected)
-    assert np.array_equal(expected, image)
+    assert np.array_equal(decode_image(far, cv2.IMREAD_UNCHANGED, "f.png", LIMIT), repeated)
     # libpng narrows the window to a small image's data: OpenCV's own PNGs of them
     windows = set()
     for shape in ((1, 1, 3), (5, 7, 3), (16, 16, 3), (30, 40), (60, 80, 3)):
@@ -339,7 +340,7 @@ def test_a_stream_referring_beyond_its_declared_window_is_refused() -> None:
         windows.add(_stream(small)[0] >> 4)
         assert np.array_equal(decode_image(small, cv2.IMREAD_UNCHANGED, "f.png", LIMIT),
                               cv2.imdecode(np.frombuffer(small, np.uint8), cv2.IMREAD_UNCHANGED))
-    assert min(windows) < 7 and 0 in windows, windows  # 256 bytes: ISA-L's smallest
+    assert min(windows) < 7 and 0 in windows, windows
 
 
 def test_a_flood_of_empty_idat_chunks_costs_no_memory_per_chunk() -> None:
@@ -426,6 +427,26 @@ def test_a_trns_longer_than_the_palette_is_not_handed_on(tmp_path: Path) -> None
     theirs = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
     ours = np.load(tmp_path / "o1.npy")
     assert theirs.shape == (10, 14, 3) and np.array_equal(ours, theirs)
+
+
+def test_a_trns_longer_than_the_colours_a_bit_depth_indexes_is_not_handed_on(
+    tmp_path: Path,
+) -> None:
+    """A 1-bit palette image whose PLTE lists 4 colours and whose tRNS gives 3 alphas:
+    libpng keeps the 2 colours 1 bit indexes, then warns "tRNS: invalid" and ignores the
+    tRNS. Nothing is printed, and the pixels are OpenCV's for the original."""
+    rows = [b"\x00" + bytes([0b10110010, 0b01000000]) for _ in range(3)]  # 10 px a row
+    path = tmp_path / "f.png"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n"
+                     + _chunk(b"IHDR", struct.pack(">IIBBBBB", 10, 3, 1, 3, 0, 0, 0))
+                     + _chunk(b"PLTE", bytes(range(12))) + _chunk(b"tRNS", b"\x00\x80\xff")
+                     + _chunk(b"IDAT", zlib.compress(b"".join(rows)))
+                     + _chunk(b"IEND", b""))  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", _QUIET_PROBE, str(path), str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    theirs = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
+    assert theirs.shape == (3, 10, 3) and np.array_equal(np.load(tmp_path / "o1.npy"), theirs)
 
 
 def test_a_valid_trns_is_handed_on_for_opencvs_alpha() -> None:

@@ -75,7 +75,7 @@ def _read_rows(path: Path) -> list[list[str]]:
     except csv.Error as exc:
         raise InputError(f"{path}: malformed CSV: {exc}") from exc
     except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from exc
+        raise InputError(f"{path}: cannot be read: {exc.strerror}") from exc
 
 
 def _trajectory(

@@ -152,9 +152,10 @@ def _chunk_order(kind: str, length: int, ihdr: bytes, seen: set[str], last: str)
 def _read_by_libpng(kind: str, length: int, ihdr: bytes, seen: set[str], colours: int) -> bool:
     """Whether libpng uses this chunk rather than warning and ignoring it: a PLTE in a
     non-palette image (a suggestion, or not allowed in grey), a tRNS out of place or of
-    the wrong length for the colour type, longer than the palette's ``colours`` in a
-    palette image (PNG spec 11.3.2.1). Those are not handed on, so the pixels are the
-    same and libpng prints nothing. ``seen``: the kinds before."""
+    the wrong length for the colour type, longer than the palette's ``colours`` (those
+    its bit depth indexes) in a palette image (PNG spec 11.3.2.1). Those are not handed
+    on, so the pixels are the same and libpng prints nothing. ``seen``: the kinds
+    before."""
     colour = ihdr[9]
     if kind == "PLTE":
         return colour == 3
@@ -209,8 +210,8 @@ def png_layout(data: bytes) -> PngLayout:
                 idat.extend((pos + 8, pos + 8 + length))
         elif kind in _HANDED_ON and _read_by_libpng(kind, length, ihdr, seen, colours):
             kept.extend((pos, end))
-            if kind == "PLTE":
-                colours = length // 3
+            if kind == "PLTE":  # libpng keeps as many colours as the bit depth indexes
+                colours = min(length // 3, 1 << ihdr[8])
         seen.add(kind)
         last = kind
         if kind == "IEND":
@@ -238,18 +239,18 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     # inflate call, one release of the GIL (zlib's decompressobj, and ISA-L's, grow theirs
     # from 16 kB, about 7 calls for a 640 x 480 image, and each time a decode thread comes
     # back it waits for the GIL behind the VO's thread: benchmarks/gil_convoy.py).
-    # The window the header declares (CINFO + 8 bits), as libpng inflates with: a stream
-    # that refers further back than that is damaged, and refused.
-    window_bits = (stream[0] >> 4) + 8 if stream else 15
-    inflater = igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB, hist_bits=window_bits)
+    # With the largest window, whatever the header declares (CINFO): a stream that refers
+    # back further than its declared window still means one thing. libpng's verdict on it
+    # depends on how much room it gives zlib a call (a row: zlib allows a reference into
+    # what the call itself wrote), so neither refusing it nor following the header here
+    # would match libpng on every such file.
+    inflater = igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB)
     try:
         raw = inflater.decompress(stream, need + 1)  # no more than a byte past the need
         # the stream's Adler-32, checked by the inflater: the stored stream's too
         checksum = bytes(stream[len(stream) - len(inflater.unused_data) - 4 :][:4])
     except cast(type[Exception], igzip_lib.IsalError) as exc:  # its stubs: an instance
         why = re.sub(r"^Error -?\d+:?\s*", "", str(exc)) or type(exc).__name__
-        if window_bits < 15 and _inflates(stream, need + 1):  # ISA-L's message: a bad symbol
-            why = f"it refers back beyond the {1 << window_bits}-byte window its header declares"
         raise ValueError(f"PNG image data are damaged (zlib: {why})") from exc
     del stream
     size = f"{layout.width}x{layout.height}"
@@ -267,15 +268,6 @@ def checked_png(data: bytes, layout: PngLayout) -> bytearray:
     if len(raw) > _MAX_STORED:
         return bytearray(data)
     return _stored_png(view, layout, raw, checksum)
-
-
-def _inflates(stream: bytearray, limit: int) -> bool:
-    """Whether ``stream`` inflates with the largest window (32 kB)."""
-    try:
-        igzip_lib.IgzipDecompressor(flag=igzip_lib.DECOMP_ZLIB).decompress(stream, limit)
-    except cast(type[Exception], igzip_lib.IsalError):
-        return False
-    return True
 
 
 def _joined(view: memoryview, ranges: array[int]) -> bytearray:

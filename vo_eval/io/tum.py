@@ -74,7 +74,7 @@ def _data_lines(path: Path) -> Iterator[tuple[int, list[str]]]:
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a text file") from exc
     except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from exc
+        raise InputError(f"{path}: cannot be read: {exc.strerror}") from exc
 
 
 def read_image_list(

@@ -175,7 +175,7 @@ def _read_csv(path: Path) -> pd.DataFrame:
     except FileNotFoundError as exc:
         raise ReportError(f"{path}: not found (not a calibrate-noise folder?)") from exc
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: cannot read: {exc}") from exc
+        raise ReportError(f"{path}: cannot be read: {exc}") from exc
 
 
 def write_calibration_figures(folder: Path, fmt: str = "png") -> list[Path]:
@@ -190,7 +190,7 @@ def write_calibration_figures(folder: Path, fmt: str = "png") -> list[Path]:
     try:
         info = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as exc:
-        raise ReportError(f"{folder / 'summary.json'}: cannot read: {exc}") from exc
+        raise ReportError(f"{folder / 'summary.json'}: cannot be read: {exc}") from exc
     tracks = _read_csv(folder / "calibration.csv")
     pixels = _read_csv(folder / "depth_pixels.csv")
     name = Path(str(info.get("input", folder))).name

@@ -30,7 +30,7 @@ def read_trial_csv(path: Path, required: Sequence[str]) -> pd.DataFrame:
     except FileNotFoundError as exc:
         raise ReportError(f"{path}: file not found") from exc
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
-        raise ReportError(f"{path}: cannot read: {' '.join(str(exc).split())}") from exc
+        raise ReportError(f"{path}: cannot be read: {' '.join(str(exc).split())}") from exc
     except pd.errors.EmptyDataError as exc:
         raise ReportError(f"{path}: empty file (no header)") from exc
     missing = [c for c in required if c not in df.columns]

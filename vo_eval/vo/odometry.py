@@ -346,7 +346,7 @@ def _recentred(
         return tried
     box = np.array([cfg.matching.delta_max_m, cfg.matching.alpha_max_rad])
     for _ in range(cfg.matching.prior_recentre_steps):
-        if tried.usable < cfg.prior.min_matches:  # lost lock: the median of chance matches
+        if tried.usable < max(cfg.prior.min_matches, 1):  # lost lock: chance matches' median
             break
         ok = tried.ok
         median = np.median(np.stack([tried.sol.L_m[ok], tried.sol.theta12[ok]]), axis=1)

@@ -104,7 +104,7 @@ def _ros1_header_problem(path: Path) -> str:
             size = os.fstat(fh.fileno()).st_size
             head = fh.read(4096 + len(_ROS1_MAGIC))  # the header record is padded to 4 KiB
     except OSError as exc:
-        return f"cannot read: {exc.strerror or exc}"
+        return f"cannot be read: {exc.strerror or exc}"
     if size == 0:
         return "empty file, not a ROS 1 bag"
     if not head.startswith(_ROS1_MAGIC):
