@@ -215,6 +215,10 @@ def test_report_on_a_non_results_folder_is_one_line(tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and "no summary.csv" in result.output
+    (tmp_path / "summary.csv").symlink_to(tmp_path / "gone.csv")  # a link: not "no file"
+    result = CliRunner().invoke(main, ["report", str(tmp_path)])
+    assert result.exit_code == 2 and result.output.count("\n") == 1
+    assert "summary.csv: dangling symbolic link to" in result.output
 
 
 def _rows(*trials: tuple[str, str]) -> pd.DataFrame:

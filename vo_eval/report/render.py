@@ -21,7 +21,7 @@ from vo_eval.io.summary import (
     SUMMARY_TEX,
     read_summary_csv,
 )
-from vo_eval.paths import Output, check_io
+from vo_eval.paths import Output, check_io, present
 from vo_eval.report.figures import FORMATS, write_figures
 from vo_eval.report.tables import write_derived_tables
 
@@ -39,7 +39,7 @@ def render_results(
         ReportError: not a results folder, a malformed file, or an unknown ``fmt``.
     """
     results_dir = Path(results_dir)
-    if not (results_dir / SUMMARY_CSV).exists():
+    if not present(results_dir / SUMMARY_CSV):  # a dangling link is named as one below
         raise ReportError(f"{results_dir}: not a results folder (no {SUMMARY_CSV})")
     if fmt not in FORMATS:
         raise ReportError(f"unknown figure format {fmt!r} (known: {', '.join(FORMATS)})")
