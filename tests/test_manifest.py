@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -164,3 +165,13 @@ def test_a_trial_name_too_long_for_a_file_name_is_refused_before_the_run(root: P
     sweep = _write(root, '[[trial]]\npath = "data/a"\n')
     with pytest.raises(ConfigError, match=r"at most 200"):
         plan_trials([sweep], overrides=[f"sensor.source={'x' * 300},y"])
+
+
+def test_a_config_file_that_cannot_be_read_is_named_with_why(root: Path) -> None:
+    os.mkfifo(root / "fifo.toml")
+    for name, why in (("nope.toml", "not found"), ("fifo.toml", "not a regular file (a FIFO)"),
+                      ("data", "is a folder, not a file")):  # fmt: skip
+        path = _write(root, f'config = "{name}"\n[[trial]]\npath = "data/a"\n')
+        with pytest.raises(ConfigError) as err:
+            load_manifest(path)
+        assert str(err.value).endswith(f"config file {root / name}: {why}"), str(err.value)

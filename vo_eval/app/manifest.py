@@ -77,7 +77,7 @@ def _config_paths(value: Any, where: str, base: Path) -> tuple[Path, ...]:
         why = file_problem(p)
         if why:
             raise ConfigError(
-                f"{where}[{i}] = {text!r}: config file {p} "
+                f"{where}[{i}] = {text!r}: config file {p}: "
                 + ("not found" if why == "missing" else why)
             )
         paths.append(p)
