@@ -181,9 +181,10 @@ class MatchingConfig:
     # onset at a low frame rate).
     prior_search_steps: int = 3
     # With re-detection, a frame whose matches' median motion lies outside the box around
-    # its prior is matched again around that median while that gains usable matches, at
-    # most this many times (0, the default: off). The box then follows a sudden start or
-    # stop the prior missed, but in fast turns it follows wrong matches (README).
+    # its prior is matched again around that median while more of the solutions agree
+    # within the box, at most this many times (0, the default: off). The box then follows
+    # a sudden start or stop the prior missed, but in fast turns it follows wrong matches
+    # (README).
     prior_recentre_steps: int = 0
 
 
