@@ -101,6 +101,16 @@ def main() -> None:
     if min(width, height) < 16:
         parser.error(f"--size {args.size!r}: at least 16x16")
     args.frames = sorted(set(args.frames))
+    from vo_eval.app.plan import split_sweep
+    from vo_eval.errors import ConfigError
+
+    for text in args.overrides:
+        try:
+            values = split_sweep(text)[1]
+        except ConfigError as exc:
+            parser.error(str(exc))
+        if len(values) > 1:  # a sweep would measure several runs as one
+            parser.error(f"--set {text!r}: one value, not a sweep")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.frames:
