@@ -8,6 +8,7 @@ All methods share the matches: the paper re-weights the same matched features.
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -306,6 +307,23 @@ class _Matched:
     def usable(self) -> int:
         return int(np.count_nonzero(self.ok))
 
+    @functools.cached_property
+    def solutions(self) -> NDArray[np.float64]:
+        """(2, usable) ``[L, θ12]`` of the usable 1-pt solutions."""
+        return np.stack([self.sol.L_m[self.ok], self.sol.theta12[self.ok]])
+
+    @functools.cached_property
+    def median(self) -> NDArray[np.float64]:
+        """``[L, θ12]``: the median usable 1-pt solution (NaN without one)."""
+        if not self.usable:
+            return np.full(2, np.nan)
+        return np.median(self.solutions, axis=1)
+
+    def agreeing(self, box: NDArray[np.float64]) -> int:
+        """How many usable 1-pt solutions lie within ``box`` of their median."""
+        near = np.abs(self.solutions - self.median[:, None]) <= box[:, None]
+        return int(np.count_nonzero(near.all(axis=0)))
+
 
 def _matched(
     prev: Features,
@@ -348,24 +366,14 @@ def _recentred(
     for _ in range(cfg.matching.prior_recentre_steps):
         if tried.usable < max(cfg.prior.min_matches, 1):  # lost lock: chance matches' median
             break
-        ok = tried.ok
-        median = np.median(np.stack([tried.sol.L_m[ok], tried.sol.theta12[ok]]), axis=1)
+        median = tried.median
         if np.all(np.abs(median - np.asarray(tried.prior)) <= box):
             break
         again = _matched(prev, cur, (float(median[0]), float(median[1])), cfg, tracker)
-        if _agreeing(again, box) <= _agreeing(tried, box):
+        if again.agreeing(box) <= tried.agreeing(box):
             break
         tried = again
     return tried
-
-
-def _agreeing(tried: _Matched, box: NDArray[np.float64]) -> int:
-    """How many of ``tried``'s usable 1-pt solutions lie within the box of their median."""
-    sols = np.stack([tried.sol.L_m[tried.ok], tried.sol.theta12[tried.ok]])
-    if not sols.shape[1]:
-        return 0
-    near = np.abs(sols - np.median(sols, axis=1)[:, None]) <= box[:, None]
-    return int(np.count_nonzero(near.all(axis=0)))
 
 
 def odometry_step(
@@ -413,10 +421,9 @@ def odometry_step(
             record.dtheta12_rad[m] = cfg.matching.alpha_max_rad
             record.weight_fallback[m] = False
         return
-    theta12, length = sol.theta12[ok], sol.L_m[ok]
+    length, theta12 = tried.solutions
     d_theta12, d_length = bounds.d_theta12[ok], bounds.d_L_m[ok]
-    median = np.median(np.stack([length, theta12]), axis=1)
-    record.median_L_m, record.median_theta_rad = float(median[0]), float(median[1])
+    record.median_L_m, record.median_theta_rad = (float(v) for v in tried.median)
     wrong = incorrect_match_bounds(p_prev, p_cur, matches.eps_x, matches.eps_z, sol)
     wrong_l, wrong_th = wrong.eL_max_e34[ok], wrong.etheta_max_e42[ok]
     record.eL_max_m = float(np.mean(wrong_l))
