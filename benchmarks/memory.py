@@ -25,6 +25,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vo_eval.app.plan import split_sweep
+from vo_eval.errors import ConfigError
+
 DISTINCT_IMAGES = 8
 RATE_HZ = 30.0
 
@@ -101,9 +104,6 @@ def main() -> None:
     if min(width, height) < 16:
         parser.error(f"--size {args.size!r}: at least 16x16")
     args.frames = sorted(set(args.frames))
-    from vo_eval.app.plan import split_sweep
-    from vo_eval.errors import ConfigError
-
     for text in args.overrides:
         try:
             values = split_sweep(text)[1]
