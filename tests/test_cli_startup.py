@@ -119,31 +119,37 @@ TumSource.frame_loaders = recording
 seen["imported"] = [m for m in LIBS if m in sys.modules]
 trial = Path(sys.argv[2])
 spec = app_run.TrialSpec("t", trial, load_config([], dataset_dir=trial))
-app_run.run_and_draw(spec, figures=sys.argv[3] == "1")
+app_run.run_and_draw(spec, figures=sys.argv[3] == "1", writing=sys.argv[4] == "1")
 seen["after"] = [m for m in LIBS if m in sys.modules]
+seen["tables"] = "vo_eval.report.tables" in sys.modules
 seen["unused"] = [m for m in ("scipy.signal", "scipy.stats") if m in sys.modules]
 Path(sys.argv[1]).write_text(json.dumps(seen))
 """
 
 
-@pytest.mark.parametrize("figures", [False, True])
+@pytest.mark.parametrize(("figures", "writing"), [(False, False), (True, False), (False, True)])
 def test_a_trial_decodes_before_it_imports_scipy_pandas_or_matplotlib(
-    tmp_path: Path, figures: bool
+    tmp_path: Path, figures: bool, writing: bool
 ) -> None:
     """The libraries a trial needs after its frames are read load once the decoding has
-    started, so that their import overlaps it (app.executors.HEAVY_MODULES)."""
+    started, so that their import overlaps it (app.executors.HEAVY_MODULES); a trial run
+    in the process that writes the results also imports what writes them
+    (app.run.WRITING_MODULES: pandas), and only then."""
     from conftest import cut_sample
 
     trial = cut_sample(tmp_path / "t", 6)
     out = tmp_path / "probe.json"
     proc = subprocess.run(
-        [sys.executable, "-c", _FIRST_FRAME_PROBE, str(out), str(trial), str(int(figures))],
+        [sys.executable, "-c", _FIRST_FRAME_PROBE, str(out), str(trial), str(int(figures)),
+         str(int(writing))],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     seen = json.loads(out.read_text())
     assert seen["imported"] == [] and seen["first_frame"] == []
-    assert seen["after"] == (["scipy", "pandas", "matplotlib"] if figures else ["scipy"])
+    assert seen["after"] == ["scipy", *(["pandas"] if figures or writing else []),
+                             *(["matplotlib"] if figures else [])]
+    assert seen["tables"] == writing
     assert seen["unused"] == []  # 0.7 s of imports for two filters (vo_eval.eval.filters)
 
 

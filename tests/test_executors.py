@@ -4,6 +4,7 @@ frame's error at its place, and no thread left behind however the consumer stops
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import subprocess
 import sys
@@ -242,3 +243,17 @@ def test_the_pool_detects_each_frames_features_where_it_decodes_it(tmp_path: Pat
     for f in frames:
         assert f.detection is not None and f.detection.made_with == (cfg.features, True)
         assert f.detection.n_detected > 20
+
+
+def test_only_a_trial_run_in_the_writing_process_imports_the_writing_modules() -> None:
+    """A trial run by the run's own process imports pandas beside its VO
+    (app.run.WRITING_MODULES); a worker process, which writes nothing, does not."""
+    from vo_eval.app import run as app_run
+    from vo_eval.app.executors import make_executor
+
+    spec = app_run.TrialSpec("t", Path("t"), load_config([]))
+    here, _ = app_run._trial_call(make_executor(1), [spec], None, False)
+    workers, _ = app_run._trial_call(make_executor(2), [spec], None, False)
+    assert isinstance(here, functools.partial) and isinstance(workers, functools.partial)
+    assert here.keywords["writing"] is True
+    assert workers.keywords.get("writing", False) is False

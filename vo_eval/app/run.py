@@ -222,11 +222,18 @@ def _loading_libraries() -> Iterator[None]:
         gc.freeze()
 
 
-def _later_imports(figures: bool) -> ModuleType | None:
-    """``LATER_MODULES`` imported, then (with ``figures``) ``vo_eval.report.figures``,
-    imported and warmed up (``figures.warm_up``) and returned."""
+# What the run writes its tables with (pandas), needed only once every trial has ended:
+# imported beside the VO by a trial that runs in the run's own process (0.15 s at the end
+# of a run without figures otherwise).
+WRITING_MODULES = ("vo_eval.report.tables",)
+
+
+def _later_imports(figures: bool, writing: bool = False) -> ModuleType | None:
+    """``LATER_MODULES`` imported, then (with ``writing``) ``WRITING_MODULES``, then (with
+    ``figures``) ``vo_eval.report.figures``, imported and warmed up (``figures.warm_up``)
+    and returned."""
     with _loading_libraries():
-        for name in LATER_MODULES:
+        for name in LATER_MODULES + (WRITING_MODULES if writing else ()):
             importlib.import_module(name)
         if not figures:
             return None
@@ -238,10 +245,14 @@ def _later_imports(figures: bool) -> ModuleType | None:
 
 
 def run_and_draw(
-    spec: TrialSpec, progress: ProgressFactory | None = None, figures: bool = False
+    spec: TrialSpec,
+    progress: ProgressFactory | None = None,
+    figures: bool = False,
+    writing: bool = False,
 ) -> TrialOutput:
     """:func:`run_trial`, then (with ``figures``) the trial's figures; ``timing_s`` gains
-    ``import`` and ``figures``.
+    ``import`` and ``figures``. ``writing``: the trial runs in the process that writes
+    the results folder, which then needs ``WRITING_MODULES`` too.
 
     Once the trial is decoding, the libraries it needs next are imported: the VO's here
     (``FIRST_MODULES``), the evaluation's and matplotlib (warmed up) on a background
@@ -255,15 +266,17 @@ def run_and_draw(
         with _loading_libraries():
             for name in FIRST_MODULES:
                 importlib.import_module(name)
-        later = functools.partial(_later_imports, figures)
+        later = functools.partial(_later_imports, figures, writing)
         loading.append(InBackground(later, "vo-eval-imports"))
 
     res = run_trial(spec, progress, decoding)
     if not figures:
+        if writing and loading:
+            loading[0].result()  # long done: the run writes next
         return TrialOutput(res)
     laps = Laps()
     # A trial that never decoded (run_trial replaced in a test) imports them here.
-    plots = loading[0].result() if loading else _later_imports(figures)
+    plots = loading[0].result() if loading else _later_imports(figures, writing)
     assert plots is not None
     import pandas as pd  # imported by the plotting thread's figures module: free here
 
@@ -381,7 +394,8 @@ def run(
             got = _collect(executor.imap(fn, specs_sent), specs, tmp, outcome, on_trial, laps)
         _settle_failures(got, specs, outcome)
         doc = run_info(specs, got.info, argv or sys.argv, sweep)
-        # pandas is not needed before the trials end (the figures' thread imports it).
+        # pandas is not needed before the trials end (a trial run here imported it beside
+        # its VO: WRITING_MODULES).
         from vo_eval.io.summary import write_summary_csv
         from vo_eval.report.tables import write_derived_tables
 
@@ -435,7 +449,8 @@ def _trial_call(
 ) -> tuple[Callable[[TrialSpec], TrialOutput], list[TrialSpec]]:
     """The function the executor runs for each trial, and the specs it is sent."""
     if isinstance(executor, SerialExecutor):
-        return functools.partial(run_and_draw, progress=progress, figures=figures), specs
+        fn = functools.partial(run_and_draw, progress=progress, figures=figures, writing=True)
+        return fn, specs
     fn = functools.partial(run_and_draw, figures=figures)
     if not isinstance(executor, DaskExecutor):
         return fn, specs
