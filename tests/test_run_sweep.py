@@ -141,3 +141,16 @@ def test_a_huge_sweep_is_checked_value_by_value_before_any_combination_is_built(
     )
     assert len(specs) == len(built) == 199 * 2 and len(reads) == 1
     assert {s.cfg.matching.k_b for s in specs} == {float(f"{1 + i / 1000:.3f}") for i in range(199)}
+
+
+def test_a_setting_the_others_leave_without_effect_is_noted_not_silent(
+    sample_copy: Path,
+) -> None:
+    """Recentring is for re-detection: set with tracked correspondences it changes
+    nothing, and each such trial says so (in a sweep too); with re-detection, or left at
+    0, no note."""
+    sweep = ["matching.prior_recentre_steps=0,3", "matching.correspondence=tracked,redetect"]
+    specs = {s.run_label: s for s in plan_trials([sample_copy], (), sweep)}
+    noted = {label for label, s in specs.items()
+             if any("changes nothing with tracked correspondences" in n for n in s.notes)}
+    assert noted == {"matching.prior_recentre_steps=3,matching.correspondence=tracked"}

@@ -19,6 +19,7 @@ from pathlib import Path
 from vo_eval.app.manifest import is_manifest, load_manifest
 from vo_eval.config import (
     Config,
+    Correspondence,
     check_layer,
     check_renamed_overrides,
     config_from_tables,
@@ -54,6 +55,19 @@ class TrialSpec:
     reads: tuple[Path, ...] = ()  # every file and folder the trial reads, path first
     estimates: tuple[EstimateSpec, ...] = ()  # --estimate rows, in order (the manifest's first)
     notes: tuple[str, ...] = ()  # how it was planned, for its notes (a name made unique)
+
+
+def setting_notes(cfg: Config) -> tuple[str, ...]:
+    """Notes on settings the trial's other settings leave without effect, so that a value
+    the user set and the run ignored is never silent."""
+    steps = cfg.matching.prior_recentre_steps
+    if steps and cfg.matching.correspondence is Correspondence.TRACKED:
+        return (
+            f"matching.prior_recentre_steps = {steps} changes nothing with tracked "
+            "correspondences (matching.correspondence = tracked): it recentres re-detection's "
+            "box only",
+        )
+    return ()
 
 
 def split_sweep(text: str) -> tuple[str, list[str]]:
@@ -229,7 +243,8 @@ def plan_trials(
             reads = (b.path, *b.configs, *([Path(gt_file)] if gt_file else []), *est_files)
             specs.append(
                 TrialSpec(name=name, path=b.path, cfg=cfg, topics=b.topics, run_label=label,
-                          reads=reads, estimates=b.estimates, notes=b.notes)
+                          reads=reads, estimates=b.estimates,
+                          notes=(*b.notes, *setting_notes(cfg)))
             )
     names = [s.name for s in specs]
     long = next((n for n in names if len(n.encode()) > MAX_TRIAL_NAME_BYTES), None)
