@@ -163,6 +163,34 @@ def test_worker_processes_run_single_threaded() -> None:
     assert names and all(n.startswith("vo-eval-decode") for n in names)
 
 
+def test_the_run_imports_what_it_writes_with_while_its_workers_run(
+    manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With worker processes this process imports the tables' and the figures'
+    libraries beside them, on a background thread, not after the last trial; in process
+    each trial does (run_and_draw's ``writing``)."""
+    import threading
+
+    from conftest import SAMPLE
+
+    from vo_eval.app import run as app_run
+
+    calls: list[tuple[bool, str]] = []
+    original = app_run._imports_for_results
+
+    def recording(figures: bool) -> None:
+        calls.append((figures, threading.current_thread().name))
+        original(figures)
+
+    monkeypatch.setattr(app_run, "_imports_for_results", recording)
+    out = app_run.run([manifest], tmp_path / "many", jobs=2, figures=True, argv=["test"])
+    assert out.executor == "2 worker processes"
+    assert calls == [(True, "vo-eval-imports")]
+    assert (tmp_path / "many" / "figures" / "percent_errors.png").is_file()
+    app_run.run([SAMPLE], tmp_path / "one", jobs=1, figures=False, argv=["test"])
+    assert len(calls) == 1
+
+
 def test_no_more_workers_than_trials(manifest: Path, tmp_path: Path) -> None:
     """--jobs 8 on three trials starts three workers; on one trial it runs in this
     process (which keeps its decode thread, faster than one single-threaded worker)."""

@@ -244,6 +244,17 @@ def _later_imports(figures: bool, writing: bool = False) -> ModuleType | None:
         return plots
 
 
+def _imports_for_results(figures: bool) -> None:
+    """What the run's own process needs for the results its worker processes send, while
+    they run: the trial files' rotations (``FIRST_MODULES``), then
+    :func:`_later_imports` with ``writing`` (about a second once every trial has ended
+    otherwise, on a 10-trial run with ``--jobs 2``)."""
+    with _loading_libraries():
+        for name in FIRST_MODULES:
+            importlib.import_module(name)
+    _later_imports(figures, writing=True)
+
+
 def run_and_draw(
     spec: TrialSpec,
     progress: ProgressFactory | None = None,
@@ -391,7 +402,12 @@ def run(
         laps.lap("plan")
         with executor:
             outcome.executor = executor.description
+            # A trial run here imports them itself (run_and_draw's ``writing``).
+            loading = None if isinstance(executor, SerialExecutor) else InBackground(
+                functools.partial(_imports_for_results, figures), "vo-eval-imports")
             got = _collect(executor.imap(fn, specs_sent), specs, tmp, outcome, on_trial, laps)
+        if loading is not None:
+            loading.result()
         _settle_failures(got, specs, outcome)
         doc = run_info(specs, got.info, argv or sys.argv, sweep)
         # pandas is not needed before the trials end (a trial run here imported it beside
