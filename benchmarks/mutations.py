@@ -340,6 +340,18 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("a manifest's set named as --set", "vo_eval/config.py",
              "        override_layer(text, origins[i] if i < len(origins) else None)",
              "        override_layer(text, None)", ("tests/test_manifest.py",)),
+    Mutation("a trial run in the run's process leaves pandas to the end of the run",
+             "vo_eval/app/run.py",
+             "        later = functools.partial(_later_imports, figures, writing)",
+             "        later = functools.partial(_later_imports, figures, False)",
+             ("tests/test_cli_startup.py",)),
+    Mutation("the run's process imports nothing while its workers run", "vo_eval/app/run.py",
+             "            loading = None if isinstance(executor, SerialExecutor) else",
+             "            loading = None if True else", ("tests/test_run_parallel.py",)),
+    Mutation("recentring set with tracked correspondences says nothing", "vo_eval/app/plan.py",
+             "    if steps and cfg.matching.correspondence is Correspondence.TRACKED:",
+             "    if steps and cfg.matching.correspondence is not Correspondence.TRACKED:",
+             ("tests/test_run_sweep.py",)),
 )
 
 
