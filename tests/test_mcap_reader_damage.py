@@ -468,3 +468,39 @@ def test_image_step_claiming_gigabytes_costs_no_memory(tmp_path: Path) -> None:
     assert peak < 64 << 20, f"peak {peak} bytes"
     np.testing.assert_array_equal(frame.bgr, bgr[:1])
     np.testing.assert_array_equal(frame.depth_m, mm[:1] / np.float32(1000.0))
+
+
+@pytest.mark.parametrize(
+    "compression", [CompressionType.NONE, CompressionType.LZ4, CompressionType.ZSTD]
+)
+@pytest.mark.parametrize("off_by", [-1, 1, 4096])
+def test_a_chunk_whose_header_lies_about_its_size_is_refused(
+    tmp_path: Path, compression: CompressionType, off_by: int
+) -> None:
+    """A chunk's ``uncompressed_size`` that its records do not have is damage (an error
+    to ``mcap doctor`` too), not a field to ignore: one line naming the file and the
+    chunk, whatever the compression; the same log with the true size reads, and an lz4
+    chunk is decompressed into the size it claims, not into a buffer of the 1 GiB limit
+    (within_memory's 64 MB)."""
+    path = tmp_path / "log.mcap"
+    with open(path, "wb") as fh:
+        writer = Writer(fh, chunk_size=2048, compression=compression)
+        schema = writer.register_msgdef(IMAGE, SCHEMAS[IMAGE])
+        for topic, _, log_time, msg in sorted(frames_msgs(3), key=lambda m: m[2]):
+            writer.write_message(topic, schema, msg, log_time, log_time)
+        writer.finish()  # type: ignore[no-untyped-call]
+    data = path.read_bytes()
+    assert _within_memory(path) is None
+    at = next(at for at, op, _ in top_level_records(data) if op == 0x06)
+    size_at = at + 9 + 16  # Chunk: message start and end times, then uncompressed_size
+    (size,) = struct.unpack_from("<Q", data, size_at)
+    lying = tmp_path / "lying.mcap"
+    lying.write_bytes(_patched(data, size_at, "<Q", size + off_by))
+    error = _within_memory(lying)
+    assert error is not None
+    message = str(error)
+    assert message.startswith(f"{lying}: damaged chunk at byte {at}") and "\n" not in message
+    if compression is CompressionType.LZ4 and off_by < 0:  # lz4 stops at the claim
+        assert f"holds more than the {size + off_by} uncompressed bytes its header" in message
+    else:
+        assert f"claims {size + off_by} uncompressed bytes, its data hold {size}" in message

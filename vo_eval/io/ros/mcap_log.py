@@ -69,7 +69,7 @@ _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offse
 
 class _Implausible(McapError):
     """A length, size or offset field that cannot be true (past the end of the file, or
-    over ``_RECORD_LIMIT``), or a chunk whose data do not match its CRC."""
+    over ``_RECORD_LIMIT``), or a chunk whose data do not match its CRC or its size."""
 
 
 # What the mcap library and the decompressors raise on damaged or cut data: McapError
@@ -152,14 +152,27 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
             raise _Implausible(f"zstd chunk claims {claimed} uncompressed bytes")
         data = zstandard.decompress(chunk.data, claimed)
     elif chunk.compression == "lz4":
+        # lz4 allocates the most it is allowed to give: the size the chunk claims, not
+        # the limit (1 GiB for every chunk)
+        claimed = chunk.uncompressed_size
+        if claimed > _RECORD_LIMIT:
+            raise _Implausible(f"lz4 chunk claims {claimed} uncompressed bytes")
         lz4_frame = lz4.frame.LZ4FrameDecompressor()
-        data = lz4_frame.decompress(chunk.data, max_length=_RECORD_LIMIT)
+        data = lz4_frame.decompress(chunk.data, max_length=claimed)
         if not lz4_frame.eof:
-            raise _Implausible(f"lz4 chunk is cut or holds more than {_RECORD_LIMIT} bytes")
+            raise _Implausible(
+                f"lz4 chunk is cut or holds more than the {claimed} uncompressed bytes its "
+                "header claims"
+            )
     elif chunk.compression == "":
         data = chunk.data
     else:
         raise UnsupportedCompressionError(chunk.compression)
+    if len(data) != chunk.uncompressed_size:  # an error to `mcap doctor` too
+        raise _Implausible(
+            f"its header claims {chunk.uncompressed_size} uncompressed bytes, its data "
+            f"hold {len(data)}"
+        )
     # A writer that computes no CRC writes 0; any other value must match.
     crc = zlib.crc32(data) if chunk.uncompressed_crc else 0
     if crc != chunk.uncompressed_crc:
