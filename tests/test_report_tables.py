@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -350,3 +352,50 @@ def test_a_failed_trials_error_is_one_note_and_not_said_twice_on_stderr() -> Non
     run = {"trials": [{"name": "a", "config": {}}]}
     assert watch_notes(df, run) == [f"b: error: {message}"]
     assert watch_notes(df, run, failures=False) == []
+
+
+def test_report_replaces_the_three_tables_together_or_none(tmp_path: Path) -> None:
+    """A table that cannot be written leaves all three as they were: a folder named
+    ``summary.tex`` (refused before anything is written: by ``report``'s checks, one
+    line, exit 2, and by the function itself), and a write that fails on the last table
+    (a full disk) after the others were written."""
+    root = make_results(tmp_path / "res")
+    for name in DERIVED:  # what the user has: old tables
+        (root / name).write_text(f"old {name}\n")
+    (root / "summary.tex").unlink()
+    (root / "summary.tex").mkdir()
+    res = CliRunner().invoke(main, ["report", str(root), "--no-figures"])
+    assert res.exit_code == 2
+    assert res.output.strip().splitlines()[-1] == (
+        f"vo-eval: error: RESULTS_DIR {root / 'summary.tex'}: exists and is a folder, not a file"
+    )
+    with pytest.raises(ReportError, match=r"summary\.tex: is a folder, not a file: no table"):
+        write_derived_tables(root)  # the library's callers too
+    assert [(root / n).read_text() for n in DERIVED[:2]] == ["old summary.md\n",
+                                                            "old summary.json\n"]
+    (root / "summary.tex").rmdir()
+    (root / "summary.tex").write_text("old summary.tex\n")
+
+    import contextlib
+
+    from vo_eval.report import tables
+
+    real = tables.atomic_file
+
+    @contextlib.contextmanager
+    def full_disk_at_the_tex(path: Path) -> Iterator[Any]:
+        with real(path) as fh:
+            if path.name == "summary.tex":
+                raise OSError(28, "No space left on device")
+            yield fh
+
+    tables.atomic_file = full_disk_at_the_tex  # type: ignore[assignment]
+    try:
+        with pytest.raises(ReportError, match=r"summary\.tex: cannot write: No space left"):
+            write_derived_tables(root)
+    finally:
+        tables.atomic_file = real
+    assert [(root / n).read_text() for n in DERIVED] == [f"old {n}\n" for n in DERIVED]
+    assert sorted(p.name for p in root.iterdir() if p.name.startswith(".")) == []
+    assert write_derived_tables(root) == [root / n for n in DERIVED]
+    assert (root / "summary.md").read_text() != "old summary.md\n"
