@@ -348,11 +348,12 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("the run's process imports nothing while its workers run", "vo_eval/app/run.py",
              "            loading = None if isinstance(executor, SerialExecutor) else",
              "            loading = None if True else", ("tests/test_run_parallel.py",)),
-    Mutation("the derived tables replaced one by one", "vo_eval/report/tables.py",
-             "            together.enter_context(atomic_file(path)).write(text.encode(\"utf-8\"))",
-             "            with atomic_file(path) as fh:\n"
-             "                fh.write(text.encode(\"utf-8\"))",
-             ("tests/test_report_tables.py",)),
+    Mutation("the derived tables replaced one by one", "vo_eval/io/files.py",
+             "                fh.write(data)\n"
+             "        for (path, _), tmp in zip(files, temps, strict=True):\n"
+             "            os.replace(tmp, path)",
+             "                fh.write(data)\n"
+             "            os.replace(tmp, path)", ("tests/test_report_tables.py",)),
     Mutation("a chunk's size claim left unchecked", "vo_eval/io/ros/mcap_log.py",
              "    if len(data) != chunk.uncompressed_size:",
              "    if len(data) != len(data):", ("tests/test_mcap_reader_damage.py",)),

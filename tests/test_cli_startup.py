@@ -120,6 +120,10 @@ seen["imported"] = [m for m in LIBS if m in sys.modules]
 trial = Path(sys.argv[2])
 spec = app_run.TrialSpec("t", trial, load_config([], dataset_dir=trial))
 app_run.run_and_draw(spec, figures=sys.argv[3] == "1", writing=sys.argv[4] == "1")
+import threading
+for t in threading.enumerate():  # without figures the trial does not wait for them
+    if t.name == "vo-eval-imports":
+        t.join()
 seen["after"] = [m for m in LIBS if m in sys.modules]
 seen["tables"] = "vo_eval.report.tables" in sys.modules
 seen["unused"] = [m for m in ("scipy.signal", "scipy.stats") if m in sys.modules]

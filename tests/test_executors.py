@@ -12,6 +12,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -257,3 +258,49 @@ def test_only_a_trial_run_in_the_writing_process_imports_the_writing_modules() -
     assert isinstance(here, functools.partial) and isinstance(workers, functools.partial)
     assert here.keywords["writing"] is True
     assert workers.keywords.get("writing", False) is False
+
+
+def test_a_failed_import_for_the_writing_is_not_blamed_on_the_trial(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without figures a trial run in the writing process does not wait for its
+    background import of the tables' modules: a failure there is the writing's own
+    import to raise (as before the import moved beside the VO), not the trial's."""
+    from vo_eval.app import run as app_run
+
+    def broken(figures: bool, writing: bool = False) -> None:
+        raise ImportError("pandas is broken here")
+
+    def trial(spec: object, progress: object = None, decoding: Any = None) -> object:
+        decoding()  # the imports start as the frames decode
+        return spec
+
+    monkeypatch.setattr(app_run, "_later_imports", broken)
+    monkeypatch.setattr(app_run, "run_trial", trial)
+    spec = app_run.TrialSpec("t", Path("t"), load_config([]))
+    assert app_run.run_and_draw(spec, figures=False, writing=True).result is spec
+    with pytest.raises(ImportError, match="pandas is broken here"):  # figures need them
+        app_run.run_and_draw(spec, figures=True, writing=True)
+
+
+def test_every_trial_failing_is_reported_before_a_failed_import_beside_the_workers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With worker processes, when every trial failed the run says so (one line, its
+    input's error), not that an import beside the workers failed."""
+    from vo_eval.app import run as app_run
+
+    trials = []
+    for name in ("a", "b"):
+        trial = cut_sample(tmp_path / name, 3)
+        first = sorted((trial / "rgb").iterdir())[0]
+        first.write_bytes(first.read_bytes()[:100])  # a cut PNG
+        trials.append(trial)
+
+    def broken(figures: bool) -> None:
+        raise ImportError("pandas is broken here")
+
+    monkeypatch.setattr(app_run, "_imports_for_results", broken)
+    with pytest.raises(InputError, match=r"every trial failed; first: a: .*a/rgb/"):
+        app_run.run(trials, tmp_path / "out", jobs=2, figures=False, argv=["test"])
+    assert not (tmp_path / "out").exists()

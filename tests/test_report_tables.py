@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -354,11 +353,13 @@ def test_a_failed_trials_error_is_one_note_and_not_said_twice_on_stderr() -> Non
     assert watch_notes(df, run, failures=False) == []
 
 
-def test_report_replaces_the_three_tables_together_or_none(tmp_path: Path) -> None:
+def test_report_replaces_the_three_tables_together_or_none(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A table that cannot be written leaves all three as they were: a folder named
     ``summary.tex`` (refused before anything is written: by ``report``'s checks, one
-    line, exit 2, and by the function itself), and a write that fails on the last table
-    (a full disk) after the others were written."""
+    line, exit 2, and by the function itself), and a full disk at the last table's
+    write, or at the first table's close, its bytes buffered until then."""
     root = make_results(tmp_path / "res")
     for name in DERIVED:  # what the user has: old tables
         (root / name).write_text(f"old {name}\n")
@@ -376,26 +377,49 @@ def test_report_replaces_the_three_tables_together_or_none(tmp_path: Path) -> No
     (root / "summary.tex").rmdir()
     (root / "summary.tex").write_text("old summary.tex\n")
 
-    import contextlib
+    import errno
+    import os
 
-    from vo_eval.report import tables
+    real_fdopen = os.fdopen
 
-    real = tables.atomic_file
+    class FullDisk:
+        """A temp file whose bytes do not fit on the disk: at its write, or (buffered)
+        only when it is closed."""
 
-    @contextlib.contextmanager
-    def full_disk_at_the_tex(path: Path) -> Iterator[Any]:
-        with real(path) as fh:
-            if path.name == "summary.tex":
-                raise OSError(28, "No space left on device")
-            yield fh
+        def __init__(self, fh: Any, at: str) -> None:
+            self.fh, self.at = fh, at
 
-    tables.atomic_file = full_disk_at_the_tex  # type: ignore[assignment]
-    try:
-        with pytest.raises(ReportError, match=r"summary\.tex: cannot write: No space left"):
+        def __enter__(self) -> FullDisk:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            self.fh.close()
+            if self.at == "close":
+                raise OSError(errno.ENOSPC, "No space left on device")
+
+        def write(self, data: bytes) -> int:
+            if self.at == "write":
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return int(self.fh.write(data))
+
+    # the last table at its write (after the others were written), the first at its
+    # close (its bytes buffered until then)
+    def full_at(failing: int, at: str) -> Any:
+        opened: list[int] = []
+
+        def fdopen(fd: int, *args: Any, **kwargs: Any) -> Any:
+            opened.append(fd)
+            fh = real_fdopen(fd, *args, **kwargs)
+            return FullDisk(fh, at) if len(opened) == failing else fh
+
+        return fdopen
+
+    for failing, at, name in ((3, "write", "summary.tex"), (1, "close", "summary.md")):
+        monkeypatch.setattr(os, "fdopen", full_at(failing, at))
+        with pytest.raises(ReportError, match=rf"{name}: cannot write: No space left"):
             write_derived_tables(root)
-    finally:
-        tables.atomic_file = real
-    assert [(root / n).read_text() for n in DERIVED] == [f"old {n}\n" for n in DERIVED]
+        monkeypatch.undo()
+        assert [(root / n).read_text() for n in DERIVED] == [f"old {n}\n" for n in DERIVED]
     assert sorted(p.name for p in root.iterdir() if p.name.startswith(".")) == []
     assert write_derived_tables(root) == [root / n for n in DERIVED]
     assert (root / "summary.md").read_text() != "old summary.md\n"

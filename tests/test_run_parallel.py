@@ -6,6 +6,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -170,22 +171,33 @@ def test_the_run_imports_what_it_writes_with_while_its_workers_run(
     libraries beside them, on a background thread, not after the last trial; in process
     each trial does (run_and_draw's ``writing``)."""
     import threading
+    import time
 
     from conftest import SAMPLE
 
     from vo_eval.app import run as app_run
 
     calls: list[tuple[bool, str]] = []
-    original = app_run._imports_for_results
+    done: list[float] = []
+    written: list[float] = []
+    original, write_trial = app_run._imports_for_results, app_run.write_trial
 
-    def recording(figures: bool) -> None:
+    def recording(figures: bool) -> None:  # as slow as a cold import, at least
         calls.append((figures, threading.current_thread().name))
+        time.sleep(3.0)
         original(figures)
+        done.append(time.monotonic())
+
+    def writing(*args: Any) -> None:
+        written.append(time.monotonic())
+        write_trial(*args)
 
     monkeypatch.setattr(app_run, "_imports_for_results", recording)
+    monkeypatch.setattr(app_run, "write_trial", writing)
     out = app_run.run([manifest], tmp_path / "many", jobs=2, figures=True, argv=["test"])
     assert out.executor == "2 worker processes"
     assert calls == [(True, "vo-eval-imports")]
+    assert written and written[0] < done[0]  # the results were collected meanwhile
     assert (tmp_path / "many" / "figures" / "percent_errors.png").is_file()
     app_run.run([SAMPLE], tmp_path / "one", jobs=1, figures=False, argv=["test"])
     assert len(calls) == 1

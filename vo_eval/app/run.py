@@ -281,9 +281,7 @@ def run_and_draw(
         loading.append(InBackground(later, "vo-eval-imports"))
 
     res = run_trial(spec, progress, decoding)
-    if not figures:
-        if writing and loading:
-            loading[0].result()  # long done: the run writes next
+    if not figures:  # a failed WRITING_MODULES import is the writing's to raise, not the trial's
         return TrialOutput(res)
     laps = Laps()
     # A trial that never decoded (run_trial replaced in a test) imports them here.
@@ -406,9 +404,9 @@ def run(
             loading = None if isinstance(executor, SerialExecutor) else InBackground(
                 functools.partial(_imports_for_results, figures), "vo-eval-imports")
             got = _collect(executor.imap(fn, specs_sent), specs, tmp, outcome, on_trial, laps)
+        _settle_failures(got, specs, outcome)  # every trial failed: that, not an import
         if loading is not None:
             loading.result()
-        _settle_failures(got, specs, outcome)
         doc = run_info(specs, got.info, argv or sys.argv, sweep)
         # pandas is not needed before the trials end (a trial run here imported it beside
         # its VO: WRITING_MODULES).

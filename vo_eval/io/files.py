@@ -21,7 +21,7 @@ import socket
 import sys
 import tempfile
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
@@ -86,6 +86,35 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
     """
     with atomic_file(path) as fh:
         write(fh)
+
+
+def atomic_write_together(files: Sequence[tuple[Path, bytes]]) -> None:
+    """Write each ``(path, data)`` to a temp file beside its path and close them all, then
+    move each over its path, in order: a file that cannot be written (a full disk) leaves
+    every path as it was. Only a move that fails (an immutable file) can leave those
+    before it replaced. Parent folders are created.
+
+    Raises:
+        ReportError: a folder cannot be created or a file cannot be written or moved.
+    """
+    temps: list[str] = []
+    path = Path()
+    try:
+        for path, data in files:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            temps.append(tmp)
+            os.fchmod(fd, 0o666 & ~_umask())
+            with os.fdopen(fd, "wb") as fh:  # closed here: a full disk fails here, not later
+                fh.write(data)
+        for (path, _), tmp in zip(files, temps, strict=True):
+            os.replace(tmp, path)
+    except OSError as exc:
+        raise ReportError(f"{path}: cannot write: {exc.strerror or exc}") from exc
+    finally:
+        for tmp in temps:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

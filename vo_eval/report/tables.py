@@ -8,7 +8,6 @@ console table and the per-method aggregate likewise.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import shlex
@@ -20,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from vo_eval.errors import ReportError
-from vo_eval.io.files import atomic_file, is_missing
+from vo_eval.io.files import atomic_write_together, is_missing
 from vo_eval.io.summary import (
     SUMMARY_CSV,
     SUMMARY_JSON,
@@ -491,12 +490,12 @@ def write_derived_tables(
 ) -> list[Path]:
     """Write ``summary.md``, ``summary.json`` and ``summary.tex`` from ``summary.csv``.
 
-    The three are written together: each to a temp file beside it, and the old ones are
-    replaced only once all three are written, so one that cannot be written (a full
-    disk, a folder of that name) leaves every table as it was, never two new ones beside
-    an old one. The output depends only on ``summary.csv`` and ``run.json`` (if present;
-    ``run`` and ``summary`` are their contents when the caller holds them), so rerunning
-    reproduces it byte for byte.
+    The three are written together (:func:`~vo_eval.io.files.atomic_write_together`):
+    the old ones are replaced only once all three are written and closed, so one that
+    cannot be written (a full disk, a folder of that name) leaves every table as it was.
+    The output depends only on ``summary.csv`` and ``run.json`` (if present; ``run`` and
+    ``summary`` are their contents when the caller holds them), so rerunning reproduces
+    it byte for byte.
 
     Returns:
         The paths written, in the order above.
@@ -516,9 +515,7 @@ def write_derived_tables(
     for path, _ in outputs:  # a folder's replace would fail after others had moved
         if path.is_dir():
             raise ReportError(f"{path}: is a folder, not a file: no table written")
-    with contextlib.ExitStack() as together:  # replaced on exit, the last first
-        for path, text in outputs:
-            together.enter_context(atomic_file(path)).write(text.encode("utf-8"))
+    atomic_write_together([(path, text.encode("utf-8")) for path, text in outputs])
     return [path for path, _ in outputs]
 
 
