@@ -365,6 +365,12 @@ MUTATIONS: tuple[Mutation, ...] = (
              "    if steps and cfg.matching.correspondence is Correspondence.TRACKED:",
              "    if steps and cfg.matching.correspondence is not Correspondence.TRACKED:",
              ("tests/test_run_sweep.py",)),
+    Mutation("pandas' missing values looked up in sys.modules", "vo_eval/io/files.py",
+             "    kind = type(value)\n",
+             "    pd = sys.modules.get(\"pandas\")\n"
+             "    if pd is not None and (value is pd.NA or value is pd.NaT):\n"
+             "        return True\n"
+             "    kind = type(value)\n", ("tests/test_report_tables.py",)),
 )
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import sys
+import types
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +55,20 @@ def test_columns_follow_architecture_order() -> None:
 )
 def test_format_cell(value: object, text: str) -> None:
     assert format_cell(value) == text
+
+
+@pytest.mark.parametrize("value", [pd.NA, pd.NaT])
+def test_pandas_missing_values_are_empty_cells(value: object) -> None:
+    assert format_cell(value) == ""
+
+
+def test_format_cell_while_another_thread_is_still_importing_pandas(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A trial's CSVs are written while the tables' import of pandas runs on a background
+    # thread; sys.modules then holds a half-initialised pandas without NA or NaT.
+    monkeypatch.setitem(sys.modules, "pandas", types.ModuleType("pandas"))
+    assert [format_cell(v) for v in (1.5, "x", 3, None)] == ["1.5", "x", "3", ""]
 
 
 def test_csv_round_trip_is_byte_identical(tmp_path: Path) -> None:

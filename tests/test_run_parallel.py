@@ -177,27 +177,30 @@ def test_the_run_imports_what_it_writes_with_while_its_workers_run(
 
     from vo_eval.app import run as app_run
 
-    calls: list[tuple[bool, str]] = []
+    calls: list[tuple[bool, str, int]] = []
     done: list[float] = []
     written: list[float] = []
+    first_written = threading.Event()
     original, write_trial = app_run._imports_for_results, app_run.write_trial
 
-    def recording(figures: bool) -> None:  # as slow as a cold import, at least
-        calls.append((figures, threading.current_thread().name))
-        time.sleep(3.0)
+    def recording(figures: bool) -> None:  # a cold import that lasts past the first trial
+        calls.append((figures, threading.current_thread().name, len(written)))
+        first_written.wait(timeout=120)
         original(figures)
         done.append(time.monotonic())
 
     def writing(*args: Any) -> None:
         written.append(time.monotonic())
+        first_written.set()
         write_trial(*args)
 
     monkeypatch.setattr(app_run, "_imports_for_results", recording)
     monkeypatch.setattr(app_run, "write_trial", writing)
     out = app_run.run([manifest], tmp_path / "many", jobs=2, figures=True, argv=["test"])
     assert out.executor == "2 worker processes"
-    assert calls == [(True, "vo-eval-imports")]
-    assert written and written[0] < done[0]  # the results were collected meanwhile
+    # begun before any trial was written, and the results were collected meanwhile
+    assert calls == [(True, "vo-eval-imports", 0)]
+    assert written and written[0] < done[0]
     assert (tmp_path / "many" / "figures" / "percent_errors.png").is_file()
     app_run.run([SAMPLE], tmp_path / "one", jobs=1, figures=False, argv=["test"])
     assert len(calls) == 1

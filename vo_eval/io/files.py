@@ -45,6 +45,19 @@ def _umask() -> int:
     return mask
 
 
+def _temp_beside(path: Path) -> tuple[int, str]:
+    """A new hidden temp file in ``path``'s folder, open (its descriptor), with the mode
+    the umask gives (mkstemp makes it private; the result is not)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+    except OSError:
+        os.close(fd)
+        os.unlink(tmp)
+        raise
+    return fd, tmp
+
+
 @contextlib.contextmanager
 def atomic_file(
     path: Path, *, error: type[VoEvalError] = ReportError, make_parents: bool = True
@@ -62,8 +75,7 @@ def atomic_file(
     try:
         if make_parents:
             path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private; the result is not
+        fd, tmp = _temp_beside(path)
     except OSError as exc:
         raise error(f"{path}: cannot write: {exc.strerror or exc}") from exc
     try:
@@ -102,9 +114,8 @@ def atomic_write_together(files: Sequence[tuple[Path, bytes]]) -> None:
     try:
         for path, data in files:
             path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            fd, tmp = _temp_beside(path)
             temps.append(tmp)
-            os.fchmod(fd, 0o666 & ~_umask())
             with os.fdopen(fd, "wb") as fh:  # closed here: a full disk fails here, not later
                 fh.write(data)
         for (path, _), tmp in zip(files, temps, strict=True):
@@ -131,15 +142,20 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     atomic_write(path, write)
 
 
+_PANDAS_MISSING_TYPES = frozenset({"NAType", "NaTType"})
+
+
 def is_missing(value: object) -> bool:
     """None, pandas NA/NaT or a float NaN: written as an empty CSV cell."""
     if value is None:
         return True
     if isinstance(value, float | np.floating):
         return math.isnan(value)
-    # A pandas NA exists only once pandas is loaded; readers of logs never load it.
-    pd = sys.modules.get("pandas")
-    return pd is not None and (value is pd.NA or value is pd.NaT)
+    # pandas' NA and NaT, known by their types so that pandas need not be imported (a
+    # reader of logs never loads it) nor looked up in sys.modules, where another thread
+    # may be importing it and it stands half-initialised.
+    kind = type(value)
+    return kind.__name__ in _PANDAS_MISSING_TYPES and kind.__module__.startswith("pandas.")
 
 
 def format_cell(value: object) -> str:
