@@ -231,8 +231,11 @@ MUTATIONS: tuple[Mutation, ...] = (
              "return float(np.sqrt(np.sum(r2[keep]) / np.sum(expected[keep])))",
              "return float(np.sqrt(np.mean(r2[keep])))", (T_GT,)),
     Mutation("Savitzky–Golay edges fitted one sample in", "vo_eval/eval/filters.py",
-             "(fit @ columns[:window])", "(fit @ columns[1 : window + 1])",
+             "ends = (columns[:window],", "ends = (columns[1 : window + 1],",
              ("tests/test_filters.py",)),
+    Mutation("the smoothing's edge fits read the grid one sample in", "vo_eval/eval/groundtruth.py",
+             "first, last = grid[:window],", "first, last = grid[1 : window + 1],",
+             ("tests/test_groundtruth.py", "tests/test_evaluation.py")),
     Mutation("cross-correlation read one lag late", "vo_eval/eval/filters.py",
              "nfft)[n - 1 : size]", "nfft)[n : size + 1]", ("tests/test_filters.py",)),
     Mutation("a PNG's zlib stream left to libpng (a wrong checksum only warns)",
@@ -371,6 +374,8 @@ MUTATIONS: tuple[Mutation, ...] = (
              "    if pd is not None and (value is pd.NA or value is pd.NaT):\n"
              "        return True\n"
              "    kind = type(value)\n", ("tests/test_report_tables.py",)),
+    Mutation("the noise probes' last fit kept alive into the next", "vo_eval/eval/groundtruth.py",
+             "        del fitted, col  #", "        del fitted  #", ("tests/test_groundtruth.py",)),
 )
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -404,3 +406,29 @@ def test_noise_cannot_be_estimated_without_a_window() -> None:
     assert np.isnan(est.distance_m) and np.isnan(est.position_sigma_m) and est.n_samples == 0
     exact = ground_truth_noise(raw, stamp_ns[::3], 0.15, Smoothing.SAVGOL, 0.05)
     assert exact.position_sigma_m == 0.0 and exact.distance_m == 0.0
+
+
+def test_smoothing_and_noise_hold_no_copies_of_the_whole_track() -> None:
+    """A long jittered track (the resampled grid then differs from the samples) is
+    smoothed a column at a time: beside the (n, 4) result, a few (n,) columns, never a
+    resampled or filtered (n, 4) copy, nor the previous probe's fit. Peaks in (n,)
+    float64 columns, tracemalloc; the code before held 19.6 and 28.0."""
+    import tracemalloc
+
+    n = 60_000
+    rng = np.random.default_rng(1)
+    stamp = np.int64(10**18) + np.cumsum(rng.integers(9_000_000, 11_000_000, n))
+    track = PlanarTrack(stamp, rng.normal(size=(n, 2)), rng.normal(size=n), rng.normal(size=n))
+    frames = stamp[3:-3:3].copy()
+
+    def peak_columns(work: Callable[[], object]) -> float:
+        tracemalloc.start()
+        try:
+            work()
+            return tracemalloc.get_traced_memory()[1] / (8 * n)
+        finally:
+            tracemalloc.stop()
+
+    assert peak_columns(lambda: smooth_track(track, 0.15, Smoothing.SAVGOL)) < 16.5
+    noise = peak_columns(lambda: ground_truth_noise(track, frames, 0.15, Smoothing.SAVGOL, 0.05))
+    assert noise < 22.0

@@ -11,6 +11,8 @@ smoothing agrees to 1e-12 of the signal's size.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -41,19 +43,56 @@ def savgol_filter(y: NDArray[np.float64], window: int, order: int) -> NDArray[np
     """
     data = np.asarray(y, dtype=np.float64)
     m = data.shape[0]
-    if window % 2 != 1 or not order < window <= m:
-        raise ValueError(f"need an odd window in ({order}, {m}], got {window}")
+    columns = data.reshape(m, -1)
+    _check_window(window, order, m)
+    out = np.empty_like(columns)
+    given = (columns[:, j] for j in range(columns.shape[1]))
+    ends = (columns[:window], columns[m - window :])
+    for j, filtered in enumerate(savgol_columns(given, ends, m, window, order)):
+        out[:, j] = filtered
+    return out.reshape(data.shape)
+
+
+def savgol_columns(
+    columns: Iterable[NDArray[np.float64]],
+    ends: tuple[NDArray[np.float64], NDArray[np.float64]],
+    m: int,
+    window: int,
+    order: int,
+) -> Iterator[NDArray[np.float64]]:
+    """:func:`savgol_filter` of k columns of ``m`` samples, taken and given one after the
+    other, each filtered into the same (m,) buffer (valid until the next is asked for):
+    an (m, k) array is never needed, neither in nor out.
+
+    Args:
+        columns: the k columns, (m,) each; an iterator may make each as it is asked for.
+        ends: the first and the last ``window`` samples of every column, (window, k)
+            each: the polynomials fitted there give the first and last ``window // 2``
+            samples (taken as matrices, as :func:`savgol_filter` of (m, k) did, so the
+            result is the same to the bit).
+
+    Raises:
+        ValueError: as :func:`savgol_filter`.
+    """
+    _check_window(window, order, m)
     half = window // 2
     vander = np.polynomial.polynomial.polyvander(np.arange(-half, half + 1) / max(half, 1), order)
     fit = np.linalg.pinv(vander)  # (order + 1, window): the coefficients from the samples
-    columns = data.reshape(m, -1)
-    out = np.empty_like(columns)
+    head = vander[:half] @ (fit @ ends[0])
+    tail = vander[half + 1 :] @ (fit @ ends[1])
     centre = fit[0]  # the fitted value at the centre, as weights of the window's samples
-    for j in range(columns.shape[1]):
-        out[half : m - half, j] = np.correlate(columns[:, j], centre, mode="valid")
-    out[:half] = vander[:half] @ (fit @ columns[:window])
-    out[m - half :] = vander[half + 1 :] @ (fit @ columns[m - window :])
-    return out.reshape(data.shape)
+    buffer = np.empty(m)
+    for j, column in enumerate(columns):
+        buffer[half : m - half] = np.correlate(column, centre, mode="valid")
+        del column  # not held while the next is made
+        buffer[:half] = head[:, j]
+        buffer[m - half :] = tail[:, j]
+        yield buffer
+
+
+def _check_window(window: int, order: int, m: int) -> None:
+    if window % 2 != 1 or not order < window <= m:
+        raise ValueError(f"need an odd window in ({order}, {m}], got {window}")
 
 
 def correlate_valid(

@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vo_eval.config import EvaluationConfig, Smoothing, Vertical
 from vo_eval.errors import EvaluationError
-from vo_eval.eval.filters import savgol_filter
+from vo_eval.eval.filters import savgol_columns
 from vo_eval.trajectory import Trajectory3D
 
 # scipy is imported in the functions that use it: a run starts decoding its frames before
@@ -366,10 +366,10 @@ def _smooth_segment(
     columns ``data`` (each (k,), at ``t_s``) smoothed into ``out`` (k, len(data)).
 
     Resampling makes the filter exact in time for jittered stamps and is the identity on
-    uniform ones. A segment shorter than 5 grid samples is copied as is. Columns are
-    resampled and read back one at a time; the resampled columns go into ``out`` itself
-    when the grid has as many samples as the segment (mocap without dropouts inside
-    it), so that the filter's output is the only other array of the segment's size.
+    uniform ones. A segment shorter than 5 grid samples is copied as is. A column is
+    resampled, filtered and read back into ``out`` before the next is resampled
+    (:func:`~vo_eval.eval.filters.savgol_columns`): beside ``out`` the segment holds a
+    few columns, no array of its width.
     """
     m = round((t_s[-1] - t_s[0]) / step_s) + 1
     window = min(window, m - 1 + m % 2)  # the largest odd count ≤ m
@@ -378,13 +378,14 @@ def _smooth_segment(
             out[:, j] = col
         return
     grid = np.linspace(t_s[0], t_s[-1], m)
-    resampled = out if m == len(t_s) else np.empty((m, len(data)))
-    for j, col in enumerate(data):
-        resampled[:, j] = np.interp(grid, t_s, col)
-    smoothed = savgol_filter(resampled, window, _SAVGOL_ORDER)
-    del resampled
-    for j in range(len(data)):
-        out[:, j] = np.interp(t_s, grid, smoothed[:, j])
+    # The filter's fits at the two ends read the first and last window of the grid;
+    # resampled there alone, as everywhere (interpolation is point by point).
+    first, last = grid[:window], grid[m - window :]
+    ends = (np.column_stack([np.interp(first, t_s, col) for col in data]),
+            np.column_stack([np.interp(last, t_s, col) for col in data]))  # fmt: skip
+    resampled = (np.interp(grid, t_s, col) for col in data)  # one column at a time
+    for j, smoothed in enumerate(savgol_columns(resampled, ends, m, window, _SAVGOL_ORDER)):
+        out[:, j] = np.interp(t_s, grid, smoothed)
 
 
 def _segments(t_s: NDArray[np.float64]) -> tuple[float, list[slice]]:
@@ -512,7 +513,7 @@ def ground_truth_noise(
         expected_step += np.sum(np.diff(at, axis=0) ** 2, axis=1)
         for j, col in enumerate(_column_views(fitted)):
             combs[:, j] -= col
-        del fitted
+        del fitted, col  # the last column view would keep the fit alive into the next probe
         combs **= 2
         expected_r2 += np.sum(combs, axis=1)
     del combs, comb_phase, probe
@@ -524,8 +525,10 @@ def ground_truth_noise(
     )
 
     residual = _columns(raw)
-    for j, col in enumerate(_column_views(smooth_track(raw, window_s, Smoothing.SAVGOL))):
+    smoothed = smooth_track(raw, window_s, Smoothing.SAVGOL)
+    for j, col in enumerate(_column_views(smoothed)):
         residual[:, j] -= col
+    del smoothed, col
     used = (raw.stamp_ns >= frames[0]) & (raw.stamp_ns <= frames[-1]) & (expected_r2 > 0.0)
     if not np.any(used):
         return nan
