@@ -376,6 +376,15 @@ MUTATIONS: tuple[Mutation, ...] = (
              "    kind = type(value)\n", ("tests/test_report_tables.py",)),
     Mutation("the noise probes' last fit kept alive into the next", "vo_eval/eval/groundtruth.py",
              "        del fitted, col  #", "        del fitted  #", ("tests/test_groundtruth.py",)),
+    Mutation("the noise probes' frames kept through the next smoothing",
+             "vo_eval/eval/groundtruth.py", "        del at  #", "        pass  #",
+             ("tests/test_groundtruth.py",)),
+    Mutation("RPE's later chunks paired from frame 0", "vo_eval/eval/standard_metrics.py",
+             "return i + start, j[i]", "return i, j[i]", ("tests/test_evaluation.py",)),
+    Mutation("RPE's mean over the last chunk's pairs", "vo_eval/eval/standard_metrics.py",
+             "pairs += i.shape[0]", "pairs = i.shape[0]", ("tests/test_evaluation.py",)),
+    Mutation("RPE's pairs all at once", "vo_eval/eval/standard_metrics.py",
+             "_RPE_CHUNK = 8192\n", "_RPE_CHUNK = 1 << 40\n", ("tests/test_evaluation.py",)),
 )
 
 

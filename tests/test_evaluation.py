@@ -287,6 +287,42 @@ def test_rpe_by_hand() -> None:
     assert all(math.isnan(v) for v in rpe(stamps, est_xy, zeros, gt_xy, zeros, 6.0))
 
 
+def test_rpe_of_a_long_trial_by_complex_numbers_in_bounded_memory() -> None:
+    """Past the pairs RPE takes at a time: every pair (jittered stamps, a 3 s gap), each
+    E_ij in complex numbers (a pose is p, e^{iψ}; A⁻¹B = (conj(e^{iψ_a})(p_b − p_a),
+    ψ_b − ψ_a)), all at once; RPE's temporaries a few (n,) columns, not some 30."""
+    import tracemalloc
+
+    n = 50_000
+    rng = np.random.default_rng(7)
+    dt = rng.integers(30_000_000, 36_000_000, n - 1)
+    dt[20_000] = 3_000_000_000
+    stamps = np.concatenate([[0], np.cumsum(dt)]).astype(np.int64)
+    gt_xy, est_xy = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+    gt_yaw, est_yaw = rng.normal(size=n), rng.normal(size=n)
+    j = np.searchsorted(stamps, stamps + 1_000_000_000)
+    i = np.flatnonzero(j < n)
+    j = j[i]
+    span = (stamps[j] - stamps[i]) * 1e-9
+    assert len(i) > 8192 and span.max() > 3.0  # several chunks, and a pair over the gap
+    gt_p, est_p = gt_xy @ [1, 1j], est_xy @ [1, 1j]
+    q = np.exp(-1j * gt_yaw[i]) * (gt_p[j] - gt_p[i])  # Q_i⁻¹Q_j
+    p = np.exp(-1j * est_yaw[i]) * (est_p[j] - est_p[i])  # P_i⁻¹P_j
+    q_yaw, p_yaw = gt_yaw[j] - gt_yaw[i], est_yaw[j] - est_yaw[i]
+    e = np.exp(-1j * q_yaw) * (p - q)
+    e_yaw = np.angle(np.exp(1j * (p_yaw - q_yaw)))
+    want = (np.sqrt(np.mean((np.abs(e) / span) ** 2)),
+            np.degrees(np.sqrt(np.mean((e_yaw / span) ** 2))))  # fmt: skip
+    tracemalloc.start()
+    try:
+        got = rpe(stamps, est_xy, est_yaw, gt_xy, gt_yaw, 1.0)
+        peak_columns = tracemalloc.get_traced_memory()[1] / (8 * n)
+    finally:
+        tracemalloc.stop()
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert peak_columns < 8.0
+
+
 def test_drift_by_hand() -> None:
     # Ground truth 2 m along +x from (1, 1); the estimate in its own frame (start (0, 0),
     # heading +y) goes 2 m along +y then drifts 0.1 m to the left (−x). Aligning the start

@@ -411,8 +411,9 @@ def test_noise_cannot_be_estimated_without_a_window() -> None:
 def test_smoothing_and_noise_hold_no_copies_of_the_whole_track() -> None:
     """A long jittered track (the resampled grid then differs from the samples) is
     smoothed a column at a time: beside the (n, 4) result, a few (n,) columns, never a
-    resampled or filtered (n, 4) copy, nor the previous probe's fit. Peaks in (n,)
-    float64 columns, tracemalloc; the code before held 19.6 and 28.0."""
+    resampled or filtered (n, 4) copy, nor the previous probe's fit or frames, nor a
+    residual of the whole track. Peaks in (n,) float64 columns, tracemalloc (16.8 for the
+    noise); the code before held 19.6 and 28.0."""
     import tracemalloc
 
     n = 60_000
@@ -431,4 +432,4 @@ def test_smoothing_and_noise_hold_no_copies_of_the_whole_track() -> None:
 
     assert peak_columns(lambda: smooth_track(track, 0.15, Smoothing.SAVGOL)) < 16.5
     noise = peak_columns(lambda: ground_truth_noise(track, frames, 0.15, Smoothing.SAVGOL, 0.05))
-    assert noise < 22.0
+    assert noise < 17.5

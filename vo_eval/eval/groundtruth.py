@@ -500,7 +500,7 @@ def ground_truth_noise(
     # probe's own array once nothing reads it any more (the temporaries stay a few
     # (n, 4) arrays however long the trial).
     combs = np.empty((n, 4))
-    comb_phase = np.arange(n) % period  # sample i is on comb i mod P
+    comb_phase = (np.arange(n) % period).astype(np.min_scalar_type(period))  # i is on comb i mod P
     for first in range(0, min(period, n), 4):  # combs from c ≥ n are empty
         for j in range(4):
             combs[:, j] = comb_phase == first + j
@@ -511,6 +511,7 @@ def ground_truth_noise(
         del evaluated
         expected_frame += np.sum(at**2, axis=1)
         expected_step += np.sum(np.diff(at, axis=0) ** 2, axis=1)
+        del at  # not held through the next probe's smoothing
         for j, col in enumerate(_column_views(fitted)):
             combs[:, j] -= col
         del fitted, col  # the last column view would keep the fit alive into the next probe
@@ -524,19 +525,18 @@ def ground_truth_noise(
         disjoint, expected_frame[1:] + expected_frame[:-1], expected_step
     )
 
-    residual = _columns(raw)
-    smoothed = smooth_track(raw, window_s, Smoothing.SAVGOL)
-    for j, col in enumerate(_column_views(smoothed)):
-        residual[:, j] -= col
-    del smoothed, col
     used = (raw.stamp_ns >= frames[0]) & (raw.stamp_ns <= frames[-1]) & (expected_r2 > 0.0)
     if not np.any(used):
         return nan
     e = expected_r2[used]
-    sigma_xy = _robust_sigma(
-        np.concatenate([residual[used, 0] ** 2, residual[used, 1] ** 2]), np.concatenate([e, e])
-    )
-    sigma_yaw = _robust_sigma(residual[used, 2] ** 2, e)
+    del expected_r2
+    # The squared residuals of x, y and yaw (not height) in the span, nothing else of n.
+    smoothed = smooth_track(raw, window_s, Smoothing.SAVGOL)
+    fits = _column_views(smoothed)
+    r2 = [(col[used] - fits[j][used]) ** 2 for j, col in enumerate(_column_views(raw)[:3])]
+    del smoothed, fits
+    sigma_xy = _robust_sigma(np.concatenate(r2[:2]), np.concatenate([e, e]))
+    sigma_yaw = _robust_sigma(r2[2], e)
     step_sd = np.sqrt(expected_step)
     return GroundTruthNoise(
         position_sigma_m=sigma_xy,

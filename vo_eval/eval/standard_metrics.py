@@ -107,20 +107,31 @@ def ate_rmse_m(est_xy: ArrayLike, gt_xy: ArrayLike) -> float:
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
-def rpe_pairs(stamps_ns: ArrayLike, delta_s: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+def rpe_pairs(
+    stamps_ns: ArrayLike, delta_s: float, start: int = 0, stop: int | None = None
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """RPE pairs: every i with j the first index where t_j ≥ t_i + delta_s.
 
     All overlapping pairs (as evo's ``all_pairs``); an i whose t_i + delta_s is past the
     last stamp has no pair. For uniform stamps at Δt with delta_s = k Δt, j = i + k.
+
+    Args:
+        start, stop: the pairs of the i in ``range(start, stop)`` only (``stop`` None:
+            to the end); j may lie beyond ``stop``.
 
     Returns:
         i, j (p,) index arrays.
     """
     t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
     # At least 1 ns: a delta_s that rounds to 0 would pair each frame with itself (0 / 0).
-    j = np.searchsorted(t, t + max(1, round(delta_s * 1e9)), side="left")
+    j = np.searchsorted(t, t[start:stop] + max(1, round(delta_s * 1e9)), side="left")
     i = np.flatnonzero(j < t.shape[0])
-    return i, j[i]
+    return i + start, j[i]
+
+
+# RPE takes its pairs this many at a time: its temporaries (some 30 numbers a pair) stay
+# the same however long the trial. Up to this many frames the sums are np.mean's exactly.
+_RPE_CHUNK = 8192
 
 
 def rpe(
@@ -156,19 +167,19 @@ def rpe(
         raise EvaluationError(
             f"rpe: {n} stamps but est {est.shape}/{est_yaw.shape}, gt {gt.shape}/{gt_yaw.shape}"
         )
-    i, j = rpe_pairs(t, delta_s)
-    if i.shape[0] == 0:
+    pairs, sum_t2, sum_r2 = 0, 0.0, 0.0
+    for start in range(0, n, _RPE_CHUNK):
+        i, j = rpe_pairs(t, delta_s, start, start + _RPE_CHUNK)
+        q_t, q_yaw = _se2_between(gt[i], gt_yaw[i], gt[j], gt_yaw[j])  # Q_i⁻¹Q_j
+        p_t, p_yaw = _se2_between(est[i], est_yaw[i], est[j], est_yaw[j])  # P_i⁻¹P_j
+        e_t, e_yaw = _se2_between(q_t, q_yaw, p_t, p_yaw)  # E_ij = (Q_i⁻¹Q_j)⁻¹ (P_i⁻¹P_j)
+        span_s = (t[j] - t[i]).astype(np.float64) * 1e-9
+        sum_t2 += float(np.sum((np.linalg.norm(e_t, axis=1) / span_s) ** 2))
+        sum_r2 += float(np.sum((np.abs(wrap_angle(e_yaw)) / span_s) ** 2))
+        pairs += i.shape[0]
+    if pairs == 0:
         return math.nan, math.nan
-
-    q_t, q_yaw = _se2_between(gt[i], gt_yaw[i], gt[j], gt_yaw[j])  # Q_i⁻¹Q_j
-    p_t, p_yaw = _se2_between(est[i], est_yaw[i], est[j], est_yaw[j])  # P_i⁻¹P_j
-    e_t, e_yaw = _se2_between(q_t, q_yaw, p_t, p_yaw)  # E_ij = (Q_i⁻¹Q_j)⁻¹ (P_i⁻¹P_j)
-    err_t = np.linalg.norm(e_t, axis=1)
-    err_rot = np.abs(wrap_angle(e_yaw))
-    span_s = (t[j] - t[i]).astype(np.float64) * 1e-9
-    trans = float(np.sqrt(np.mean((err_t / span_s) ** 2)))
-    rot = float(np.degrees(np.sqrt(np.mean((err_rot / span_s) ** 2))))
-    return trans, rot
+    return float(np.sqrt(sum_t2 / pairs)), float(np.degrees(np.sqrt(sum_r2 / pairs)))
 
 
 def drift_pct(
