@@ -548,6 +548,8 @@ def test_evaluate_method_scores_a_source_without_bounds_by_hand() -> None:
     assert m.errors.gt_distance_m == pytest.approx(10.0)
     assert math.isnan(m.errors.distance_bound_pct) and m.errors.within_distance_bound is None
     assert m.drift_pct == pytest.approx(10.0)
+    # Aligned by SE(2): frame i is 0.1 i − 0.5 m off, RMS 0.1 √(mean (i − 5)²) = 0.1 √10.
+    assert m.ate_rmse_m == pytest.approx(0.1 * math.sqrt(10.0))
     assert m.rpe_trans_m_s == pytest.approx(0.1) and m.rpe_rot_deg_s == pytest.approx(0.0)
     assert math.isnan(m.errors.heading_error_pct)  # 0 rad of turning is below the floor
     assert m.notes == ("gt heading 0 rad < floor 0.2 rad",)

@@ -33,8 +33,8 @@ from vo_eval.eval.standard_metrics import (
     apply_se2,
     as_points,
     as_vector,
-    ate_rmse_m,
     drift_pct,
+    rms_distance_m,
     rpe,
     wrap_angle,
 )
@@ -549,7 +549,7 @@ def evaluate_method(est: Estimate, ref: Reference, cfg: EvaluationConfig) -> Met
     )
     return MethodMetrics(
         errors=errs,
-        ate_rmse_m=ate_rmse_m(est_xy, gt.xy_m),
+        ate_rmse_m=rms_distance_m(aligned, gt.xy_m),  # aligned once, above
         rpe_trans_m_s=rpe_t,
         rpe_rot_deg_s=rpe_r,
         drift_pct=drift,

@@ -103,7 +103,13 @@ def ate_rmse_m(est_xy: ArrayLike, gt_xy: ArrayLike) -> float:
     """Absolute trajectory error: RMS position error after `align_se2`, m."""
     est, gt = as_points(est_xy, "est_xy"), as_points(gt_xy, "gt_xy")
     rot, t = align_se2(est, gt)
-    err = est @ rot.T + t - gt
+    return rms_distance_m(est @ rot.T + t, gt)
+
+
+def rms_distance_m(a_xy: ArrayLike, b_xy: ArrayLike) -> float:
+    """RMS of the distances between corresponding positions (n, 2), m: `ate_rmse_m` of
+    an estimate already aligned."""
+    err = as_points(a_xy, "a_xy") - as_points(b_xy, "b_xy")
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
