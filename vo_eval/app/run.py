@@ -228,6 +228,13 @@ def _loading_libraries() -> Iterator[None]:
 WRITING_MODULES = ("vo_eval.report.tables",)
 
 
+def _first_imports() -> None:
+    """``FIRST_MODULES`` imported (what a trial's results need first: the rotations)."""
+    with _loading_libraries():
+        for name in FIRST_MODULES:
+            importlib.import_module(name)
+
+
 def _later_imports(figures: bool, writing: bool = False) -> ModuleType | None:
     """``LATER_MODULES`` imported, then (with ``writing``) ``WRITING_MODULES``, then (with
     ``figures``) ``vo_eval.report.figures``, imported and warmed up (``figures.warm_up``)
@@ -249,9 +256,7 @@ def _imports_for_results(figures: bool) -> None:
     they run: the trial files' rotations (``FIRST_MODULES``), then
     :func:`_later_imports` with ``writing`` (about a second once every trial has ended
     otherwise, on a 10-trial run with ``--jobs 2``)."""
-    with _loading_libraries():
-        for name in FIRST_MODULES:
-            importlib.import_module(name)
+    _first_imports()
     _later_imports(figures, writing=True)
 
 
@@ -274,9 +279,7 @@ def run_and_draw(
     loading: list[InBackground[ModuleType | None]] = []
 
     def decoding() -> None:
-        with _loading_libraries():
-            for name in FIRST_MODULES:
-                importlib.import_module(name)
+        _first_imports()
         later = functools.partial(_later_imports, figures, writing)
         loading.append(InBackground(later, "vo-eval-imports"))
 
