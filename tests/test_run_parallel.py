@@ -170,7 +170,6 @@ def test_the_run_imports_what_it_writes_with_while_its_workers_run(
     """With worker processes this process imports the tables' and the figures'
     libraries beside them, on a background thread, not after the last trial; in process
     each trial does (run_and_draw's ``writing``)."""
-    import threading
     import time
 
     from conftest import SAMPLE
